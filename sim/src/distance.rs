@@ -1,0 +1,426 @@
+//! Distances between link capsules and obstacles, and between the links of two arms.
+//!
+//! For every pair the result is the paper's distance vector `d_o` (section 4, Fig. 1):
+//! the closest points on the robot (`A_o`, the critical point) and on the other body, the
+//! unit direction `n_o = d_o / ‖d_o‖` pointing from the other body towards the robot (the
+//! direction that increases the distance, eq. (15)), and the signed distance, negative by
+//! the penetration depth when the two overlap. `d_o = distance_m · n_o` when separated.
+//!
+//! Narrow phase via parry: capsule/sphere pairs use its segment–segment closest points;
+//! boxes and convex hulls use its contact query (GJK, EPA when penetrating). A broad phase
+//! of axis-aligned boxes inflated by the query cut-off skips every pair that cannot be
+//! within the cut-off, so 50 far obstacles cost 50 box tests per link, not 50 queries.
+//! parry's math is glam; the conversion happens only in this module.
+
+use nalgebra::Vector3;
+use parry3d_f64::math::{Pose as PPose, Vector as PVec};
+use parry3d_f64::query;
+use parry3d_f64::shape::{self as pshape, SegmentPointLocation};
+
+use crate::kinematics::ArmData;
+use crate::model::ArmModel;
+use crate::spatial::Pose;
+
+/// Obstacle geometry, in the obstacle's own frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    /// A sphere centred on the frame origin.
+    Sphere {
+        /// Radius (m).
+        radius_m: f64,
+    },
+    /// A capsule along the frame's z axis, centred on the origin.
+    Capsule {
+        /// Half the length of the core segment (m).
+        half_length_m: f64,
+        /// Radius (m).
+        radius_m: f64,
+    },
+    /// A box centred on the frame origin.
+    Box {
+        /// Half extents along x, y, z (m).
+        half_extents_m: Vector3<f64>,
+    },
+    /// The convex hull of points given in the obstacle frame.
+    ConvexHull {
+        /// The points (m); at least four, not coplanar.
+        points_m: Vec<Vector3<f64>>,
+    },
+}
+
+/// An obstacle in the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Obstacle {
+    /// Caller's identifier.
+    pub id: u32,
+    /// Geometry.
+    pub shape: Shape,
+    /// World pose of the obstacle frame.
+    pub pose: Pose,
+}
+
+/// What was wrong with an obstacle.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GeometryError {
+    /// A dimension is not a positive finite number.
+    #[error("obstacle {id}: {what} = {value} must be positive and finite")]
+    BadDimension {
+        /// Obstacle id.
+        id: u32,
+        /// Which dimension.
+        what: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// The convex hull could not be built.
+    #[error("obstacle {id}: the convex hull of {points} points is degenerate (need ≥ 4 finite, non-coplanar points)")]
+    DegenerateHull {
+        /// Obstacle id.
+        id: u32,
+        /// Number of points given.
+        points: usize,
+    },
+    /// The pose holds NaN or infinity.
+    #[error("obstacle {id}: pose is not finite")]
+    NonFinitePose {
+        /// Obstacle id.
+        id: u32,
+    },
+}
+
+#[derive(Debug, Clone)]
+enum Prepared {
+    /// Core segment (world) and radius: spheres and capsules.
+    Swept { a: Vector3<f64>, b: Vector3<f64>, r: f64 },
+    Cuboid(pshape::Cuboid),
+    Hull(pshape::ConvexPolyhedron),
+}
+
+#[derive(Debug, Clone)]
+struct PreparedObstacle {
+    id: u32,
+    local: Prepared,
+    /// The same in world coordinates (segments) — equal to `local` for boxes/hulls.
+    world: Prepared,
+    pose: PPose,
+    aabb_min: Vector3<f64>,
+    aabb_max: Vector3<f64>,
+}
+
+/// Obstacles prepared for repeated queries: shapes converted once, poses updatable
+/// without allocation.
+#[derive(Debug, Clone, Default)]
+pub struct ObstacleSet {
+    items: Vec<PreparedObstacle>,
+}
+
+fn to_p(v: &Vector3<f64>) -> PVec {
+    PVec::new(v.x, v.y, v.z)
+}
+
+fn from_p(v: PVec) -> Vector3<f64> {
+    Vector3::new(v.x, v.y, v.z)
+}
+
+fn to_ppose(p: &Pose) -> PPose {
+    let m = parry3d_f64::math::Mat3::from_cols(
+        PVec::new(p.r[(0, 0)], p.r[(1, 0)], p.r[(2, 0)]),
+        PVec::new(p.r[(0, 1)], p.r[(1, 1)], p.r[(2, 1)]),
+        PVec::new(p.r[(0, 2)], p.r[(1, 2)], p.r[(2, 2)]),
+    );
+    PPose::from_parts(to_p(&p.p), parry3d_f64::math::Rotation::from_mat3(&m))
+}
+
+fn positive(id: u32, what: &'static str, value: f64) -> Result<(), GeometryError> {
+    if value.is_finite() && value > 0.0 { Ok(()) } else { Err(GeometryError::BadDimension { id, what, value }) }
+}
+
+impl ObstacleSet {
+    /// Prepare `obstacles`. Fails on non-positive dimensions, non-finite poses and
+    /// degenerate hulls.
+    pub fn new(obstacles: &[Obstacle]) -> Result<Self, GeometryError> {
+        let mut items = Vec::with_capacity(obstacles.len());
+        for o in obstacles {
+            let local = match &o.shape {
+                Shape::Sphere { radius_m } => {
+                    positive(o.id, "radius_m", *radius_m)?;
+                    Prepared::Swept { a: Vector3::zeros(), b: Vector3::zeros(), r: *radius_m }
+                }
+                Shape::Capsule { half_length_m, radius_m } => {
+                    positive(o.id, "radius_m", *radius_m)?;
+                    if !(half_length_m.is_finite() && *half_length_m >= 0.0) {
+                        return Err(GeometryError::BadDimension { id: o.id, what: "half_length_m", value: *half_length_m });
+                    }
+                    let h = Vector3::new(0.0, 0.0, *half_length_m);
+                    Prepared::Swept { a: -h, b: h, r: *radius_m }
+                }
+                Shape::Box { half_extents_m } => {
+                    for v in half_extents_m.iter() {
+                        positive(o.id, "half_extents_m", *v)?;
+                    }
+                    Prepared::Cuboid(pshape::Cuboid::new(to_p(half_extents_m)))
+                }
+                Shape::ConvexHull { points_m } => {
+                    let pts: Vec<PVec> = points_m.iter().map(to_p).collect();
+                    if pts.len() < 4 || !points_m.iter().all(|p| p.iter().all(|x| x.is_finite())) {
+                        return Err(GeometryError::DegenerateHull { id: o.id, points: pts.len() });
+                    }
+                    let hull = pshape::ConvexPolyhedron::from_convex_hull(&pts)
+                        .ok_or(GeometryError::DegenerateHull { id: o.id, points: pts.len() })?;
+                    Prepared::Hull(hull)
+                }
+            };
+            items.push(PreparedObstacle {
+                id: o.id,
+                world: local.clone(),
+                local,
+                pose: PPose::IDENTITY,
+                aabb_min: Vector3::zeros(),
+                aabb_max: Vector3::zeros(),
+            });
+        }
+        let mut set = Self { items };
+        for (i, o) in obstacles.iter().enumerate() {
+            set.set_pose(i, &o.pose)?;
+        }
+        Ok(set)
+    }
+
+    /// Number of obstacles.
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// The caller's id of obstacle `i`.
+    pub fn id(&self, i: usize) -> u32 {
+        self.items[i].id
+    }
+
+    /// Move obstacle `i` to `pose` (no allocation).
+    pub fn set_pose(&mut self, i: usize, pose: &Pose) -> Result<(), GeometryError> {
+        let item = &mut self.items[i];
+        if !pose.r.iter().chain(pose.p.iter()).all(|x| x.is_finite()) {
+            return Err(GeometryError::NonFinitePose { id: item.id });
+        }
+        item.pose = to_ppose(pose);
+        match &item.local {
+            Prepared::Swept { a, b, r } => {
+                let (wa, wb) = (pose.transform_point(a), pose.transform_point(b));
+                item.aabb_min = wa.inf(&wb).add_scalar(-r);
+                item.aabb_max = wa.sup(&wb).add_scalar(*r);
+                item.world = Prepared::Swept { a: wa, b: wb, r: *r };
+            }
+            Prepared::Cuboid(c) => {
+                let aabb = pshape::Shape::compute_aabb(c, &item.pose);
+                (item.aabb_min, item.aabb_max) = (from_p(aabb.mins), from_p(aabb.maxs));
+            }
+            Prepared::Hull(h) => {
+                let aabb = pshape::Shape::compute_aabb(h, &item.pose);
+                (item.aabb_min, item.aabb_max) = (from_p(aabb.mins), from_p(aabb.maxs));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The other body of a [`Proximity`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Other {
+    /// Obstacle at this index of the [`ObstacleSet`] (see [`ObstacleSet::id`]).
+    Obstacle(usize),
+    /// Link of another arm.
+    Link(usize),
+}
+
+/// The closest approach between one link and one other body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Proximity {
+    /// Link index on the robot.
+    pub link: usize,
+    /// The other body.
+    pub other: Other,
+    /// Signed distance (m): negative when penetrating (by the penetration depth).
+    pub distance_m: f64,
+    /// Closest point on the robot, world (the critical point `A_o`).
+    pub point_robot: Vector3<f64>,
+    /// Closest point on the other body, world.
+    pub point_other: Vector3<f64>,
+    /// Unit direction from the other body towards the robot (`n_o`).
+    pub normal: Vector3<f64>,
+}
+
+impl Proximity {
+    /// The distance vector `d_o = distance_m · n_o` (eq. (15)).
+    pub fn d_o(&self) -> Vector3<f64> {
+        self.normal * self.distance_m
+    }
+}
+
+/// World capsules of one arm's links, refreshed from forward kinematics.
+#[derive(Debug, Clone)]
+pub struct ArmGeometry {
+    /// Per collider: (link index, world a, world b, radius).
+    capsules: Vec<(usize, Vector3<f64>, Vector3<f64>, f64)>,
+    local: Vec<(usize, Vector3<f64>, Vector3<f64>, f64)>,
+    links: usize,
+}
+
+impl ArmGeometry {
+    /// The capsules of `model` (links only; base colliders are static and listed with
+    /// link index `usize::MAX`).
+    pub fn new(model: &ArmModel) -> Self {
+        let mut local = Vec::new();
+        for (i, l) in model.links.iter().enumerate() {
+            for c in &l.colliders {
+                local.push((i, c.a, c.b, c.radius_m));
+            }
+        }
+        Self { capsules: local.clone(), local, links: model.dof() }
+    }
+
+    /// Move the capsules to the link poses of `data` (after forward kinematics).
+    pub fn update(&mut self, data: &ArmData) {
+        for (w, l) in self.capsules.iter_mut().zip(&self.local) {
+            let pose = &data.link_pose[l.0];
+            w.1 = pose.transform_point(&l.1);
+            w.2 = pose.transform_point(&l.2);
+        }
+    }
+
+    /// Number of links.
+    pub fn links(&self) -> usize {
+        self.links
+    }
+
+    /// World capsules: (link, a, b, radius).
+    pub fn capsules(&self) -> &[(usize, Vector3<f64>, Vector3<f64>, f64)] {
+        &self.capsules
+    }
+}
+
+/// Closest points of two segments (parry) and the signed distance of the capsules.
+#[inline]
+fn capsule_capsule(
+    a1: &Vector3<f64>,
+    b1: &Vector3<f64>,
+    r1: f64,
+    a2: &Vector3<f64>,
+    b2: &Vector3<f64>,
+    r2: f64,
+) -> (f64, Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    let (pa1, pb1, pa2, pb2) = (to_p(a1), to_p(b1), to_p(a2), to_p(b2));
+    let (l1, l2) = query::closest_points::closest_points_segment_segment_with_locations_nD((&pa1, &pb1), (&pa2, &pb2));
+    let at = |loc: SegmentPointLocation, a: &Vector3<f64>, b: &Vector3<f64>| match loc {
+        SegmentPointLocation::OnVertex(0) => *a,
+        SegmentPointLocation::OnVertex(_) => *b,
+        SegmentPointLocation::OnEdge([wa, wb]) => a * wa + b * wb,
+    };
+    let c1 = at(l1, a1, b1);
+    let c2 = at(l2, a2, b2);
+    let delta = c1 - c2;
+    let core = delta.norm();
+    let normal = if core > 1e-12 {
+        delta / core
+    } else {
+        // Core segments intersect: push along any direction normal to the robot segment.
+        let axis = b1 - a1;
+        let trial = if axis.cross(&Vector3::z()).norm() > 1e-9 { axis.cross(&Vector3::z()) } else { axis.cross(&Vector3::x()) };
+        if trial.norm() > 1e-12 { trial.normalize() } else { Vector3::x() }
+    };
+    (core - r1 - r2, c1 - normal * r1, c2 + normal * r2, normal)
+}
+
+#[inline]
+fn aabb_overlap(min1: &Vector3<f64>, max1: &Vector3<f64>, min2: &Vector3<f64>, max2: &Vector3<f64>) -> bool {
+    min1.x <= max2.x && min2.x <= max1.x && min1.y <= max2.y && min2.y <= max1.y && min1.z <= max2.z && min2.z <= max1.z
+}
+
+fn keep_nearest(out: &mut Vec<Proximity>, start: usize, p: Proximity) {
+    if let Some(existing) = out[start..].iter_mut().find(|e| e.link == p.link && e.other == p.other) {
+        if p.distance_m < existing.distance_m {
+            *existing = p;
+        }
+    } else {
+        out.push(p);
+    }
+}
+
+/// Append to `out` one [`Proximity`] per (link, obstacle) pair closer than `cutoff_m`
+/// (the nearest over the link's colliders). Does not allocate while `out` has capacity.
+pub fn arm_obstacle_proximities(arm: &ArmGeometry, obstacles: &ObstacleSet, cutoff_m: f64, out: &mut Vec<Proximity>) {
+    let start = out.len();
+    for &(link, a, b, r) in &arm.capsules {
+        let m = r + cutoff_m;
+        let lo = a.inf(&b).add_scalar(-m);
+        let hi = a.sup(&b).add_scalar(m);
+        for (k, o) in obstacles.items.iter().enumerate() {
+            if !aabb_overlap(&lo, &hi, &o.aabb_min, &o.aabb_max) {
+                continue;
+            }
+            let hit = match &o.world {
+                Prepared::Swept { a: oa, b: ob, r: or } => {
+                    let (d, pr, po, n) = capsule_capsule(&a, &b, r, oa, ob, *or);
+                    (d < cutoff_m).then_some((d, pr, po, n))
+                }
+                Prepared::Cuboid(c) => parry_contact(&a, &b, r, &o.pose, c, cutoff_m),
+                Prepared::Hull(h) => parry_contact(&a, &b, r, &o.pose, h, cutoff_m),
+            };
+            if let Some((d, pr, po, n)) = hit {
+                keep_nearest(out, start, Proximity { link, other: Other::Obstacle(k), distance_m: d, point_robot: pr, point_other: po, normal: n });
+            }
+        }
+    }
+}
+
+fn parry_contact(
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    r: f64,
+    pose: &PPose,
+    shape: &dyn pshape::Shape,
+    cutoff_m: f64,
+) -> Option<(f64, Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+    let cap = pshape::Capsule::new(to_p(a), to_p(b), r);
+    let c = query::contact(&PPose::IDENTITY, &cap, pose, shape, cutoff_m).ok().flatten()?;
+    (c.dist < cutoff_m).then(|| (c.dist, from_p(c.point1), from_p(c.point2), -from_p(c.normal1)))
+}
+
+/// Append to `out` one [`Proximity`] per (link of `arm`, link of `other`) pair closer than
+/// `cutoff_m`, seen from `arm` (`Other::Link` indexes `other`'s links).
+pub fn arm_arm_proximities(arm: &ArmGeometry, other: &ArmGeometry, cutoff_m: f64, out: &mut Vec<Proximity>) {
+    let start = out.len();
+    for &(link, a, b, r) in &arm.capsules {
+        let m = r + cutoff_m;
+        let lo = a.inf(&b).add_scalar(-m);
+        let hi = a.sup(&b).add_scalar(m);
+        for &(olink, oa, ob, or) in &other.capsules {
+            let olo = oa.inf(&ob).add_scalar(-or);
+            let ohi = oa.sup(&ob).add_scalar(or);
+            if !aabb_overlap(&lo, &hi, &olo, &ohi) {
+                continue;
+            }
+            let (d, pr, po, n) = capsule_capsule(&a, &b, r, &oa, &ob, or);
+            if d < cutoff_m {
+                keep_nearest(out, start, Proximity { link, other: Other::Link(olink), distance_m: d, point_robot: pr, point_other: po, normal: n });
+            }
+        }
+    }
+}
+
+/// Signed distance between two capsules (exposed for benchmarks and tests).
+pub fn capsule_distance(
+    a1: &Vector3<f64>,
+    b1: &Vector3<f64>,
+    r1: f64,
+    a2: &Vector3<f64>,
+    b2: &Vector3<f64>,
+    r2: f64,
+) -> Proximity {
+    let (d, pr, po, n) = capsule_capsule(a1, b1, r1, a2, b2, r2);
+    Proximity { link: 0, other: Other::Link(0), distance_m: d, point_robot: pr, point_other: po, normal: n }
+}
