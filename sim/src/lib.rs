@@ -19,6 +19,7 @@ pub mod integrator;
 pub mod kinematics;
 pub mod linalg;
 pub mod model;
+pub mod report;
 pub mod robots;
 pub mod spatial;
 pub mod urdf;

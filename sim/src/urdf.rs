@@ -3,8 +3,8 @@
 //!
 //! Export writes one `<robot>`: for a single arm whose base is the world origin the base
 //! link is the root; otherwise a `world` link carries each arm's base by a fixed joint.
-//! Capsules are written as URDF `<capsule>` (radius, length along the local z axis) and
-//! spheres as `<sphere>`. The end effector is a massless link on a fixed joint.
+//! Capsules are written as `<cylinder>` collision elements named [`CAPSULE_TAG`] (the core
+//! segment along the local z axis; standard URDF has no capsule) and spheres as `<sphere>`. The end effector is a massless link on a fixed joint.
 //!
 //! Import accepts a tree whose root holds one or more serial chains of revolute (or
 //! continuous) joints. Fixed joints inside a chain are merged: their links' inertia is
@@ -76,6 +76,11 @@ pub struct UrdfImport {
     pub warnings: Vec<String>,
 }
 
+/// Collision elements named so hold a capsule written as its core cylinder: standard URDF
+/// (urdfdom, Pinocchio) has no `<capsule>`, so veer writes `<cylinder>` and reads it back as
+/// the capsule with that core segment and radius.
+pub const CAPSULE_TAG: &str = "veer_capsule";
+
 fn u_pose(p: &Pose) -> urdf_rs::Pose {
     urdf_rs::Pose { xyz: urdf_rs::Vec3(p.p.into()), rpy: urdf_rs::Vec3(Pose::rpy(&p.r)) }
 }
@@ -104,9 +109,9 @@ fn capsule_collision(c: &Capsule) -> urdf_rs::Collision {
     let r = nalgebra::Rotation3::rotation_between(&Vector3::z(), &z)
         .unwrap_or_else(|| nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
     urdf_rs::Collision {
-        name: None,
+        name: Some(CAPSULE_TAG.into()),
         origin: u_pose(&Pose { r: *r.matrix(), p: mid }),
-        geometry: urdf_rs::Geometry::Capsule { radius: c.radius_m, length: len },
+        geometry: urdf_rs::Geometry::Cylinder { radius: c.radius_m, length: len },
     }
 }
 
@@ -251,6 +256,9 @@ impl Body {
             match &c.geometry {
                 urdf_rs::Geometry::Sphere { radius } => self.colliders.push(along(0.0, *radius)),
                 urdf_rs::Geometry::Capsule { radius, length } => self.colliders.push(along(length / 2.0, *radius)),
+                urdf_rs::Geometry::Cylinder { radius, length } if c.name.as_deref() == Some(CAPSULE_TAG) => {
+                    self.colliders.push(along(length / 2.0, *radius));
+                }
                 urdf_rs::Geometry::Cylinder { radius, length } => {
                     warnings.push(format!("link `{}`: cylinder collision approximated by an enclosing capsule", l.name));
                     self.colliders.push(along((length / 2.0 - radius).max(0.0), (radius * radius + (length / 2.0).min(*radius).powi(2)).sqrt()));

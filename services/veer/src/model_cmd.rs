@@ -6,8 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, anyhow};
 use clap::{Args, Subcommand};
 use serde_json::{Map, Value, json};
-use sim::dynamics::Gravity;
-use sim::{ArmData, Cell};
+use sim::Cell;
 
 use crate::CliError;
 
@@ -154,41 +153,30 @@ fn rows(m: &nalgebra::DMatrix<f64>) -> Value {
     Value::Array((0..m.nrows()).map(|r| Value::from((0..m.ncols()).map(|c| m[(r, c)]).collect::<Vec<_>>())).collect())
 }
 
-/// Evaluate every configuration on every arm of the cell.
+/// Evaluate every configuration on every arm of the cell, as the JSON `veer model eval`
+/// prints.
 pub fn evaluate(cell: &Cell, configs: &[Config]) -> Value {
-    let mut datas: Vec<ArmData> = cell.arms.iter().map(ArmData::new).collect();
+    let mut evaluator = sim::report::Evaluator::new(cell);
     let mut results = Vec::with_capacity(configs.len());
     for cfg in configs {
-        let mut arms = Vec::with_capacity(cell.arms.len());
-        let mut offset = 0;
-        for (arm, data) in cell.arms.iter().zip(datas.iter_mut()) {
-            let n = arm.dof();
-            let (q, qd, qdd) = (&cfg.q[offset..offset + n], &cfg.qd[offset..offset + n], &cfg.qdd[offset..offset + n]);
-            offset += n;
-            arm.forward_kinematics(data, q);
-            arm.update_inertias(data);
-            arm.crba(data);
-            let mut jac = nalgebra::Matrix6xX::zeros(n);
-            arm.ee_jacobian(data, &mut jac);
-            arm.gravity_torques(data);
-            let g = data.tau.clone();
-            arm.coriolis_torques(data, qd);
-            let h = data.tau.clone();
-            arm.rnea(data, qd, qdd, Gravity::On, None);
-            let tau = data.tau.clone();
-            let ee = data.ee_pose;
-            let jd = nalgebra::DMatrix::from_fn(6, n, |r, c| jac[(r, c)]);
-            let rot = nalgebra::DMatrix::from_fn(3, 3, |r, c| ee.r[(r, c)]);
-            let mut m = Map::new();
-            m.insert("ee_pos".into(), json!([ee.p.x, ee.p.y, ee.p.z]));
-            m.insert("ee_rot".into(), rows(&rot));
-            m.insert("J".into(), rows(&jd));
-            m.insert("H".into(), rows(&data.mass_matrix));
-            m.insert("h".into(), json!(h.as_slice()));
-            m.insert("g".into(), json!(g.as_slice()));
-            m.insert("tau".into(), json!(tau.as_slice()));
-            arms.push(Value::Object(m));
-        }
+        let mut arms: Vec<Value> = evaluator
+            .evaluate(cell, &cfg.q, &cfg.qd, &cfg.qdd)
+            .into_iter()
+            .map(|e| {
+                let n = e.jacobian.ncols();
+                let jac = nalgebra::DMatrix::from_fn(6, n, |r, c| e.jacobian[(r, c)]);
+                let rot = nalgebra::DMatrix::from_fn(3, 3, |r, c| e.ee_rot[(r, c)]);
+                let mut m = Map::new();
+                m.insert("ee_pos".into(), json!([e.ee_pos.x, e.ee_pos.y, e.ee_pos.z]));
+                m.insert("ee_rot".into(), rows(&rot));
+                m.insert("J".into(), rows(&jac));
+                m.insert("H".into(), rows(&e.mass_matrix));
+                m.insert("h".into(), json!(e.coriolis.as_slice()));
+                m.insert("g".into(), json!(e.gravity.as_slice()));
+                m.insert("tau".into(), json!(e.tau.as_slice()));
+                Value::Object(m)
+            })
+            .collect();
         if arms.len() == 1 {
             results.push(arms.remove(0));
         } else {
