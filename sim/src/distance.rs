@@ -91,7 +91,11 @@ pub enum GeometryError {
 #[derive(Debug, Clone)]
 enum Prepared {
     /// Core segment (world) and radius: spheres and capsules.
-    Swept { a: Vector3<f64>, b: Vector3<f64>, r: f64 },
+    Swept {
+        a: Vector3<f64>,
+        b: Vector3<f64>,
+        r: f64,
+    },
     Cuboid(pshape::Cuboid),
     Hull(pshape::ConvexPolyhedron),
 }
@@ -149,7 +153,11 @@ impl ObstacleSet {
                 Shape::Capsule { half_length_m, radius_m } => {
                     positive(o.id, "radius_m", *radius_m)?;
                     if !(half_length_m.is_finite() && *half_length_m >= 0.0) {
-                        return Err(GeometryError::BadDimension { id: o.id, what: "half_length_m", value: *half_length_m });
+                        return Err(GeometryError::BadDimension {
+                            id: o.id,
+                            what: "half_length_m",
+                            value: *half_length_m,
+                        });
                     }
                     let h = Vector3::new(0.0, 0.0, *half_length_m);
                     Prepared::Swept { a: -h, b: h, r: *radius_m }
@@ -303,6 +311,9 @@ impl ArmGeometry {
     }
 }
 
+/// (signed distance, point on the robot, point on the other body, unit normal).
+type Hit = (f64, Vector3<f64>, Vector3<f64>, Vector3<f64>);
+
 /// Closest points of two segments (parry) and the signed distance of the capsules.
 #[inline]
 fn capsule_capsule(
@@ -312,7 +323,7 @@ fn capsule_capsule(
     a2: &Vector3<f64>,
     b2: &Vector3<f64>,
     r2: f64,
-) -> (f64, Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+) -> Hit {
     let (pa1, pb1, pa2, pb2) = (to_p(a1), to_p(b1), to_p(a2), to_p(b2));
     let (l1, l2) = query::closest_points::closest_points_segment_segment_with_locations_nD((&pa1, &pb1), (&pa2, &pb2));
     let at = |loc: SegmentPointLocation, a: &Vector3<f64>, b: &Vector3<f64>| match loc {
@@ -329,7 +340,8 @@ fn capsule_capsule(
     } else {
         // Core segments intersect: push along any direction normal to the robot segment.
         let axis = b1 - a1;
-        let trial = if axis.cross(&Vector3::z()).norm() > 1e-9 { axis.cross(&Vector3::z()) } else { axis.cross(&Vector3::x()) };
+        let trial =
+            if axis.cross(&Vector3::z()).norm() > 1e-9 { axis.cross(&Vector3::z()) } else { axis.cross(&Vector3::x()) };
         if trial.norm() > 1e-12 { trial.normalize() } else { Vector3::x() }
     };
     (core - r1 - r2, c1 - normal * r1, c2 + normal * r2, normal)
@@ -353,8 +365,14 @@ fn keep_nearest(out: &mut Vec<Proximity>, start: usize, p: Proximity) {
 /// Append to `out` one [`Proximity`] per (link, obstacle) pair closer than `cutoff_m`
 /// (the nearest over the link's colliders). Does not allocate while `out` has capacity.
 pub fn arm_obstacle_proximities(arm: &ArmGeometry, obstacles: &ObstacleSet, cutoff_m: f64, out: &mut Vec<Proximity>) {
-    let start = out.len();
+    // Capsules are stored link by link, so one link's results are contiguous in `out`.
+    let mut start = out.len();
+    let mut current = usize::MAX;
     for &(link, a, b, r) in &arm.capsules {
+        if link != current {
+            current = link;
+            start = out.len();
+        }
         let m = r + cutoff_m;
         let lo = a.inf(&b).add_scalar(-m);
         let hi = a.sup(&b).add_scalar(m);
@@ -371,7 +389,18 @@ pub fn arm_obstacle_proximities(arm: &ArmGeometry, obstacles: &ObstacleSet, cuto
                 Prepared::Hull(h) => parry_contact(&a, &b, r, &o.pose, h, cutoff_m),
             };
             if let Some((d, pr, po, n)) = hit {
-                keep_nearest(out, start, Proximity { link, other: Other::Obstacle(k), distance_m: d, point_robot: pr, point_other: po, normal: n });
+                keep_nearest(
+                    out,
+                    start,
+                    Proximity {
+                        link,
+                        other: Other::Obstacle(k),
+                        distance_m: d,
+                        point_robot: pr,
+                        point_other: po,
+                        normal: n,
+                    },
+                );
             }
         }
     }
@@ -384,7 +413,7 @@ fn parry_contact(
     pose: &PPose,
     shape: &dyn pshape::Shape,
     cutoff_m: f64,
-) -> Option<(f64, Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+) -> Option<Hit> {
     let cap = pshape::Capsule::new(to_p(a), to_p(b), r);
     let c = query::contact(&PPose::IDENTITY, &cap, pose, shape, cutoff_m).ok().flatten()?;
     (c.dist < cutoff_m).then(|| (c.dist, from_p(c.point1), from_p(c.point2), -from_p(c.normal1)))
@@ -393,8 +422,14 @@ fn parry_contact(
 /// Append to `out` one [`Proximity`] per (link of `arm`, link of `other`) pair closer than
 /// `cutoff_m`, seen from `arm` (`Other::Link` indexes `other`'s links).
 pub fn arm_arm_proximities(arm: &ArmGeometry, other: &ArmGeometry, cutoff_m: f64, out: &mut Vec<Proximity>) {
-    let start = out.len();
+    // Capsules are stored link by link, so one link's results are contiguous in `out`.
+    let mut start = out.len();
+    let mut current = usize::MAX;
     for &(link, a, b, r) in &arm.capsules {
+        if link != current {
+            current = link;
+            start = out.len();
+        }
         let m = r + cutoff_m;
         let lo = a.inf(&b).add_scalar(-m);
         let hi = a.sup(&b).add_scalar(m);
@@ -406,7 +441,18 @@ pub fn arm_arm_proximities(arm: &ArmGeometry, other: &ArmGeometry, cutoff_m: f64
             }
             let (d, pr, po, n) = capsule_capsule(&a, &b, r, &oa, &ob, or);
             if d < cutoff_m {
-                keep_nearest(out, start, Proximity { link, other: Other::Link(olink), distance_m: d, point_robot: pr, point_other: po, normal: n });
+                keep_nearest(
+                    out,
+                    start,
+                    Proximity {
+                        link,
+                        other: Other::Link(olink),
+                        distance_m: d,
+                        point_robot: pr,
+                        point_other: po,
+                        normal: n,
+                    },
+                );
             }
         }
     }

@@ -1,7 +1,7 @@
 //! Small dense linear algebra without heap allocation: in-place Cholesky factorisation
 //! and triangular solves on preallocated `nalgebra` matrices.
 
-use nalgebra::{DMatrix, Dim, Matrix, RawStorage, RawStorageMut, U1};
+use nalgebra::{DMatrix, Dim, Matrix, RawStorageMut, U1};
 
 /// The matrix handed to [`cholesky_in_place`] is not symmetric positive definite.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -45,9 +45,7 @@ pub fn cholesky_solve_in_place<R: Dim, S: RawStorageMut<f64, R, U1>>(
     l: &DMatrix<f64>,
     n: usize,
     b: &mut Matrix<f64, R, U1, S>,
-) where
-    S: RawStorage<f64, R, U1>,
-{
+) {
     for i in 0..n {
         let mut s = b[i];
         for k in 0..i {

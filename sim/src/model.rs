@@ -189,7 +189,9 @@ impl ArmModel {
         let range = |what: String, v: f64, ok: bool, expected: &'static str| -> Result<(), ModelError> {
             if ok { Ok(()) } else { Err(ModelError::OutOfRange { model: model(), what, value: v, expected }) }
         };
-        for (k, v) in self.base.r.iter().chain(self.base.p.iter()).chain(self.tool.r.iter()).chain(self.tool.p.iter()).enumerate() {
+        for (k, v) in
+            self.base.r.iter().chain(self.base.p.iter()).chain(self.tool.r.iter()).chain(self.tool.p.iter()).enumerate()
+        {
             finite(format!("base/tool transform entry {k}"), *v)?;
         }
         for (k, v) in self.gravity_m_s2.iter().enumerate() {
@@ -202,9 +204,16 @@ impl ArmModel {
             let an = j.axis.norm();
             range(format!("joint `{}` axis norm", j.name), an, (an - 1.0).abs() < 1e-9, "a unit vector")?;
             let lim = &j.limits;
-            finite(format!("joint `{}` q_min_rad", j.name), lim.q_min_rad).or_else(|e| if lim.q_min_rad == f64::NEG_INFINITY { Ok(()) } else { Err(e) })?;
-            finite(format!("joint `{}` q_max_rad", j.name), lim.q_max_rad).or_else(|e| if lim.q_max_rad == f64::INFINITY { Ok(()) } else { Err(e) })?;
-            range(format!("joint `{}` q_min_rad", j.name), lim.q_min_rad, !lim.q_min_rad.is_nan() && lim.q_min_rad < lim.q_max_rad, "below q_max_rad")?;
+            finite(format!("joint `{}` q_min_rad", j.name), lim.q_min_rad)
+                .or_else(|e| if lim.q_min_rad == f64::NEG_INFINITY { Ok(()) } else { Err(e) })?;
+            finite(format!("joint `{}` q_max_rad", j.name), lim.q_max_rad)
+                .or_else(|e| if lim.q_max_rad == f64::INFINITY { Ok(()) } else { Err(e) })?;
+            range(
+                format!("joint `{}` q_min_rad", j.name),
+                lim.q_min_rad,
+                !lim.q_min_rad.is_nan() && lim.q_min_rad < lim.q_max_rad,
+                "below q_max_rad",
+            )?;
             range(format!("joint `{}` qd_max_rad_s", j.name), lim.qd_max_rad_s, lim.qd_max_rad_s > 0.0, "> 0")?;
             range(format!("joint `{}` tau_max_nm", j.name), lim.tau_max_nm, lim.tau_max_nm > 0.0, "> 0")?;
             let i = &l.inertial;
@@ -225,7 +234,12 @@ impl ArmModel {
                 for v in c.a.iter().chain(c.b.iter()) {
                     finite(format!("link `{}` collider point", l.name), *v)?;
                 }
-                range(format!("link `{}` collider radius_m", l.name), c.radius_m, c.radius_m > 0.0 && c.radius_m.is_finite(), "> 0")?;
+                range(
+                    format!("link `{}` collider radius_m", l.name),
+                    c.radius_m,
+                    c.radius_m > 0.0 && c.radius_m.is_finite(),
+                    "> 0",
+                )?;
             }
         }
         let total: f64 = self.links.iter().map(|l| l.inertial.mass_kg).sum();

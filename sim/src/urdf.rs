@@ -199,7 +199,8 @@ pub fn to_urdf_string(cell: &Cell) -> Result<String, UrdfError> {
 
 /// Read a URDF file (see [`from_urdf_str`]).
 pub fn from_urdf_file(path: &Path) -> Result<UrdfImport, UrdfError> {
-    let text = std::fs::read_to_string(path).map_err(|source| UrdfError::Io { path: path.display().to_string(), source })?;
+    let text =
+        std::fs::read_to_string(path).map_err(|source| UrdfError::Io { path: path.display().to_string(), source })?;
     from_urdf_str(&text)
 }
 
@@ -260,8 +261,12 @@ impl Body {
                     self.colliders.push(along(length / 2.0, *radius));
                 }
                 urdf_rs::Geometry::Cylinder { radius, length } => {
-                    warnings.push(format!("link `{}`: cylinder collision approximated by an enclosing capsule", l.name));
-                    self.colliders.push(along((length / 2.0 - radius).max(0.0), (radius * radius + (length / 2.0).min(*radius).powi(2)).sqrt()));
+                    warnings
+                        .push(format!("link `{}`: cylinder collision approximated by an enclosing capsule", l.name));
+                    self.colliders.push(along(
+                        (length / 2.0 - radius).max(0.0),
+                        (radius * radius + (length / 2.0).min(*radius).powi(2)).sqrt(),
+                    ));
                 }
                 urdf_rs::Geometry::Box { size } => {
                     warnings.push(format!("link `{}`: box collision approximated by an enclosing capsule", l.name));
@@ -328,13 +333,29 @@ fn joint_limits(j: &urdf_rs::Joint) -> JointLimits {
     let l = &j.limit;
     let positive_or_inf = |v: f64| if v > 0.0 { v } else { f64::INFINITY };
     if j.joint_type == urdf_rs::JointType::Continuous || l.lower >= l.upper {
-        JointLimits { q_min_rad: f64::NEG_INFINITY, q_max_rad: f64::INFINITY, qd_max_rad_s: positive_or_inf(l.velocity), tau_max_nm: positive_or_inf(l.effort) }
+        JointLimits {
+            q_min_rad: f64::NEG_INFINITY,
+            q_max_rad: f64::INFINITY,
+            qd_max_rad_s: positive_or_inf(l.velocity),
+            tau_max_nm: positive_or_inf(l.effort),
+        }
     } else {
-        JointLimits { q_min_rad: l.lower, q_max_rad: l.upper, qd_max_rad_s: positive_or_inf(l.velocity), tau_max_nm: positive_or_inf(l.effort) }
+        JointLimits {
+            q_min_rad: l.lower,
+            q_max_rad: l.upper,
+            qd_max_rad_s: positive_or_inf(l.velocity),
+            tau_max_nm: positive_or_inf(l.effort),
+        }
     }
 }
 
-fn build_arm(tree: &Tree, base_link: &str, base_pose: Pose, first: &urdf_rs::Joint, warnings: &mut Vec<String>) -> Result<ArmModel, UrdfError> {
+fn build_arm(
+    tree: &Tree,
+    base_link: &str,
+    base_pose: Pose,
+    first: &urdf_rs::Joint,
+    warnings: &mut Vec<String>,
+) -> Result<ArmModel, UrdfError> {
     let mut base_body = Body::new();
     absorb_fixed_subtree(tree, base_link, &Pose::IDENTITY, &mut base_body, warnings);
     let mut joints = Vec::new();
@@ -396,7 +417,12 @@ fn build_arm(tree: &Tree, base_link: &str, base_pose: Pose, first: &urdf_rs::Joi
 fn check_joint(j: &urdf_rs::Joint) -> Result<(), UrdfError> {
     match j.joint_type {
         urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous | urdf_rs::JointType::Fixed => {}
-        ref other => return Err(UrdfError::UnsupportedJoint { joint: j.name.clone(), kind: format!("{other:?}").to_lowercase() }),
+        ref other => {
+            return Err(UrdfError::UnsupportedJoint {
+                joint: j.name.clone(),
+                kind: format!("{other:?}").to_lowercase(),
+            });
+        }
     }
     if j.mimic.is_some() {
         return Err(UrdfError::UnsupportedJoint { joint: j.name.clone(), kind: "a mimic joint".into() });

@@ -1,6 +1,8 @@
 //! Distance vectors between links and obstacles: closed-form cases, penetration, the
 //! broad phase, and arm against arm.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
 use nalgebra::Vector3;
 use sim::distance::{
     ArmGeometry, Obstacle, ObstacleSet, Other, Shape, arm_arm_proximities, arm_obstacle_proximities, capsule_distance,
@@ -52,9 +54,21 @@ fn sphere_box_hull_against_straight_arm() {
     };
     let obstacles = vec![
         Obstacle { id: 7, shape: Shape::Sphere { radius_m: 0.05 }, pose: Pose::translation(0.1, 0.2, 0.0) },
-        Obstacle { id: 8, shape: Shape::Box { half_extents_m: v(0.05, 0.05, 0.05) }, pose: Pose::translation(0.3, -0.25, 0.0) },
-        Obstacle { id: 9, shape: Shape::ConvexHull { points_m: square(Vector3::zeros()) }, pose: Pose::translation(0.5, 0.3, 0.0) },
-        Obstacle { id: 10, shape: Shape::Capsule { half_length_m: 0.1, radius_m: 0.02 }, pose: Pose::translation(0.7, -0.1, 0.0) },
+        Obstacle {
+            id: 8,
+            shape: Shape::Box { half_extents_m: v(0.05, 0.05, 0.05) },
+            pose: Pose::translation(0.3, -0.25, 0.0),
+        },
+        Obstacle {
+            id: 9,
+            shape: Shape::ConvexHull { points_m: square(Vector3::zeros()) },
+            pose: Pose::translation(0.5, 0.3, 0.0),
+        },
+        Obstacle {
+            id: 10,
+            shape: Shape::Capsule { half_length_m: 0.1, radius_m: 0.02 },
+            pose: Pose::translation(0.7, -0.1, 0.0),
+        },
         Obstacle { id: 11, shape: Shape::Sphere { radius_m: 0.05 }, pose: Pose::translation(5.0, 5.0, 0.0) },
     ];
     let set = ObstacleSet::new(&obstacles).unwrap();
@@ -78,7 +92,12 @@ fn sphere_box_hull_against_straight_arm() {
     assert!((c.distance_m - (0.1 - 0.02 - 0.015)).abs() < 1e-12);
     assert!(nearest(11).is_none(), "beyond the cut-off");
     // Penetration into a box is reported with negative distance.
-    let set = ObstacleSet::new(&[Obstacle { id: 1, shape: Shape::Box { half_extents_m: v(0.05, 0.05, 0.05) }, pose: Pose::translation(0.3, 0.06, 0.0) }]).unwrap();
+    let set = ObstacleSet::new(&[Obstacle {
+        id: 1,
+        shape: Shape::Box { half_extents_m: v(0.05, 0.05, 0.05) },
+        pose: Pose::translation(0.3, 0.06, 0.0),
+    }])
+    .unwrap();
     out.clear();
     arm_obstacle_proximities(&geom, &set, 0.1, &mut out);
     let p = out.iter().min_by(|a, b| a.distance_m.total_cmp(&b.distance_m)).unwrap();
@@ -95,7 +114,10 @@ fn bad_obstacles_are_rejected() {
         Shape::ConvexHull { points_m: vec![v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.0, 1.0, 0.0)] },
     ];
     for shape in bad {
-        assert!(ObstacleSet::new(&[Obstacle { id: 3, shape: shape.clone(), pose: Pose::IDENTITY }]).is_err(), "{shape:?}");
+        assert!(
+            ObstacleSet::new(&[Obstacle { id: 3, shape: shape.clone(), pose: Pose::IDENTITY }]).is_err(),
+            "{shape:?}"
+        );
     }
     let nan_pose = Pose::translation(f64::NAN, 0.0, 0.0);
     assert!(ObstacleSet::new(&[Obstacle { id: 3, shape: Shape::Sphere { radius_m: 0.1 }, pose: nan_pose }]).is_err());
@@ -135,7 +157,11 @@ fn broad_phase_skips_far_obstacles() {
     for k in 0..50u32 {
         let a = k as f64 * 0.7;
         let r = 0.2 + 0.04 * (k % 10) as f64;
-        obstacles.push(Obstacle { id: k, shape: Shape::Sphere { radius_m: 0.02 }, pose: Pose::translation(r * a.cos(), r * a.sin(), 0.0) });
+        obstacles.push(Obstacle {
+            id: k,
+            shape: Shape::Sphere { radius_m: 0.02 },
+            pose: Pose::translation(r * a.cos(), r * a.sin(), 0.0),
+        });
     }
     let set = ObstacleSet::new(&obstacles).unwrap();
     let mut out = Vec::with_capacity(512);

@@ -5,6 +5,8 @@
 //! test checks that the export is still that URDF, then compares every quantity of every
 //! configuration: |veer − pinocchio| ≤ max(1e-9 · |pinocchio|, 1e-12).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
 use std::path::PathBuf;
 
 use serde_json::Value;
@@ -20,8 +22,9 @@ fn fixtures_dir() -> PathBuf {
 fn load(robot: &str) -> (String, Value) {
     let dir = fixtures_dir();
     let urdf = std::fs::read_to_string(dir.join(format!("{robot}.urdf"))).expect("fixture URDF");
-    let json: Value = serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{robot}.json"))).expect("fixture JSON"))
-        .expect("fixture parses");
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{robot}.json"))).expect("fixture JSON"))
+            .expect("fixture parses");
     (urdf, json)
 }
 
@@ -59,12 +62,15 @@ fn compare(robot: &str, cell: &sim::Cell, fixture: &Value) -> (f64, String) {
             let tag = |f: &str| format!("{robot} case {c} arm {a} {f}");
             check(&tag("ee_pos"), o.ee_pos.as_slice(), &vec_of(&t["ee_pos"]), &mut worst);
             let flat = |m: Vec<Vec<f64>>| m.into_iter().flatten().collect::<Vec<_>>();
-            let rot: Vec<f64> = (0..3).flat_map(|r| (0..3).map(move |k| (r, k))).map(|(r, k)| o.ee_rot[(r, k)]).collect();
+            let rot: Vec<f64> =
+                (0..3).flat_map(|r| (0..3).map(move |k| (r, k))).map(|(r, k)| o.ee_rot[(r, k)]).collect();
             check(&tag("ee_rot"), &rot, &flat(mat_of(&t["ee_rot"])), &mut worst);
             let n = o.jacobian.ncols();
-            let jac: Vec<f64> = (0..6).flat_map(|r| (0..n).map(move |k| (r, k))).map(|(r, k)| o.jacobian[(r, k)]).collect();
+            let jac: Vec<f64> =
+                (0..6).flat_map(|r| (0..n).map(move |k| (r, k))).map(|(r, k)| o.jacobian[(r, k)]).collect();
             check(&tag("J"), &jac, &flat(mat_of(&t["J"])), &mut worst);
-            let h: Vec<f64> = (0..n).flat_map(|r| (0..n).map(move |k| (r, k))).map(|(r, k)| o.mass_matrix[(r, k)]).collect();
+            let h: Vec<f64> =
+                (0..n).flat_map(|r| (0..n).map(move |k| (r, k))).map(|(r, k)| o.mass_matrix[(r, k)]).collect();
             check(&tag("H"), &h, &flat(mat_of(&t["H"])), &mut worst);
             check(&tag("h"), o.coriolis.as_slice(), &vec_of(&t["h"]), &mut worst);
             check(&tag("g"), o.gravity.as_slice(), &vec_of(&t["g"]), &mut worst);

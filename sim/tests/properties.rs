@@ -1,6 +1,8 @@
 //! Property tests of the kinematics and dynamics: finite differences, symmetry, the
 //! identities of eqs. (36)–(37), and energy conservation of the simulated LWR.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
 use nalgebra::{DMatrix, Matrix3, Matrix6xX, RowDVector, Vector3};
 use proptest::prelude::*;
 use sim::dynamics::{Gravity, TaskSpace};
@@ -9,10 +11,11 @@ use sim::kinematics::reduced_jacobian;
 use sim::{ArmData, ArmModel, Pose};
 
 fn arms() -> Vec<ArmModel> {
-    vec![sim::robots::lab_arm(), sim::robots::lwr("lwr", Pose::IDENTITY), sim::robots::lwr("tilted", Pose {
-        r: Pose::rotation_rpy(0.3, -0.2, 1.0),
-        p: Vector3::new(0.5, -0.4, 0.2),
-    })]
+    vec![
+        sim::robots::lab_arm(),
+        sim::robots::lwr("lwr", Pose::IDENTITY),
+        sim::robots::lwr("tilted", Pose { r: Pose::rotation_rpy(0.3, -0.2, 1.0), p: Vector3::new(0.5, -0.4, 0.2) }),
+    ]
 }
 
 fn config(arm: &ArmModel, u: &[f64]) -> Vec<f64> {
@@ -200,6 +203,9 @@ fn lwr_energy_is_conserved() {
     // The arm must actually swing (falls under gravity), or the test would prove nothing.
     assert!(max_speed > 2.0, "arm barely moved: max |qd| = {max_speed}");
     let rel = worst / e0.abs();
-    eprintln!("LWR energy: E0 = {e0:.6} J, worst drift {worst:.3e} J ({:.2e} relative), max |qd| {max_speed:.2} rad/s", rel);
+    eprintln!(
+        "LWR energy: E0 = {e0:.6} J, worst drift {worst:.3e} J ({:.2e} relative), max |qd| {max_speed:.2} rad/s",
+        rel
+    );
     assert!(rel < 1e-3, "energy drift {rel:.3e} relative exceeds 0.1 %");
 }

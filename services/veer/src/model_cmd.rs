@@ -56,12 +56,14 @@ pub fn run(args: ModelArgs) -> Result<(), CliError> {
         ModelCommand::Eval { robot, configs } => {
             let cell = load_robot(&robot)?;
             let text = if configs == Path::new("-") {
-                std::io::read_to_string(std::io::stdin()).map_err(|e| CliError::input(anyhow!("cannot read stdin: {e}")))?
+                std::io::read_to_string(std::io::stdin())
+                    .map_err(|e| CliError::input(anyhow!("cannot read stdin: {e}")))?
             } else {
                 std::fs::read_to_string(&configs)
                     .map_err(|e| CliError::input(anyhow!("cannot read configs file {}: {e}", configs.display())))?
             };
-            let parsed = parse_configs(&text, cell.dof()).map_err(|e| CliError::input(anyhow!("{}: {e}", configs.display())))?;
+            let parsed =
+                parse_configs(&text, cell.dof()).map_err(|e| CliError::input(anyhow!("{}: {e}", configs.display())))?;
             let out = evaluate(&cell, &parsed);
             let mut stdout = std::io::stdout().lock();
             serde_json::to_writer_pretty(&mut stdout, &out).context("writing JSON")?;
@@ -107,7 +109,11 @@ pub struct Config {
 
 fn number(v: &Value, idx: usize, field: &str, k: usize) -> Result<f64, String> {
     let x = match v {
-        Value::Number(n) => n.as_f64().ok_or_else(|| format!("configuration {idx}: {field}[{k}] = {n} is not a number"))?,
+        // Out-of-range literals such as 1e999 parse to ±inf and are reported as not finite.
+        Value::Number(n) => n
+            .as_f64()
+            .or_else(|| n.to_string().parse::<f64>().ok())
+            .ok_or_else(|| format!("configuration {idx}: {field}[{k}] = {n} is not a number"))?,
         Value::String(s) => {
             return Err(format!("configuration {idx}: {field}[{k}] = \"{s}\" is a string; expected a finite number"));
         }
@@ -137,7 +143,10 @@ pub fn parse_configs(text: &str, dof: usize) -> Result<Vec<Config>, String> {
                 None | Some(Value::Null) => Err(format!("configuration {idx}: field \"{name}\" is null")),
                 Some(Value::Array(a)) => {
                     if a.len() != dof {
-                        return Err(format!("configuration {idx}: field \"{name}\" has {} values; the robot has {dof} joints", a.len()));
+                        return Err(format!(
+                            "configuration {idx}: field \"{name}\" has {} values; the robot has {dof} joints",
+                            a.len()
+                        ));
                     }
                     a.iter().enumerate().map(|(k, v)| number(v, idx, name, k)).collect()
                 }

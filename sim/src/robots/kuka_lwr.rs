@@ -66,13 +66,48 @@ pub fn lwr(name: &str, base: Pose) -> ArmModel {
     let cuboid = |m: f64, h: f64| Inertial::cuboid_inertia(m, 0.06, 0.12, h);
     let v = Vector3::new;
     let links = vec![
-        ZeroPoseLink { mass_kg: 2.0, com_m: v(0.0, -0.06, z_j[0] + 0.13), inertia_kgm2: cuboid(2.0, 0.26), capsules: vec![(v(0.0, 0.0, z_j[0]), v(0.0, 0.0, z_j[1]), 0.07)] },
-        ZeroPoseLink { mass_kg: 2.0, com_m: v(0.0, 0.06, z_j[1] + 0.07), inertia_kgm2: cuboid(2.0, 0.26), capsules: vec![(v(0.0, 0.0, z_j[1]), v(0.0, 0.0, z_j[2]), 0.07)] },
-        ZeroPoseLink { mass_kg: 2.0, com_m: v(0.0, 0.06, z_j[2] + 0.13), inertia_kgm2: cuboid(2.0, 0.26), capsules: vec![(v(0.0, 0.0, z_j[2]), v(0.0, 0.0, z_j[3]), 0.07)] },
-        ZeroPoseLink { mass_kg: 2.0, com_m: v(0.0, -0.06, z_j[3] + 0.07), inertia_kgm2: cuboid(2.0, 0.26), capsules: vec![(v(0.0, 0.0, z_j[3]), v(0.0, 0.0, z_j[4]), 0.07)] },
-        ZeroPoseLink { mass_kg: 2.0, com_m: v(0.0, 0.0, z_j[4] + 0.124), inertia_kgm2: cuboid(2.0, 0.248), capsules: vec![(v(0.0, 0.0, z_j[4]), v(0.0, 0.0, z_j[5]), 0.07)] },
-        ZeroPoseLink { mass_kg: 0.2, com_m: v(0.0, 0.0, z_j[5] + 0.0625), inertia_kgm2: Inertial::cuboid_inertia(0.2, 0.125, 0.125, 0.125), capsules: vec![(v(0.0, 0.0, z_j[5]), v(0.0, 0.0, z_j[5] + 0.05), 0.06)] },
-        ZeroPoseLink { mass_kg: 0.2, com_m: v(0.0, 0.0, z_j[6]), inertia_kgm2: Inertial::cylinder_inertia(0.2, 0.04, 0.05, 2), capsules: vec![(v(0.0, 0.0, z_j[6] - 0.02), v(0.0, 0.0, z_j[6]), 0.04)] },
+        ZeroPoseLink {
+            mass_kg: 2.0,
+            com_m: v(0.0, -0.06, z_j[0] + 0.13),
+            inertia_kgm2: cuboid(2.0, 0.26),
+            capsules: vec![(v(0.0, 0.0, z_j[0]), v(0.0, 0.0, z_j[1]), 0.07)],
+        },
+        ZeroPoseLink {
+            mass_kg: 2.0,
+            com_m: v(0.0, 0.06, z_j[1] + 0.07),
+            inertia_kgm2: cuboid(2.0, 0.26),
+            capsules: vec![(v(0.0, 0.0, z_j[1]), v(0.0, 0.0, z_j[2]), 0.07)],
+        },
+        ZeroPoseLink {
+            mass_kg: 2.0,
+            com_m: v(0.0, 0.06, z_j[2] + 0.13),
+            inertia_kgm2: cuboid(2.0, 0.26),
+            capsules: vec![(v(0.0, 0.0, z_j[2]), v(0.0, 0.0, z_j[3]), 0.07)],
+        },
+        ZeroPoseLink {
+            mass_kg: 2.0,
+            com_m: v(0.0, -0.06, z_j[3] + 0.07),
+            inertia_kgm2: cuboid(2.0, 0.26),
+            capsules: vec![(v(0.0, 0.0, z_j[3]), v(0.0, 0.0, z_j[4]), 0.07)],
+        },
+        ZeroPoseLink {
+            mass_kg: 2.0,
+            com_m: v(0.0, 0.0, z_j[4] + 0.124),
+            inertia_kgm2: cuboid(2.0, 0.248),
+            capsules: vec![(v(0.0, 0.0, z_j[4]), v(0.0, 0.0, z_j[5]), 0.07)],
+        },
+        ZeroPoseLink {
+            mass_kg: 0.2,
+            com_m: v(0.0, 0.0, z_j[5] + 0.0625),
+            inertia_kgm2: Inertial::cuboid_inertia(0.2, 0.125, 0.125, 0.125),
+            capsules: vec![(v(0.0, 0.0, z_j[5]), v(0.0, 0.0, z_j[5] + 0.05), 0.06)],
+        },
+        ZeroPoseLink {
+            mass_kg: 0.2,
+            com_m: v(0.0, 0.0, z_j[6]),
+            inertia_kgm2: Inertial::cylinder_inertia(0.2, 0.04, 0.05, 2),
+            capsules: vec![(v(0.0, 0.0, z_j[6] - 0.02), v(0.0, 0.0, z_j[6]), 0.04)],
+        },
     ];
     chain_from_zero_pose(
         name,
@@ -104,4 +139,3 @@ impl Default for DualLwrBases {
 pub fn dual_lwr(bases: &DualLwrBases) -> Cell {
     Cell { name: "dual-lwr".into(), arms: vec![lwr("left", bases.left), lwr("right", bases.right)] }
 }
-
