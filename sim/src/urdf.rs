@@ -433,6 +433,42 @@ fn check_joint(j: &urdf_rs::Joint) -> Result<(), UrdfError> {
 /// Parse a URDF document into a [`Cell`] of serial arms.
 pub fn from_urdf_str(text: &str) -> Result<UrdfImport, UrdfError> {
     let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse(e.to_string()))?;
+    for l in &robot.links {
+        let i = &l.inertial;
+        let values =
+            [i.mass.value, i.inertia.ixx, i.inertia.ixy, i.inertia.ixz, i.inertia.iyy, i.inertia.iyz, i.inertia.izz]
+                .into_iter()
+                .chain(i.origin.xyz.0)
+                .chain(i.origin.rpy.0);
+        if let Some(bad) = values.into_iter().find(|v| !v.is_finite()) {
+            return Err(ModelError::NonFinite {
+                model: robot.name.clone(),
+                what: format!("link `{}` inertial (mass, inertia or origin)", l.name),
+                value: bad,
+            }
+            .into());
+        }
+        if i.mass.value < 0.0 {
+            return Err(ModelError::OutOfRange {
+                model: robot.name.clone(),
+                what: format!("link `{}` mass", l.name),
+                value: i.mass.value,
+                expected: ">= 0",
+            }
+            .into());
+        }
+    }
+    for j in &robot.joints {
+        if let Some(bad) = j.origin.xyz.0.into_iter().chain(j.origin.rpy.0).chain(j.axis.xyz.0).find(|v| !v.is_finite())
+        {
+            return Err(ModelError::NonFinite {
+                model: robot.name.clone(),
+                what: format!("joint `{}` origin or axis", j.name),
+                value: bad,
+            }
+            .into());
+        }
+    }
     let links: HashMap<&str, &urdf_rs::Link> = robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
     let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
     let mut has_parent = std::collections::HashSet::new();
@@ -500,4 +536,93 @@ pub fn from_urdf_str(text: &str) -> Result<UrdfImport, UrdfError> {
     }
     cell.validate()?;
     Ok(UrdfImport { cell, warnings })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn urdf(body: &str) -> String {
+        format!("<robot name=\"test\">{body}</robot>")
+    }
+
+    const LINK_INERTIA: &str = "<inertia ixx=\"0.01\" ixy=\"0\" ixz=\"0\" iyy=\"0.01\" iyz=\"0\" izz=\"0.01\"/>";
+
+    fn link(name: &str, mass: f64, extra: &str) -> String {
+        format!(
+            "<link name=\"{name}\"><inertial><origin xyz=\"0 0 0\" rpy=\"0 0 0\"/><mass value=\"{mass}\"/>{LINK_INERTIA}</inertial>{extra}</link>"
+        )
+    }
+
+    fn joint(name: &str, kind: &str, parent: &str, child: &str, xyz: &str) -> String {
+        format!(
+            "<joint name=\"{name}\" type=\"{kind}\"><origin xyz=\"{xyz}\" rpy=\"0 0 0\"/><parent link=\"{parent}\"/><child link=\"{child}\"/><axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"5\" velocity=\"2\"/></joint>"
+        )
+    }
+
+    #[test]
+    fn fixed_links_are_lumped_and_the_tool_found() {
+        let mesh = "<collision><geometry><mesh filename=\"x.stl\"/></geometry></collision>";
+        let text = urdf(
+            &[
+                link("base", 0.0, ""),
+                link("l1", 1.0, ""),
+                link("sensor", 1.0, mesh),
+                link("l2", 0.5, ""),
+                link("tool", 0.0, ""),
+                joint("j1", "revolute", "base", "l1", "0 0 0.1"),
+                joint("fix", "fixed", "l1", "sensor", "0.5 0 0"),
+                joint("j2", "continuous", "l1", "l2", "1 0 0"),
+                joint("tip", "fixed", "l2", "tool", "0.3 0 0"),
+            ]
+            .concat(),
+        );
+        let import = from_urdf_str(&text).unwrap();
+        assert_eq!(import.cell.arms.len(), 1);
+        let arm = &import.cell.arms[0];
+        assert_eq!(arm.dof(), 2);
+        let i = &arm.links[0].inertial;
+        assert!((i.mass_kg - 2.0).abs() < 1e-15);
+        assert!((i.com_m - Vector3::new(0.25, 0.0, 0.0)).norm() < 1e-15);
+        let expect = Matrix3::from_diagonal(&Vector3::new(0.02, 0.145, 0.145));
+        assert!((i.inertia_kgm2 - expect).abs().max() < 1e-14, "{}", i.inertia_kgm2);
+        assert_eq!(arm.tool_name, "tool");
+        assert!((arm.tool.p - Vector3::new(0.3, 0.0, 0.0)).norm() < 1e-15);
+        assert!(arm.joints[1].limits.q_max_rad.is_infinite(), "continuous joint is unbounded");
+        assert!(import.warnings.iter().any(|w| w.contains("mesh")), "{:?}", import.warnings);
+        // Round trip through export keeps the numbers.
+        let again = from_urdf_str(&to_urdf_string(&import.cell).unwrap()).unwrap();
+        assert_eq!(again.cell.arms[0].links[0].inertial.mass_kg, 2.0);
+        assert!((again.cell.arms[0].tool.p - arm.tool.p).norm() < 1e-15);
+    }
+
+    #[test]
+    fn unsupported_structures_are_named() {
+        let prismatic =
+            urdf(&[link("a", 0.0, ""), link("b", 1.0, ""), joint("slide", "prismatic", "a", "b", "0 0 0")].concat());
+        let e = from_urdf_str(&prismatic).unwrap_err().to_string();
+        assert!(e.contains("slide") && e.contains("prismatic"), "{e}");
+        let branching = urdf(
+            &[
+                link("a", 0.0, ""),
+                link("b", 1.0, ""),
+                link("c", 1.0, ""),
+                link("d", 1.0, ""),
+                joint("j1", "revolute", "a", "b", "0 0 0"),
+                joint("j2", "revolute", "b", "c", "0 0 0"),
+                joint("j3", "revolute", "b", "d", "0 0 0"),
+            ]
+            .concat(),
+        );
+        let e = from_urdf_str(&branching).unwrap_err().to_string();
+        assert!(e.contains("`b`") && e.contains("serial"), "{e}");
+        let e = from_urdf_str("<robot name=\"x\"><link name=\"a\"/></robot>").unwrap_err();
+        assert!(matches!(e, UrdfError::NoJoints), "{e}");
+        let e = from_urdf_str("not xml").unwrap_err();
+        assert!(matches!(e, UrdfError::Parse(_)), "{e}");
+        let nan =
+            urdf(&[link("a", 0.0, ""), link("b", f64::NAN, ""), joint("j1", "revolute", "a", "b", "0 0 0")].concat());
+        let e = from_urdf_str(&nan).unwrap_err().to_string();
+        assert!(e.contains("link `b`") && e.contains("not finite"), "{e}");
+    }
 }
