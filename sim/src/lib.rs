@@ -23,6 +23,7 @@ pub mod report;
 pub mod robots;
 pub mod spatial;
 pub mod urdf;
+pub mod world;
 
 pub use kinematics::ArmData;
 pub use model::{ArmModel, Cell};
