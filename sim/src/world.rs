@@ -275,12 +275,18 @@ impl World {
         &self.set
     }
 
-    /// Advance by `dt_s` with the arms' current commands.
-    pub fn step(&mut self, dt_s: f64) -> Result<(), WorldError> {
+    /// Move the prepared obstacles to their poses at the current time.
+    pub fn sync_obstacles(&mut self) -> Result<(), WorldError> {
         for i in 0..self.obstacles.len() {
             let (pose, _) = self.obstacle_state(i);
             self.set.set_pose(i, &pose)?;
         }
+        Ok(())
+    }
+
+    /// Advance by `dt_s` with the arms' current commands.
+    pub fn step(&mut self, dt_s: f64) -> Result<(), WorldError> {
+        self.sync_obstacles()?;
         self.compute_contacts();
         for (a, arm) in self.arms.iter_mut().enumerate() {
             let n = arm.model.dof();
@@ -324,7 +330,8 @@ impl World {
             arm.geometry.update(data);
         }
         self.t_s += dt_s;
-        Ok(())
+        self.sync_obstacles()
+
     }
 
     /// Contact forces from the current geometry (held over the next step).

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod model_cmd;
+mod scenario_cmd;
 
 /// On-line obstacle avoidance for redundant robot arms (Žlajpah & Petrič).
 #[derive(Parser, Debug)]
@@ -18,12 +19,15 @@ struct Cli {
 enum Command {
     /// Robot models: export as URDF, evaluate kinematics and dynamics.
     Model(model_cmd::ModelArgs),
+    /// Scenarios: the paper's figures and experiments, run headless in simulated time.
+    Scenario(scenario_cmd::ScenarioArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Model(args) => model_cmd::run(args),
+        Command::Scenario(args) => scenario_cmd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,28 @@
+//! The built-in scenarios: the TOML files of `scenarios/`, compiled into the binary so
+//! `veer scenario run <name>` works from any directory.
+
+use std::path::Path;
+
+use crate::spec::{Scenario, ScenarioError};
+
+macro_rules! builtin {
+    ($($name:literal),* $(,)?) => {
+        /// (name, TOML text) of every built-in scenario.
+        pub const BUILTIN: &[(&str, &str)] = &[$(($name, include_str!(concat!("../../scenarios/", $name, ".toml")))),*];
+    };
+}
+
+builtin!["fig4a-ex"];
+
+/// A built-in scenario by name, or a scenario file by path.
+pub fn load(name_or_path: &str) -> Result<Scenario, ScenarioError> {
+    if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
+        return Scenario::from_toml(text, &format!("built-in scenario {name}"));
+    }
+    let path = Path::new(name_or_path);
+    if path.extension().is_some_and(|e| e == "toml") || path.exists() {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
+        return Scenario::from_toml(&text, &path.display().to_string());
+    }
+    Err(ScenarioError::Unknown(name_or_path.into()))
+}

@@ -1,0 +1,234 @@
+//! PNG plots of a run, like the paper's figures: arm configurations sampled over time with
+//! the obstacles and their `d_m` circles, and distance, tracking error and force against
+//! time. Text uses the bundled DejaVu Sans (Bitstream Vera licence), so no system fonts
+//! are needed.
+
+use std::path::Path;
+use std::sync::Once;
+
+use nalgebra::Vector3;
+use plotters::prelude::*;
+use sim::distance::Shape;
+
+use crate::run::RunResult;
+use crate::spec::Plane;
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+fn register_font() {
+    REGISTER.call_once(|| {
+        // The bundled font is valid; a failure would only lose the text.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+type PlotResult = Result<(), String>;
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+fn project(p: &Vector3<f64>, plane: Plane) -> (f64, f64) {
+    match plane {
+        Plane::Xy => (p.x, p.y),
+        Plane::Xz => (p.x, p.z),
+        Plane::Yz => (p.y, p.z),
+    }
+}
+
+/// Write every plot of `result` into `dir`: configurations.png, distance.png,
+/// tracking.png, force.png.
+pub fn write_all(result: &RunResult, dir: &Path) -> PlotResult {
+    register_font();
+    configurations(result, &dir.join("configurations.png"))?;
+    time_plot(
+        &dir.join("distance.png"),
+        &format!("{}: minimum distance", result.scenario.name),
+        "distance [m]",
+        &result.series.t_s,
+        &[
+            ("links–obstacles", &result.series.min_distance_m, BLUE),
+            ("arm–arm", &result.series.inter_arm_m, MAGENTA),
+        ],
+        &[("d_m", result.scenario.controller.d_m_m), ("d_b", result.scenario.controller.d_b_m), ("contact", 0.0)],
+    )?;
+    time_plot(
+        &dir.join("tracking.png"),
+        &format!("{}: task tracking error", result.scenario.name),
+        "‖x_d − x‖ [m]",
+        &result.series.t_s,
+        &[("tracking error", &result.series.tracking_error, RED)],
+        &[],
+    )?;
+    time_plot(
+        &dir.join("force.png"),
+        &format!("{}: contact force", result.scenario.name),
+        "force [N]",
+        &result.series.t_s,
+        &[("contact force on the arm", &result.series.contact_force_n, BLACK), ("force sensor", &result.series.sensor_force_n, GREEN)],
+        &[],
+    )?;
+    Ok(())
+}
+
+fn configurations(result: &RunResult, path: &Path) -> PlotResult {
+    let plane = result.scenario.plot.plane;
+    let s = &result.series;
+    let d_m = result.scenario.controller.d_m_m;
+    // Bounds over every drawn point.
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for snap in &s.snapshots {
+        for arm in &snap.arms {
+            pts.extend(arm.iter().map(|p| project(p, plane)));
+        }
+        for o in &snap.obstacles {
+            let (x, y) = project(&o.pose.p, plane);
+            let r = 0.05 + result.scenario.controller.d_m_m;
+            pts.push((x - r, y - r));
+            pts.push((x + r, y + r));
+        }
+    }
+    for path in s.target_path.iter().chain(&s.ee_path) {
+        pts.extend(path.iter().map(|p| project(p, plane)));
+    }
+    if pts.is_empty() {
+        return Ok(());
+    }
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for (x, y) in &pts {
+        x0 = x0.min(*x);
+        x1 = x1.max(*x);
+        y0 = y0.min(*y);
+        y1 = y1.max(*y);
+    }
+    let pad = 0.08 * (x1 - x0).max(y1 - y0).max(0.1);
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let half = (x1 - x0).max(y1 - y0) / 2.0 + pad;
+    let root = BitMapBackend::new(path, (900, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let (ax, ay) = match plane {
+        Plane::Xy => ("x [m]", "y [m]"),
+        Plane::Xz => ("x [m]", "z [m]"),
+        Plane::Yz => ("y [m]", "z [m]"),
+    };
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{} — {} ({})", result.scenario.name, result.metrics.method, result.scenario.description), ("sans-serif", 18))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d((cx - half)..(cx + half), (cy - half)..(cy + half))
+        .map_err(err)?;
+    chart.configure_mesh().x_desc(ax).y_desc(ay).light_line_style(WHITE.mix(0.0)).draw().map_err(err)?;
+    // Obstacles (last snapshot for static ones, all for moving) with d_m circles.
+    let count = s.snapshots.len().max(1);
+    for (k, snap) in s.snapshots.iter().enumerate() {
+        let moving = result.scenario.obstacles.iter().any(|o| !matches!(o.path, crate::spec::PathSpec::Static));
+        if !moving && k + 1 != count {
+            continue;
+        }
+        let alpha = if moving { 0.15 + 0.6 * (k as f64 / count as f64) } else { 1.0 };
+        for o in &snap.obstacles {
+            let (x, y) = project(&o.pose.p, plane);
+            let r = match &o.shape {
+                Shape::Sphere { radius_m } => *radius_m,
+                Shape::Capsule { radius_m, .. } => *radius_m,
+                Shape::Box { half_extents_m } => half_extents_m.x.max(half_extents_m.y),
+                Shape::ConvexHull { points_m } => points_m.iter().map(|p| p.xy().norm()).fold(0.0, f64::max),
+            };
+            draw_circle(&mut chart, (x, y), r, RGBColor(200, 60, 0).mix(alpha).filled())?;
+            draw_circle(&mut chart, (x, y), r + d_m, RGBColor(200, 60, 0).mix(0.5 * alpha).stroke_width(1))?;
+        }
+    }
+    // Desired and actual end-effector paths.
+    for path in &s.target_path {
+        chart.draw_series(LineSeries::new(path.iter().map(|p| project(p, plane)), RED.mix(0.8).stroke_width(2))).map_err(err)?;
+    }
+    for path in &s.ee_path {
+        chart.draw_series(LineSeries::new(path.iter().map(|p| project(p, plane)), GREEN.mix(0.8))).map_err(err)?;
+    }
+    // Arm configurations, light to dark over time.
+    for (k, snap) in s.snapshots.iter().enumerate() {
+        let shade = 0.2 + 0.8 * (k as f64 / count as f64);
+        for arm in &snap.arms {
+            chart
+                .draw_series(LineSeries::new(arm.iter().map(|p| project(p, plane)), RGBColor(20, 40, 160).mix(shade).stroke_width(2)))
+                .map_err(err)?;
+        }
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+fn draw_circle<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
+    c: (f64, f64),
+    r: f64,
+    style: ShapeStyle,
+) -> PlotResult
+where
+    DB::ErrorType: 'static,
+{
+    let pts: Vec<(f64, f64)> = (0..=72).map(|k| {
+        let a = k as f64 / 72.0 * std::f64::consts::TAU;
+        (c.0 + r * a.cos(), c.1 + r * a.sin())
+    }).collect();
+    if style.filled {
+        chart.draw_series(std::iter::once(Polygon::new(pts, style))).map_err(err)?;
+    } else {
+        chart.draw_series(LineSeries::new(pts, style)).map_err(err)?;
+    }
+    Ok(())
+}
+
+fn time_plot(path: &Path, title: &str, y_label: &str, t: &[f64], series: &[(&str, &Vec<f64>, RGBColor)], levels: &[(&str, f64)]) -> PlotResult {
+    if t.is_empty() {
+        return Ok(());
+    }
+    let finite = |v: &f64| v.is_finite();
+    let mut lo: f64 = levels.iter().map(|l| l.1).fold(f64::INFINITY, f64::min).min(0.0);
+    let mut hi: f64 = levels.iter().map(|l| l.1).fold(f64::NEG_INFINITY, f64::max);
+    for (_, v, _) in series {
+        for x in v.iter().filter(|x| finite(x)) {
+            lo = lo.min(*x);
+            hi = hi.max(*x);
+        }
+    }
+    if !hi.is_finite() || hi <= lo {
+        hi = lo + 1.0;
+    }
+    let span = hi - lo;
+    let root = BitMapBackend::new(path, (1000, 420)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let t_end = t.last().copied().unwrap_or(1.0).max(1e-3);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(38)
+        .y_label_area_size(65)
+        .build_cartesian_2d(0.0..t_end, (lo - 0.05 * span)..(hi + 0.08 * span))
+        .map_err(err)?;
+    chart.configure_mesh().x_desc("t [s]").y_desc(y_label).draw().map_err(err)?;
+    for (name, v, color) in series {
+        if v.is_empty() {
+            continue;
+        }
+        let c = *color;
+        chart
+            .draw_series(LineSeries::new(t.iter().zip(v.iter()).filter(|(_, y)| y.is_finite()).map(|(a, b)| (*a, *b)), c.stroke_width(2)))
+            .map_err(err)?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+    }
+    for (name, level) in levels {
+        let c = RGBColor(120, 120, 120);
+        chart
+            .draw_series(LineSeries::new(vec![(0.0, *level), (t_end, *level)], c.mix(0.7)))
+            .map_err(err)?
+            .label(format!("{name} = {level:.3}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).draw().map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}

@@ -1,0 +1,442 @@
+//! Headless scenario runs in simulated time: the `sim` world as the plant, one
+//! `controller::Controller` per arm, metrics and time series for the plots.
+
+use std::time::Instant;
+
+use controller::{AvoidanceController, CommandMode, Controller, StepInput, StepOutput, TaskTarget};
+use nalgebra::{Matrix6xX, Vector3};
+use serde::Serialize;
+use sim::distance::{ArmGeometry, Obstacle, Other, Shape, arm_arm_proximities, arm_obstacle_proximities};
+use sim::world::{ContactParams, ControlMode, ObstaclePath, World, WorldArm, WorldObstacle};
+use sim::{ArmData, ArmModel, Cell};
+
+use crate::path::Reference;
+use crate::spec::{PathSpec, Scenario, ScenarioError, ShapeSpec};
+
+/// Step-time percentiles (µs of wall clock for all arms' controller steps of one period).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct StepTime {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+/// What `metrics.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Scenario name.
+    pub scenario: String,
+    /// Method label (EX, AP, PT, CF, TF, VF).
+    pub method: String,
+    /// Control steps run.
+    pub steps: usize,
+    /// Simulated duration (s).
+    pub duration_s: f64,
+    /// Smallest signed distance between any link and any obstacle (m); negative when
+    /// penetrating; null without obstacles.
+    pub min_distance_m: Option<f64>,
+    /// Per link (arm 0 first), the smallest distance to any obstacle (m).
+    pub min_distance_per_link_m: Vec<Option<f64>>,
+    /// Largest task tracking error (m; rad for joint-space tasks) over all arms.
+    pub max_tracking_error_m: f64,
+    /// RMS task tracking error.
+    pub rms_tracking_error_m: f64,
+    /// Largest total contact force on the arms (N).
+    pub max_contact_force_n: f64,
+    /// Largest force-sensor reading (N).
+    pub max_sensor_force_n: f64,
+    /// Time with any contact (s).
+    pub contact_time_s: f64,
+    /// Whether any arm's task was aborted.
+    pub aborted: bool,
+    /// Time of the first abort (s).
+    pub abort_time_s: Option<f64>,
+    /// Largest jump of a commanded joint velocity between two control steps (rad/s);
+    /// velocity-level methods only.
+    pub max_command_jump_rad_s: Option<f64>,
+    /// Controller compute time per control period (µs, wall clock).
+    pub step_time_us: StepTime,
+    /// Smallest distance between the two arms of the dual cell (m).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_inter_arm_distance_m: Option<f64>,
+}
+
+/// One sampled configuration for the plots.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// Time (s).
+    pub t_s: f64,
+    /// Per arm, the chain of points base → joints → end effector (m).
+    pub arms: Vec<Vec<Vector3<f64>>>,
+    /// Obstacles at that time.
+    pub obstacles: Vec<Obstacle>,
+}
+
+/// Time series of a run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Series {
+    /// Time of each control step (s).
+    pub t_s: Vec<f64>,
+    /// Per step, the smallest link–obstacle distance (m).
+    pub min_distance_m: Vec<f64>,
+    /// Per step, the inter-arm distance (m) (dual cell).
+    pub inter_arm_m: Vec<f64>,
+    /// Per step, the largest tracking error over the arms.
+    pub tracking_error: Vec<f64>,
+    /// Per step, total contact force (N).
+    pub contact_force_n: Vec<f64>,
+    /// Per step, force-sensor reading (N).
+    pub sensor_force_n: Vec<f64>,
+    /// Per step, largest activation.
+    pub activation: Vec<f64>,
+    /// Per arm, end-effector path (m).
+    pub ee_path: Vec<Vec<Vector3<f64>>>,
+    /// Per arm, desired path (m) (Cartesian tasks).
+    pub target_path: Vec<Vec<Vector3<f64>>>,
+    /// Configurations sampled every `plot.snapshot_every_s`.
+    pub snapshots: Vec<Snapshot>,
+    /// Commanded joint velocities of arm 0 per step (velocity methods).
+    pub command_arm0: Vec<Vec<f64>>,
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Summary numbers.
+    pub metrics: Metrics,
+    /// Time series.
+    pub series: Series,
+}
+
+/// Why a run stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// Bad scenario.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The world failed (state blew up, bad command).
+    #[error("{scenario} at t = {t_s:.4} s: {source}")]
+    World {
+        /// Scenario.
+        scenario: String,
+        /// Time.
+        t_s: f64,
+        /// Cause.
+        source: sim::world::WorldError,
+    },
+    /// A controller step failed.
+    #[error("{scenario} at t = {t_s:.4} s, arm {arm}: {source}")]
+    Control {
+        /// Scenario.
+        scenario: String,
+        /// Time.
+        t_s: f64,
+        /// Arm.
+        arm: usize,
+        /// Cause.
+        source: controller::ControlError,
+    },
+}
+
+fn shape_of(s: &ShapeSpec) -> Shape {
+    match s {
+        ShapeSpec::Sphere { radius_m } => Shape::Sphere { radius_m: *radius_m },
+        ShapeSpec::Capsule { half_length_m, radius_m } => Shape::Capsule { half_length_m: *half_length_m, radius_m: *radius_m },
+        ShapeSpec::Box { half_extents_m } => Shape::Box { half_extents_m: Vector3::from(*half_extents_m) },
+        ShapeSpec::Hull { points_m } => Shape::ConvexHull { points_m: points_m.iter().map(|p| Vector3::from(*p)).collect() },
+    }
+}
+
+fn path_of(p: &PathSpec) -> ObstaclePath {
+    match *p {
+        PathSpec::Static => ObstaclePath::Static,
+        PathSpec::Linear { velocity_m_s } => ObstaclePath::Linear { velocity_m_s: Vector3::from(velocity_m_s) },
+        PathSpec::Oscillate { amplitude_m, period_s } => ObstaclePath::Oscillate { amplitude_m: Vector3::from(amplitude_m), period_s },
+        PathSpec::Circle { radius_m, period_s } => ObstaclePath::Circle { radius_m, period_s },
+    }
+}
+
+/// The robot cell of a scenario (with its base poses).
+pub fn cell_of(s: &Scenario) -> Result<Cell, ScenarioError> {
+    let cell = if s.robot == "dual-lwr" {
+        let bases = match &s.bases {
+            Some([l, r]) => sim::robots::DualLwrBases { left: l.pose(), right: r.pose() },
+            None => sim::robots::DualLwrBases::default(),
+        };
+        sim::robots::dual_lwr(&bases)
+    } else {
+        sim::robots::builtin(&s.robot).ok_or_else(|| ScenarioError::Unknown(s.robot.clone()))?
+    };
+    Ok(cell)
+}
+
+/// Damped least-squares IK of the end-effector position onto `x` (rows `m`), from `q`.
+pub fn solve_ik(model: &ArmModel, q: &mut [f64], x: &Vector3<f64>, m: usize) -> f64 {
+    let n = model.dof();
+    let mut d = ArmData::new(model);
+    let mut j = Matrix6xX::zeros(n);
+    let mut err = f64::INFINITY;
+    for _ in 0..500 {
+        model.forward_kinematics(&mut d, q);
+        let e = x - d.ee_pose.p;
+        err = e.rows(0, m).norm();
+        if err < 1e-10 {
+            break;
+        }
+        model.ee_jacobian(&d, &mut j);
+        let jm = j.rows(0, m).into_owned();
+        let jjt = &jm * jm.transpose() + nalgebra::DMatrix::identity(m, m) * 1e-4;
+        let Some(inv) = jjt.try_inverse() else { break };
+        let dq = jm.transpose() * inv * e.rows(0, m);
+        for i in 0..n {
+            let lim = &model.joints[i].limits;
+            q[i] = (q[i] + 0.5 * dq[i]).clamp(lim.q_min_rad, lim.q_max_rad);
+        }
+    }
+    err
+}
+
+fn chain_points(model: &ArmModel, d: &ArmData) -> Vec<Vector3<f64>> {
+    let mut pts = vec![model.base.p];
+    pts.extend(d.link_pose.iter().map(|p| p.p));
+    pts.push(d.ee_pose.p);
+    pts
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[k.min(sorted.len() - 1)]
+}
+
+/// Run `scenario` to the end; `progress` is called with the completed fraction now and
+/// then.
+pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResult, RunError> {
+    scenario.validate()?;
+    let cell = cell_of(scenario)?;
+    let params = scenario.controller.clone();
+    let method = params.method;
+    let mode = if method.is_torque_level() { ControlMode::Torque } else { ControlMode::Velocity };
+    let mut controllers = Vec::new();
+    let mut world_arms = Vec::new();
+    for (spec, model) in scenario.arms.iter().zip(&cell.arms) {
+        let ctrl = Controller::new(model.clone(), params.clone())
+            .map_err(|e| ScenarioError::Invalid { scenario: scenario.name.clone(), message: format!("[controller] {e}") })?;
+        let mut q0 = spec.q0_rad.clone();
+        if spec.solve_ik {
+            if let Reference::Cartesian(x, _, _) = spec.task.sample(0.0) {
+                let err = solve_ik(model, &mut q0, &x, ctrl.task_dim());
+                if err > 1e-6 {
+                    return Err(ScenarioError::Invalid {
+                        scenario: scenario.name.clone(),
+                        message: format!("the path start {x:?} is out of reach (IK error {err:.3e} m)"),
+                    }
+                    .into());
+                }
+            }
+        }
+        world_arms.push(WorldArm::new(model.clone(), &q0, mode));
+        controllers.push(ctrl);
+    }
+    let obstacles: Vec<WorldObstacle> = scenario
+        .obstacles
+        .iter()
+        .enumerate()
+        .map(|(i, o)| WorldObstacle {
+            obstacle: Obstacle {
+                id: o.id.unwrap_or(i as u32),
+                shape: shape_of(&o.shape),
+                pose: sim::Pose { r: sim::Pose::rotation_rpy(o.rpy_rad[0], o.rpy_rad[1], o.rpy_rad[2]), p: Vector3::from(o.position_m) },
+            },
+            path: path_of(&o.path),
+            force_sensor: o.force_sensor,
+        })
+        .collect();
+    let c = &scenario.contact;
+    let contact = ContactParams {
+        stiffness_n_m: c.stiffness_n_m,
+        damping_n_s_m: c.damping_n_s_m,
+        bumper_threshold_n: c.bumper_threshold_n,
+        velocity_gain_1_s: c.velocity_gain_1_s,
+    };
+    let world_err = |t_s: f64| {
+        let name = scenario.name.clone();
+        move |source| RunError::World { scenario: name, t_s, source }
+    };
+    let mut world = World::new(world_arms, obstacles, contact).map_err(world_err(0.0))?;
+    let steps = scenario.steps();
+    let dt = scenario.dt_s();
+    let sub_dt = dt / scenario.substeps as f64;
+    let arms_n = cell.arms.len();
+    let total_links: usize = cell.arms.iter().map(|a| a.dof()).sum();
+    let mut outputs: Vec<StepOutput> = (0..arms_n).map(|_| StepOutput::with_capacity(controller::MAX_CRITICAL)).collect();
+    let mut series = Series {
+        ee_path: vec![Vec::with_capacity(steps); arms_n],
+        target_path: vec![Vec::with_capacity(steps); arms_n],
+        ..Series::default()
+    };
+    let mut per_link = vec![f64::INFINITY; total_links];
+    let mut min_inter = f64::INFINITY;
+    let (mut max_err, mut sum_err2, mut max_force, mut max_sensor, mut contact_time) = (0.0f64, 0.0, 0.0f64, 0.0f64, 0.0);
+    let mut abort_time = None;
+    let mut step_times = Vec::with_capacity(steps);
+    let mut prev_cmd: Option<Vec<f64>> = None;
+    let mut max_jump: f64 = 0.0;
+    let mut next_snapshot = 0.0;
+    let mut prox = Vec::with_capacity(1024);
+    let mut geoms: Vec<ArmGeometry> = world.arms.iter().map(|a| a.geometry().clone()).collect();
+    for k in 0..=steps {
+        let t = k as f64 * dt;
+        // Measure: true distances over every link and obstacle.
+        for (a, arm) in world.arms.iter().enumerate() {
+            geoms[a] = arm.geometry().clone();
+        }
+        let mut step_min = f64::INFINITY;
+        let mut offset = 0;
+        for (a, g) in geoms.iter().enumerate() {
+            prox.clear();
+            arm_obstacle_proximities(g, world.obstacle_set(), 1e3, &mut prox);
+            for p in &prox {
+                if let Other::Obstacle(_) = p.other {
+                    per_link[offset + p.link] = per_link[offset + p.link].min(p.distance_m);
+                    step_min = step_min.min(p.distance_m);
+                }
+            }
+            offset += world.arms[a].model.dof();
+        }
+        if arms_n == 2 {
+            prox.clear();
+            arm_arm_proximities(&geoms[0], &geoms[1], 1e3, &mut prox);
+            let d = prox.iter().map(|p| p.distance_m).fold(f64::INFINITY, f64::min);
+            min_inter = min_inter.min(d);
+            series.inter_arm_m.push(d);
+        }
+        let force: f64 = world.contacts.iter().map(|c| c.force_n.norm()).sum();
+        let sensor = world.sensor_force_n.norm();
+        if k > 0 {
+            max_force = max_force.max(force);
+            max_sensor = max_sensor.max(sensor);
+            if !world.contacts.is_empty() {
+                contact_time += dt;
+            }
+        }
+        if t + 1e-12 >= next_snapshot {
+            next_snapshot += scenario.plot.snapshot_every_s;
+            series.snapshots.push(Snapshot {
+                t_s: t,
+                arms: world.arms.iter().map(|a| chain_points(&a.model, a.data())).collect(),
+                obstacles: (0..world.obstacles.len())
+                    .map(|i| Obstacle { pose: world.obstacle_state(i).0, ..world.obstacles[i].obstacle.clone() })
+                    .collect(),
+            });
+        }
+        if k == steps {
+            break;
+        }
+        // Control.
+        let started = Instant::now();
+        let mut step_err: f64 = 0.0;
+        let mut step_act: f64 = 0.0;
+        for a in 0..arms_n {
+            let spec = &scenario.arms[a];
+            let reference = spec.task.sample(t);
+            let target = match reference {
+                Reference::Cartesian(x, v, acc) => TaskTarget::Cartesian { x_m: x, xd_m_s: v, xdd_m_s2: acc },
+                Reference::Joint(q, qd) => TaskTarget::Joint { q_rad: q, qd_rad_s: qd },
+                Reference::None => TaskTarget::None,
+            };
+            let others: Vec<&ArmGeometry> = (0..arms_n).filter(|&b| b != a).map(|b| &geoms[b]).collect();
+            let arm = &world.arms[a];
+            let input = StepInput {
+                t_s: t,
+                q: arm.state.q.as_slice(),
+                qd: arm.state.qd.as_slice(),
+                obstacles: world.obstacle_set(),
+                other_arms: &others,
+                bumpers: &arm.bumpers,
+                contact_points: &arm.link_contact_point,
+                target,
+            };
+            controllers[a].step(&input, &mut outputs[a]).map_err(|source| RunError::Control { scenario: scenario.name.clone(), t_s: t, arm: a, source })?;
+            if let Reference::Cartesian(x, _, _) = reference {
+                series.target_path[a].push(x);
+            }
+            series.ee_path[a].push(outputs[a].status.ee_m);
+            step_err = step_err.max(outputs[a].status.tracking_error);
+            step_act = step_act.max(outputs[a].status.max_activation);
+            if outputs[a].status.aborted && abort_time.is_none() {
+                abort_time = Some(t);
+            }
+        }
+        step_times.push(started.elapsed().as_secs_f64() * 1e6);
+        for a in 0..arms_n {
+            let n = world.arms[a].model.dof();
+            let out = &outputs[a];
+            let arm = &mut world.arms[a];
+            arm.mode = match out.mode {
+                CommandMode::Velocity => ControlMode::Velocity,
+                CommandMode::Torque => ControlMode::Torque,
+            };
+            arm.command.copy_from_slice(&out.command[..n]);
+        }
+        if !method.is_torque_level() {
+            let cmd: Vec<f64> = outputs[0].command[..world.arms[0].model.dof()].to_vec();
+            if let Some(prev) = &prev_cmd {
+                for (a, b) in prev.iter().zip(&cmd) {
+                    max_jump = max_jump.max((a - b).abs());
+                }
+            }
+            series.command_arm0.push(cmd.clone());
+            prev_cmd = Some(cmd);
+        }
+        max_err = max_err.max(step_err);
+        sum_err2 += step_err * step_err;
+        series.t_s.push(t);
+        series.min_distance_m.push(step_min);
+        series.tracking_error.push(step_err);
+        series.contact_force_n.push(force);
+        series.sensor_force_n.push(sensor);
+        series.activation.push(step_act);
+        for _ in 0..scenario.substeps {
+            let t_now = world.t_s;
+            world.step(sub_dt).map_err(world_err(t_now))?;
+        }
+        if k % 200 == 0 {
+            progress(k as f64 / steps as f64);
+        }
+    }
+    progress(1.0);
+    step_times.sort_by(f64::total_cmp);
+    let finite = |v: f64| if v.is_finite() { Some(v) } else { None };
+    let overall = per_link.iter().copied().fold(f64::INFINITY, f64::min);
+    let metrics = Metrics {
+        scenario: scenario.name.clone(),
+        method: method.label().into(),
+        steps,
+        duration_s: scenario.duration_s,
+        min_distance_m: finite(overall),
+        min_distance_per_link_m: per_link.iter().map(|v| finite(*v)).collect(),
+        max_tracking_error_m: max_err,
+        rms_tracking_error_m: (sum_err2 / steps.max(1) as f64).sqrt(),
+        max_contact_force_n: max_force,
+        max_sensor_force_n: max_sensor,
+        contact_time_s: contact_time,
+        aborted: abort_time.is_some(),
+        abort_time_s: abort_time,
+        max_command_jump_rad_s: if method.is_torque_level() { None } else { Some(max_jump) },
+        step_time_us: StepTime {
+            p50: percentile(&step_times, 0.5),
+            p99: percentile(&step_times, 0.99),
+            max: step_times.last().copied().unwrap_or(0.0),
+        },
+        min_inter_arm_distance_m: if arms_n == 2 { finite(min_inter) } else { None },
+    };
+    Ok(RunResult { scenario: scenario.clone(), metrics, series })
+}

@@ -1,0 +1,346 @@
+//! The scenario file format (TOML). Every field is documented here; unknown fields are
+//! errors, so a typo never silently falls back to a default.
+//!
+//! ```toml
+//! name = "fig4a-ex"
+//! description = "…"
+//! robot = "lab-arm"            # lab-arm | lwr | dual-lwr
+//! duration_s = 2.0
+//! control_rate_hz = 400.0
+//! substeps = 4                 # physics steps per control period
+//!
+//! [controller]                 # controller::ControllerParams, for every arm
+//! method = "ex"
+//! d_m_m = 0.2
+//!
+//! [[arms]]
+//! q0_rad = [0.0, 1.2, 0.8, 0.5]  # initial configuration (IK moves it onto the path start)
+//! task = { kind = "line", from_m = [0.4, -0.2, 0.0], to_m = [0.4, 0.3, 0.0], accel_m_s2 = 4.0, max_velocity_m_s = 0.4 }
+//!
+//! [[obstacles]]
+//! shape = { kind = "sphere", radius_m = 0.03 }
+//! position_m = [0.2, 0.1, 0.0]
+//! path = { kind = "static" }
+//! force_sensor = false
+//! ```
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::path::TaskPath;
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name (`veer scenario run <name>`).
+    pub name: String,
+    /// One line on what it shows.
+    #[serde(default)]
+    pub description: String,
+    /// Built-in robot: `lab-arm`, `lwr`, `dual-lwr`.
+    pub robot: String,
+    /// Simulated duration (s).
+    pub duration_s: f64,
+    /// Control rate (Hz).
+    pub control_rate_hz: f64,
+    /// Physics steps per control period. Default 4.
+    #[serde(default = "default_substeps")]
+    pub substeps: u32,
+    /// Controller parameters, the same for every arm.
+    #[serde(default)]
+    pub controller: controller::ControllerParams,
+    /// Contact model.
+    #[serde(default)]
+    pub contact: ContactSpec,
+    /// One entry per arm of the robot.
+    pub arms: Vec<ArmSpec>,
+    /// Obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+    /// Base poses of the dual-LWR cell (only for `dual-lwr`).
+    #[serde(default)]
+    pub bases: Option<[PoseSpec; 2]>,
+    /// Plot settings.
+    #[serde(default)]
+    pub plot: PlotSpec,
+}
+
+fn default_substeps() -> u32 {
+    4
+}
+
+/// Contact model parameters (see `sim::world::ContactParams`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ContactSpec {
+    /// Contact stiffness (N/m). Default 5000.
+    pub stiffness_n_m: f64,
+    /// Contact damping (N·s/m). Default 20.
+    pub damping_n_s_m: f64,
+    /// Bumper switching force (N). Default 2.
+    pub bumper_threshold_n: f64,
+    /// Joint velocity loop gain of velocity-controlled arms (1/s). Default 200.
+    pub velocity_gain_1_s: f64,
+}
+
+impl Default for ContactSpec {
+    fn default() -> Self {
+        let d = sim::world::ContactParams::default();
+        Self {
+            stiffness_n_m: d.stiffness_n_m,
+            damping_n_s_m: d.damping_n_s_m,
+            bumper_threshold_n: d.bumper_threshold_n,
+            velocity_gain_1_s: d.velocity_gain_1_s,
+        }
+    }
+}
+
+/// One arm: its initial configuration and task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmSpec {
+    /// Initial joint configuration (rad). For Cartesian tasks it seeds the inverse
+    /// kinematics that puts the end effector on the path start.
+    pub q0_rad: Vec<f64>,
+    /// The task.
+    pub task: TaskPath,
+    /// Solve IK onto the path start. Default true.
+    #[serde(default = "yes")]
+    pub solve_ik: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// A pose: position and roll-pitch-yaw.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    /// Position (m).
+    pub position_m: [f64; 3],
+    /// Roll, pitch, yaw (rad). Default zero.
+    #[serde(default)]
+    pub rpy_rad: [f64; 3],
+}
+
+impl PoseSpec {
+    /// As a pose.
+    pub fn pose(&self) -> sim::Pose {
+        sim::Pose { r: sim::Pose::rotation_rpy(self.rpy_rad[0], self.rpy_rad[1], self.rpy_rad[2]), p: Vector3::from(self.position_m) }
+    }
+}
+
+/// Obstacle geometry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ShapeSpec {
+    /// Sphere.
+    Sphere {
+        /// Radius (m).
+        radius_m: f64,
+    },
+    /// Capsule along the obstacle's z axis (a rod standing upright).
+    Capsule {
+        /// Half the core length (m).
+        half_length_m: f64,
+        /// Radius (m).
+        radius_m: f64,
+    },
+    /// Box.
+    Box {
+        /// Half extents (m).
+        half_extents_m: [f64; 3],
+    },
+    /// Convex hull of points (obstacle frame, m).
+    Hull {
+        /// Points.
+        points_m: Vec<[f64; 3]>,
+    },
+}
+
+/// How an obstacle moves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum PathSpec {
+    /// Fixed.
+    #[default]
+    Static,
+    /// Constant velocity.
+    Linear {
+        /// Velocity (m/s).
+        velocity_m_s: [f64; 3],
+    },
+    /// Sinusoidal oscillation about the initial position.
+    Oscillate {
+        /// Amplitude (m).
+        amplitude_m: [f64; 3],
+        /// Period (s).
+        period_s: f64,
+    },
+    /// Circle in the x–y plane starting at the initial position.
+    Circle {
+        /// Radius (m).
+        radius_m: f64,
+        /// Period (s).
+        period_s: f64,
+    },
+}
+
+/// An obstacle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Identifier (defaults to the index).
+    #[serde(default)]
+    pub id: Option<u32>,
+    /// Geometry.
+    pub shape: ShapeSpec,
+    /// Initial position (m).
+    pub position_m: [f64; 3],
+    /// Orientation (rad). Default zero.
+    #[serde(default)]
+    pub rpy_rad: [f64; 3],
+    /// Motion. Default static.
+    #[serde(default)]
+    pub path: PathSpec,
+    /// Stands on the force sensor. Default false.
+    #[serde(default)]
+    pub force_sensor: bool,
+}
+
+/// Plot settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlotSpec {
+    /// Interval between the arm configurations drawn (s). Default 0.1.
+    pub snapshot_every_s: f64,
+    /// Plane of the configuration plot: "xy" or "xz". Default "xy".
+    pub plane: Plane,
+}
+
+/// A projection plane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Plane {
+    /// Top view.
+    #[default]
+    Xy,
+    /// Side view.
+    Xz,
+    /// Front view.
+    Yz,
+}
+
+impl Default for PlotSpec {
+    fn default() -> Self {
+        Self { snapshot_every_s: 0.1, plane: Plane::Xy }
+    }
+}
+
+/// Why a scenario cannot be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// TOML syntax or schema error.
+    #[error("{source_name}: {message}")]
+    Parse {
+        /// File or built-in name.
+        source_name: String,
+        /// The parser's message (with line and column).
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("{scenario}: {message}")]
+    Invalid {
+        /// Scenario name.
+        scenario: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Unknown scenario name.
+    #[error("no scenario named `{0}`; `veer scenario list` shows them (or pass a .toml file)")]
+    Unknown(String),
+    /// File I/O.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// Path.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+}
+
+impl Scenario {
+    /// Parse TOML text; `source_name` labels errors.
+    pub fn from_toml(text: &str, source_name: &str) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse { source_name: source_name.into(), message: e.to_string() })?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Range checks beyond the schema.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let bad = |message: String| Err(ScenarioError::Invalid { scenario: self.name.clone(), message });
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 3600.0) {
+            return bad(format!("duration_s = {} must be in (0, 3600]", self.duration_s));
+        }
+        if !(self.control_rate_hz.is_finite() && self.control_rate_hz >= 1.0 && self.control_rate_hz <= 20_000.0) {
+            return bad(format!("control_rate_hz = {} must be in [1, 20000]", self.control_rate_hz));
+        }
+        if self.substeps == 0 || self.substeps > 100 {
+            return bad(format!("substeps = {} must be in 1..=100", self.substeps));
+        }
+        if let Err(e) = self.controller.validate() {
+            return bad(format!("[controller] {e}"));
+        }
+        let Some(cell) = sim::robots::builtin(&self.robot) else {
+            return bad(format!("robot = \"{}\" is not one of {}", self.robot, sim::robots::BUILTIN_NAMES.join(", ")));
+        };
+        if self.arms.len() != cell.arms.len() {
+            return bad(format!("robot {} has {} arm(s) but {} [[arms]] are given", self.robot, cell.arms.len(), self.arms.len()));
+        }
+        for (i, (a, m)) in self.arms.iter().zip(&cell.arms).enumerate() {
+            if a.q0_rad.len() != m.dof() {
+                return bad(format!("arms[{i}].q0_rad has {} values; the arm has {} joints", a.q0_rad.len(), m.dof()));
+            }
+            if let Some(k) = a.q0_rad.iter().position(|v| !v.is_finite()) {
+                return bad(format!("arms[{i}].q0_rad[{k}] is not finite"));
+            }
+            if let TaskPath::JointOscillate { center_rad, amplitude_rad, period_s } = &a.task {
+                if center_rad.len() != m.dof() || amplitude_rad.len() != m.dof() || !(*period_s > 0.0) {
+                    return bad(format!("arms[{i}].task: joint-oscillate needs {} centres, {} amplitudes and period_s > 0", m.dof(), m.dof()));
+                }
+            }
+            if let TaskPath::Line { accel_m_s2, max_velocity_m_s, .. } = &a.task {
+                if !(*accel_m_s2 > 0.0 && *max_velocity_m_s > 0.0) {
+                    return bad(format!("arms[{i}].task: accel_m_s2 and max_velocity_m_s must be > 0"));
+                }
+            }
+            if let TaskPath::Circle { radius_m, period_s, .. } = &a.task {
+                if !(*radius_m > 0.0 && *period_s > 0.0) {
+                    return bad(format!("arms[{i}].task: radius_m and period_s must be > 0"));
+                }
+            }
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            if o.position_m.iter().chain(o.rpy_rad.iter()).any(|v| !v.is_finite()) {
+                return bad(format!("obstacles[{i}]: position_m / rpy_rad must be finite"));
+            }
+        }
+        if self.bases.is_some() && self.robot != "dual-lwr" {
+            return bad("bases only apply to robot = \"dual-lwr\"".into());
+        }
+        Ok(())
+    }
+
+    /// Control period (s).
+    pub fn dt_s(&self) -> f64 {
+        1.0 / self.control_rate_hz
+    }
+
+    /// Number of control steps.
+    pub fn steps(&self) -> usize {
+        (self.duration_s * self.control_rate_hz).round() as usize
+    }
+}

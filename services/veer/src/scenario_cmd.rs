@@ -1,0 +1,121 @@
+//! `veer scenario`: list the built-in scenarios, run one or all headless.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, anyhow};
+use clap::{Args, Subcommand};
+use scenario::{Metrics, Scenario};
+
+use crate::CliError;
+
+/// `veer scenario …`
+#[derive(Args, Debug)]
+pub struct ScenarioArgs {
+    #[command(subcommand)]
+    command: ScenarioCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum ScenarioCommand {
+    /// List the built-in scenarios (the paper's figures and experiments).
+    List,
+    /// Run a scenario headless in simulated time, as fast as the CPU allows.
+    ///
+    /// Writes metrics.json and PNG plots (configurations.png, distance.png, tracking.png,
+    /// force.png) into --out. With --all, runs every built-in scenario into OUT/<name>/ and
+    /// prints one table.
+    Run {
+        /// Built-in scenario name or a path to a scenario .toml file.
+        #[arg(required_unless_present = "all")]
+        scenario: Option<String>,
+        /// Run every built-in scenario.
+        #[arg(long, conflicts_with = "scenario")]
+        all: bool,
+        /// Output directory.
+        #[arg(long, value_name = "DIR", default_value = "out")]
+        out: PathBuf,
+        /// Skip the PNG plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
+}
+
+/// Run `veer scenario`.
+pub fn run(args: ScenarioArgs) -> Result<(), CliError> {
+    match args.command {
+        ScenarioCommand::List => {
+            for (name, _) in scenario::catalog::BUILTIN {
+                let s = scenario::catalog::load(name).map_err(|e| anyhow!("built-in {name}: {e}"))?;
+                println!("{name:26} {:4} {:9} {}", s.controller.method.label(), s.robot, s.description);
+            }
+            Ok(())
+        }
+        ScenarioCommand::Run { scenario: Some(name), all: false, out, no_plots } => {
+            let s = scenario::catalog::load(&name).map_err(CliError::input)?;
+            let m = run_one(&s, &out, !no_plots, true)?;
+            print_table(&[m]);
+            Ok(())
+        }
+        ScenarioCommand::Run { all: true, out, no_plots, .. } => {
+            let mut rows = Vec::new();
+            for (k, (name, _)) in scenario::catalog::BUILTIN.iter().enumerate() {
+                let s = scenario::catalog::load(name).map_err(|e| anyhow!("built-in {name}: {e}"))?;
+                eprintln!("[{}/{}] {name}", k + 1, scenario::catalog::BUILTIN.len());
+                rows.push(run_one(&s, &out.join(name), !no_plots, false)?);
+            }
+            print_table(&rows);
+            Ok(())
+        }
+        ScenarioCommand::Run { .. } => Err(CliError::input(anyhow!("give a scenario name or --all"))),
+    }
+}
+
+fn run_one(s: &Scenario, out: &Path, plots: bool, verbose: bool) -> Result<Metrics, CliError> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let started = std::time::Instant::now();
+    let mut last = -1.0;
+    let result = scenario::run(s, |f| {
+        if verbose && f - last >= 0.1 {
+            last = f;
+            eprint!("\r{}: {:3.0} % of {:.1} s simulated", s.name, f * 100.0, s.duration_s);
+            let _ = std::io::stderr().flush();
+        }
+    })
+    .map_err(|e| anyhow!("{e}"))?;
+    if verbose {
+        eprintln!("\r{}: done in {:.2} s wall clock              ", s.name, started.elapsed().as_secs_f64());
+    }
+    let path = out.join("metrics.json");
+    let text = serde_json::to_string_pretty(&result.metrics).context("encoding metrics")?;
+    std::fs::write(&path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    if plots {
+        scenario::plot::write_all(&result, out).map_err(|e| anyhow!("plotting into {}: {e}", out.display()))?;
+    }
+    Ok(result.metrics)
+}
+
+fn fmt_opt(v: Option<f64>, scale: f64) -> String {
+    v.map(|x| format!("{:.1}", x * scale)).unwrap_or_else(|| "-".into())
+}
+
+fn print_table(rows: &[Metrics]) {
+    println!(
+        "{:26} {:4} {:>9} {:>9} {:>9} {:>9} {:>8} {:>7} {:>8}",
+        "scenario", "meth", "d_min mm", "arms mm", "e_max mm", "e_rms mm", "F_max N", "abort", "p99 µs"
+    );
+    for m in rows {
+        println!(
+            "{:26} {:4} {:>9} {:>9} {:>9.1} {:>9.1} {:>8.1} {:>7} {:>8.1}",
+            m.scenario,
+            m.method,
+            fmt_opt(m.min_distance_m, 1e3),
+            fmt_opt(m.min_inter_arm_distance_m, 1e3),
+            m.max_tracking_error_m * 1e3,
+            m.rms_tracking_error_m * 1e3,
+            m.max_contact_force_n.max(m.max_sensor_force_n),
+            if m.aborted { format!("{:.2}s", m.abort_time_s.unwrap_or(0.0)) } else { "no".into() },
+            m.step_time_us.p99
+        );
+    }
+}
