@@ -12,7 +12,7 @@ macro_rules! builtin {
     };
 }
 
-builtin!["fig4a-ex"];
+builtin!["fig4a-ex", "fig4b-ap", "fig5-pt", "fig6-cf-compliant", "fig7-cf-stiff", "fig10-tf", "fig12-vf"];
 
 /// A built-in scenario by name, or a scenario file by path.
 pub fn load(name_or_path: &str) -> Result<Scenario, ScenarioError> {

@@ -50,6 +50,10 @@ pub struct Metrics {
     pub max_sensor_force_n: f64,
     /// Time with any contact (s).
     pub contact_time_s: f64,
+    /// Time integral of the total contact force (N·s).
+    pub contact_impulse_n_s: f64,
+    /// Mean total contact force while in contact (N).
+    pub mean_contact_force_n: f64,
     /// Whether any arm's task was aborted.
     pub aborted: bool,
     /// Time of the first abort (s).
@@ -227,6 +231,15 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
     let mut controllers = Vec::new();
     let mut world_arms = Vec::new();
     for (spec, model) in scenario.arms.iter().zip(&cell.arms) {
+        let mut model = model.clone();
+        for j in &mut model.joints {
+            j.limits.tau_max_nm *= spec.torque_limit_scale;
+        }
+        for l in &mut model.links {
+            l.inertial.mass_kg *= spec.mass_scale;
+            l.inertial.inertia_kgm2 *= spec.mass_scale;
+        }
+        let model = &model;
         let ctrl = Controller::new(model.clone(), params.clone())
             .map_err(|e| ScenarioError::Invalid { scenario: scenario.name.clone(), message: format!("[controller] {e}") })?;
         let mut q0 = spec.q0_rad.clone();
@@ -285,6 +298,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
     let mut per_link = vec![f64::INFINITY; total_links];
     let mut min_inter = f64::INFINITY;
     let (mut max_err, mut sum_err2, mut max_force, mut max_sensor, mut contact_time) = (0.0f64, 0.0, 0.0f64, 0.0f64, 0.0);
+    let mut impulse = 0.0;
     let mut abort_time = None;
     let mut step_times = Vec::with_capacity(steps);
     let mut prev_cmd: Option<Vec<f64>> = None;
@@ -326,6 +340,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
             if !world.contacts.is_empty() {
                 contact_time += dt;
             }
+            impulse += force * dt;
         }
         if t + 1e-12 >= next_snapshot {
             next_snapshot += scenario.plot.snapshot_every_s;
@@ -428,6 +443,8 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
         max_contact_force_n: max_force,
         max_sensor_force_n: max_sensor,
         contact_time_s: contact_time,
+        contact_impulse_n_s: impulse,
+        mean_contact_force_n: if contact_time > 0.0 { impulse / contact_time } else { 0.0 },
         aborted: abort_time.is_some(),
         abort_time_s: abort_time,
         max_command_jump_rad_s: if method.is_torque_level() { None } else { Some(max_jump) },

@@ -108,6 +108,21 @@ pub struct ArmSpec {
     /// Solve IK onto the path start. Default true.
     #[serde(default = "yes")]
     pub solve_ik: bool,
+    /// Factor on the model's joint torque limits. Default 1. The paper's simulations
+    /// (Figs. 4–12) use an idealised arm: VF with f_0 = 800 N needs torques far above the
+    /// lab arm's motors, so those scenarios raise the limits and say so.
+    #[serde(default = "one")]
+    pub torque_limit_scale: f64,
+    /// Factor on every link mass and inertia. Default 1. The virtual-force gains of the
+    /// paper's simulations (f_0 = 800 N in Fig. 12) belong to a far heavier simulated arm
+    /// than the lab arm (whose experiments use f_0 = 10 N, Fig. 19); scaling the masses keeps
+    /// the lab arm's geometry with the simulated arm's force-to-inertia ratio.
+    #[serde(default = "one")]
+    pub mass_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 fn yes() -> bool {
@@ -303,6 +318,12 @@ impl Scenario {
         for (i, (a, m)) in self.arms.iter().zip(&cell.arms).enumerate() {
             if a.q0_rad.len() != m.dof() {
                 return bad(format!("arms[{i}].q0_rad has {} values; the arm has {} joints", a.q0_rad.len(), m.dof()));
+            }
+            if !(a.mass_scale.is_finite() && a.mass_scale > 0.0) {
+                return bad(format!("arms[{i}].mass_scale = {} must be > 0", a.mass_scale));
+            }
+            if !(a.torque_limit_scale.is_finite() && a.torque_limit_scale > 0.0) {
+                return bad(format!("arms[{i}].torque_limit_scale = {} must be > 0", a.torque_limit_scale));
             }
             if let Some(k) = a.q0_rad.iter().position(|v| !v.is_finite()) {
                 return bad(format!("arms[{i}].q0_rad[{k}] is not finite"));
