@@ -12,7 +12,25 @@ macro_rules! builtin {
     };
 }
 
-builtin!["fig4a-ex", "fig4b-ap", "fig5-pt", "fig6-cf-compliant", "fig7-cf-stiff", "fig10-tf", "fig12-vf"];
+builtin![
+    "fig4a-ex",
+    "fig4b-ap",
+    "fig5-pt",
+    "fig6-cf-compliant",
+    "fig7-cf-stiff",
+    "fig10-tf",
+    "fig12-vf",
+    "fig15-velocity",
+    "fig17-cf-stiff",
+    "fig17-cf-medium",
+    "fig17-cf-compliant",
+    "fig18-tf-bumpers",
+    "fig19-vf-0",
+    "fig19-vf-1",
+    "fig19-vf-2",
+    "fig19-vf-3",
+    "dual-lwr-self-collision",
+];
 
 /// A built-in scenario by name, or a scenario file by path.
 pub fn load(name_or_path: &str) -> Result<Scenario, ScenarioError> {
