@@ -1,24 +1,9 @@
-use ::controller::MethodKind;
-use nalgebra::Vector3;
-use sim::distance::ObstacleSet;
 fn main() {
-    let s = scenario::catalog::load("/tmp/t.toml").unwrap();
+    let path = std::env::args().nth(1).unwrap();
+    let s = scenario::catalog::load(&path).unwrap();
     let r = scenario::run(&s, |_| {}).unwrap();
-    dump(&r);
-    let last = r.series.snapshots.last().unwrap();
-    let arm = &last.arms[0];
-    println!("chain {:?}", arm.iter().map(|p| (p.x, p.y)).collect::<Vec<_>>());
-    // angles
-    let mut prev = 0.0;
-    for w in arm.windows(2).skip(0) { let d = w[1]-w[0]; if d.norm() < 1e-9 {continue}; let a = d.y.atan2(d.x); println!("rel {:.1} deg", (a-prev).to_degrees()); prev = a; }
-    let cmd = r.series.command_arm0.last().unwrap();
-    println!("cmd {:?}", cmd);
-    let _ = (Vector3::<f64>::zeros(), MethodKind::Ex);
-    let _ = ObstacleSet::default();
-}
-#[allow(dead_code)]
-fn dump(r: &scenario::RunResult) {
-    for (k, c) in r.series.command_arm0.iter().enumerate().step_by(10).take(60) {
-        println!("{:.3} err {:.4} d {:.4} cmd {:?}", r.series.t_s[k], r.series.tracking_error[k], r.series.min_distance_m[k], c.iter().map(|x| (x * 100.0).round() / 100.0).collect::<Vec<_>>());
-    }
+    let c = &r.series.command_arm0;
+    let mut jumps: Vec<(f64, f64, f64)> = (1..c.len()).map(|k| (c[k].iter().zip(&c[k - 1]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max), r.series.t_s[k], r.series.min_distance_m[k])).collect();
+    jumps.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for j in jumps.iter().take(8) { println!("jump {:.3} at t {:.3} d {:.4}", j.0, j.1, j.2); }
 }

@@ -5,6 +5,7 @@
 //! [`run::Metrics`] and time series, and [`plot`] draws PNG figures like the paper's.
 
 pub mod catalog;
+pub mod findings;
 pub mod path;
 pub mod plot;
 pub mod run;

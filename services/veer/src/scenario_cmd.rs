@@ -53,25 +53,36 @@ pub fn run(args: ScenarioArgs) -> Result<(), CliError> {
         }
         ScenarioCommand::Run { scenario: Some(name), all: false, out, no_plots } => {
             let s = scenario::catalog::load(&name).map_err(CliError::input)?;
-            let m = run_one(&s, &out, !no_plots, true)?;
-            print_table(&[m]);
+            let r = run_one(&s, &out, !no_plots, true)?;
+            print_table(&[r.metrics]);
+            println!("wrote {}", out.display());
             Ok(())
         }
         ScenarioCommand::Run { all: true, out, no_plots, .. } => {
+            let mut runs = std::collections::BTreeMap::new();
             let mut rows = Vec::new();
             for (k, (name, _)) in scenario::catalog::BUILTIN.iter().enumerate() {
                 let s = scenario::catalog::load(name).map_err(|e| anyhow!("built-in {name}: {e}"))?;
                 eprintln!("[{}/{}] {name}", k + 1, scenario::catalog::BUILTIN.len());
-                rows.push(run_one(&s, &out.join(name), !no_plots, false)?);
+                let r = run_one(&s, &out.join(name), !no_plots, false)?;
+                rows.push(r.metrics.clone());
+                runs.insert(name.to_string(), r);
             }
             print_table(&rows);
+            let findings = scenario::findings::evaluate(&runs).map_err(|e| anyhow!("{e}"))?;
+            println!("\nThe paper's findings:");
+            for f in &findings {
+                println!("  [{}] {:18} {}", if f.holds { "ok" } else { "NO" }, f.figure, f.statement);
+            }
+            let held = findings.iter().filter(|f| f.holds).count();
+            println!("{held} of {} findings reproduced; results in {}", findings.len(), out.display());
             Ok(())
         }
         ScenarioCommand::Run { .. } => Err(CliError::input(anyhow!("give a scenario name or --all"))),
     }
 }
 
-fn run_one(s: &Scenario, out: &Path, plots: bool, verbose: bool) -> Result<Metrics, CliError> {
+fn run_one(s: &Scenario, out: &Path, plots: bool, verbose: bool) -> Result<scenario::RunResult, CliError> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let started = std::time::Instant::now();
     let mut last = -1.0;
@@ -92,7 +103,7 @@ fn run_one(s: &Scenario, out: &Path, plots: bool, verbose: bool) -> Result<Metri
     if plots {
         scenario::plot::write_all(&result, out).map_err(|e| anyhow!("plotting into {}: {e}", out.display()))?;
     }
-    Ok(result.metrics)
+    Ok(result)
 }
 
 fn fmt_opt(v: Option<f64>, scale: f64) -> String {
