@@ -115,10 +115,13 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     nearest.controller.multi = MultiObstacle::Nearest;
     let nearest = run(&nearest, |_| {})?;
     let (jw, jn) = (ws.metrics.max_command_jump_rad_s.unwrap_or(f64::NAN), nearest.metrics.max_command_jump_rad_s.unwrap_or(f64::NAN));
+    let (cw, cn) = (ws.metrics.command_jumps_over_1_rad_s.unwrap_or(usize::MAX), nearest.metrics.command_jumps_over_1_rad_s.unwrap_or(0));
     out.push(Finding {
         figure: "Fig. 15, eq. (21)",
-        statement: format!("largest joint-velocity jump per step {jw:.2} rad/s with the weighted sum, {jn:.2} rad/s switching to the nearest"),
-        holds: jw < 0.5 * jn,
+        statement: format!(
+            "joint-velocity jumps > 1 rad/s per step: {cw} with the weighted sum, {cn} switching to the nearest (largest {jw:.2} vs {jn:.2} rad/s)"
+        ),
+        holds: cw * 4 < cn && jw < jn,
     });
 
     // Fig. 17: stiff CF pushes harder and harder until the task aborts; compliance helps.

@@ -61,6 +61,9 @@ pub struct Metrics {
     /// Largest jump of a commanded joint velocity between two control steps (rad/s);
     /// velocity-level methods only.
     pub max_command_jump_rad_s: Option<f64>,
+    /// Control steps at which some commanded joint velocity jumps by more than 1 rad/s
+    /// (velocity-level methods only): a count of discontinuities.
+    pub command_jumps_over_1_rad_s: Option<usize>,
     /// Controller compute time per control period (µs, wall clock).
     pub step_time_us: StepTime,
     /// Smallest distance between the two arms of the dual cell (m).
@@ -303,6 +306,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
     let mut step_times = Vec::with_capacity(steps);
     let mut prev_cmd: Option<Vec<f64>> = None;
     let mut max_jump: f64 = 0.0;
+    let mut jumps_over = 0usize;
     let mut next_snapshot = 0.0;
     let mut prox = Vec::with_capacity(1024);
     let mut geoms: Vec<ArmGeometry> = world.arms.iter().map(|a| a.geometry().clone()).collect();
@@ -404,8 +408,10 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
         if !method.is_torque_level() {
             let cmd: Vec<f64> = outputs[0].command[..world.arms[0].model.dof()].to_vec();
             if let Some(prev) = &prev_cmd {
-                for (a, b) in prev.iter().zip(&cmd) {
-                    max_jump = max_jump.max((a - b).abs());
+                let jump = prev.iter().zip(&cmd).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                max_jump = max_jump.max(jump);
+                if jump > 1.0 {
+                    jumps_over += 1;
                 }
             }
             series.command_arm0.push(cmd.clone());
@@ -448,6 +454,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
         aborted: abort_time.is_some(),
         abort_time_s: abort_time,
         max_command_jump_rad_s: if method.is_torque_level() { None } else { Some(max_jump) },
+        command_jumps_over_1_rad_s: if method.is_torque_level() { None } else { Some(jumps_over) },
         step_time_us: StepTime {
             p50: percentile(&step_times, 0.5),
             p99: percentile(&step_times, 0.99),

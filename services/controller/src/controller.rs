@@ -280,7 +280,11 @@ impl Controller {
     fn pseudo_inverse(&mut self) {
         let (n, m) = (self.model.dof(), self.m);
         // J# = Jᵀ (J Jᵀ + μ² I)⁻¹ ; N = I − J# J
-        self.jjt.gemm(1.0, &self.j, &self.j.transpose(), 0.0);
+        for r in 0..m {
+            for c in 0..m {
+                self.jjt[(r, c)] = (0..n).map(|k| self.j[(r, k)] * self.j[(c, k)]).sum();
+            }
+        }
         let mu2 = self.params.damping * self.params.damping;
         for i in 0..m {
             self.jjt[(i, i)] += mu2;

@@ -15,11 +15,15 @@ pub fn alpha_v(d_m: f64, d_crit_m: f64, order: i32) -> f64 {
 
 /// Homogeneous-term gain α_h of eq. (20): 1 inside `d_m`, a half-cosine blend to 0 at the
 /// influence distance `d_i`, 0 beyond.
+///
+/// The text prints the blend as `½(1 − cos(π (d − d_m)/(d_i − d_m)))`, which is 0 at `d_m`
+/// and 1 at `d_i`: it would jump at both ends, against the paper's own Fig. 3 and its aim
+/// of smooth transitions. The continuous blend is `½(1 + cos(…))`, used here.
 pub fn alpha_h(d_m: f64, d_crit_m: f64, d_infl_m: f64) -> f64 {
     if d_m <= d_crit_m {
         1.0
     } else if d_m < d_infl_m {
-        0.5 * (1.0 - (std::f64::consts::PI * (d_m - d_crit_m) / (d_infl_m - d_crit_m)).cos())
+        0.5 * (1.0 + (std::f64::consts::PI * (d_m - d_crit_m) / (d_infl_m - d_crit_m)).cos())
     } else {
         0.0
     }
