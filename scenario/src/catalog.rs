@@ -39,7 +39,8 @@ pub fn load(name_or_path: &str) -> Result<Scenario, ScenarioError> {
     }
     let path = Path::new(name_or_path);
     if path.extension().is_some_and(|e| e == "toml") || path.exists() {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
         return Scenario::from_toml(&text, &path.display().to_string());
     }
     Err(ScenarioError::Unknown(name_or_path.into()))

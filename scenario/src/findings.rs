@@ -41,7 +41,9 @@ pub const NEEDED: &[&str] = &[
 ];
 
 fn get<'a>(runs: &'a BTreeMap<String, RunResult>, name: &str) -> Result<&'a RunResult, RunError> {
-    runs.get(name).ok_or_else(|| RunError::Scenario(crate::spec::ScenarioError::Unknown(format!("{name} (needed by the findings)"))))
+    runs.get(name).ok_or_else(|| {
+        RunError::Scenario(crate::spec::ScenarioError::Unknown(format!("{name} (needed by the findings)")))
+    })
 }
 
 /// Check every finding on `runs` (keyed by scenario name, holding at least [`NEEDED`]).
@@ -53,7 +55,11 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     let (ex, ap) = (&get(runs, "fig4a-ex")?.metrics, &get(runs, "fig4b-ap")?.metrics);
     out.push(Finding {
         figure: "Fig. 4",
-        statement: format!("EX keeps {:.1} mm, AP {:.1} mm from the obstacle (same gains)", mm(ex.min_distance_m), mm(ap.min_distance_m)),
+        statement: format!(
+            "EX keeps {:.1} mm, AP {:.1} mm from the obstacle (same gains)",
+            mm(ex.min_distance_m),
+            mm(ap.min_distance_m)
+        ),
         holds: ex.min_distance_m > ap.min_distance_m,
     });
 
@@ -61,9 +67,11 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     let pt = get(runs, "fig5-pt")?;
     let (d_m, d_i) = (pt.scenario.controller.d_m_m, pt.scenario.controller.d_i_m);
     let s = &pt.series;
-    let far = s.tracking_error.iter().zip(&s.min_distance_m).filter(|(_, d)| **d > d_i).map(|(e, _)| *e).fold(0.0, f64::max);
+    let far =
+        s.tracking_error.iter().zip(&s.min_distance_m).filter(|(_, d)| **d > d_i).map(|(e, _)| *e).fold(0.0, f64::max);
     // "Avoiding": the primary task is mostly active, λ > 0.5 (eq. (33)).
-    let near = s.tracking_error.iter().zip(&s.activation).filter(|(_, l)| **l > 0.5).map(|(e, _)| *e).fold(0.0, f64::max);
+    let near =
+        s.tracking_error.iter().zip(&s.activation).filter(|(_, l)| **l > 0.5).map(|(e, _)| *e).fold(0.0, f64::max);
     out.push(Finding {
         figure: "Fig. 5",
         statement: format!("PT tracking error {:.2} mm while farther than d_i = {:.0} mm, up to {:.1} mm while avoiding (λ > 0.5, d_m = {:.0} mm)", far * 1e3, d_i * 1e3, near * 1e3, d_m * 1e3),
@@ -85,7 +93,10 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     let tf = &get(runs, "fig10-tf")?.metrics;
     out.push(Finding {
         figure: "Fig. 10",
-        statement: format!("TF contact impulse {:.2} N·s vs CF stiff {:.2} N·s, contact {:.3} s vs {:.3} s", tf.contact_impulse_n_s, k.contact_impulse_n_s, tf.contact_time_s, k.contact_time_s),
+        statement: format!(
+            "TF contact impulse {:.2} N·s vs CF stiff {:.2} N·s, contact {:.3} s vs {:.3} s",
+            tf.contact_impulse_n_s, k.contact_impulse_n_s, tf.contact_time_s, k.contact_time_s
+        ),
         holds: tf.contact_impulse_n_s < k.contact_impulse_n_s && tf.contact_time_s < k.contact_time_s,
     });
 
@@ -96,7 +107,11 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     let free = run(&free, |_| {})?;
     out.push(Finding {
         figure: "Fig. 12",
-        statement: format!("VF max tracking error {:.2} mm with the obstacle, {:.2} mm without", vf.metrics.max_tracking_error_m * 1e3, free.metrics.max_tracking_error_m * 1e3),
+        statement: format!(
+            "VF max tracking error {:.2} mm with the obstacle, {:.2} mm without",
+            vf.metrics.max_tracking_error_m * 1e3,
+            free.metrics.max_tracking_error_m * 1e3
+        ),
         holds: vf.metrics.max_tracking_error_m <= free.metrics.max_tracking_error_m + 1e-3,
     });
     let base = get(runs, "fig19-vf-0")?.metrics.max_tracking_error_m;
@@ -104,7 +119,11 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
         let m = &get(runs, &format!("fig19-vf-{n}"))?.metrics;
         out.push(Finding {
             figure: "Fig. 19",
-            statement: format!("VF with {n} obstacle(s): max tracking error {:.2} mm vs {:.2} mm without", m.max_tracking_error_m * 1e3, base * 1e3),
+            statement: format!(
+                "VF with {n} obstacle(s): max tracking error {:.2} mm vs {:.2} mm without",
+                m.max_tracking_error_m * 1e3,
+                base * 1e3
+            ),
             holds: m.max_tracking_error_m <= base + 1e-3,
         });
     }
@@ -114,8 +133,14 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     let mut nearest = ws.scenario.clone();
     nearest.controller.multi = MultiObstacle::Nearest;
     let nearest = run(&nearest, |_| {})?;
-    let (jw, jn) = (ws.metrics.max_command_jump_rad_s.unwrap_or(f64::NAN), nearest.metrics.max_command_jump_rad_s.unwrap_or(f64::NAN));
-    let (cw, cn) = (ws.metrics.command_jumps_over_1_rad_s.unwrap_or(usize::MAX), nearest.metrics.command_jumps_over_1_rad_s.unwrap_or(0));
+    let (jw, jn) = (
+        ws.metrics.max_command_jump_rad_s.unwrap_or(f64::NAN),
+        nearest.metrics.max_command_jump_rad_s.unwrap_or(f64::NAN),
+    );
+    let (cw, cn) = (
+        ws.metrics.command_jumps_over_1_rad_s.unwrap_or(usize::MAX),
+        nearest.metrics.command_jumps_over_1_rad_s.unwrap_or(0),
+    );
     out.push(Finding {
         figure: "Fig. 15, eq. (21)",
         statement: format!(
@@ -154,7 +179,10 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     let tb = &get(runs, "fig18-tf-bumpers")?.metrics;
     out.push(Finding {
         figure: "Fig. 18",
-        statement: format!("TF with bumpers: contact {:.3} s, impulse {:.2} N·s vs CF {:.3} s, {:.2} N·s", tb.contact_time_s, tb.contact_impulse_n_s, md.contact_time_s, md.contact_impulse_n_s),
+        statement: format!(
+            "TF with bumpers: contact {:.3} s, impulse {:.2} N·s vs CF {:.3} s, {:.2} N·s",
+            tb.contact_time_s, tb.contact_impulse_n_s, md.contact_time_s, md.contact_impulse_n_s
+        ),
         holds: tb.contact_time_s > 0.0 && tb.contact_impulse_n_s < md.contact_impulse_n_s,
     });
 
@@ -172,23 +200,36 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
             mm(dual.metrics.min_inter_arm_distance_m),
             mm(bare.metrics.min_inter_arm_distance_m)
         ),
-        holds: dual.metrics.min_inter_arm_distance_m.is_some_and(|d| d > 0.0) && bare.metrics.min_inter_arm_distance_m.unwrap_or(1.0) < 0.5 * dual.metrics.min_inter_arm_distance_m.unwrap_or(0.0),
+        holds: dual.metrics.min_inter_arm_distance_m.is_some_and(|d| d > 0.0)
+            && bare.metrics.min_inter_arm_distance_m.unwrap_or(1.0)
+                < 0.5 * dual.metrics.min_inter_arm_distance_m.unwrap_or(0.0),
     });
 
     // No proximity-based scenario (EX, AP, PT, VF) collides.
     let mut collided = Vec::new();
     for r in runs.values() {
         if matches!(r.scenario.controller.method, MethodKind::Ex | MethodKind::Ap | MethodKind::Pt | MethodKind::Vf) {
-            let d = r.metrics.min_distance_m.unwrap_or(f64::INFINITY).min(r.metrics.min_inter_arm_distance_m.unwrap_or(f64::INFINITY));
+            let d = r
+                .metrics
+                .min_distance_m
+                .unwrap_or(f64::INFINITY)
+                .min(r.metrics.min_inter_arm_distance_m.unwrap_or(f64::INFINITY));
             if d <= 0.0 {
                 collided.push(format!("{} ({:.1} mm)", r.scenario.name, d * 1e3));
             }
         }
     }
-    let count = runs.values().filter(|r| !r.scenario.controller.method.is_torque_level() || r.scenario.controller.method == MethodKind::Vf).count();
+    let count = runs
+        .values()
+        .filter(|r| !r.scenario.controller.method.is_torque_level() || r.scenario.controller.method == MethodKind::Vf)
+        .count();
     out.push(Finding {
         figure: "all",
-        statement: if collided.is_empty() { format!("none of the {count} EX/AP/PT/VF scenarios has a collision") } else { format!("collisions: {}", collided.join(", ")) },
+        statement: if collided.is_empty() {
+            format!("none of the {count} EX/AP/PT/VF scenarios has a collision")
+        } else {
+            format!("collisions: {}", collided.join(", "))
+        },
         holds: collided.is_empty(),
     });
     Ok(out)

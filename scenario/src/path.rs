@@ -164,7 +164,11 @@ mod tests {
         let p = TaskPath::PaperPath;
         let h = 1e-6;
         for t in [0.0, 1.3, 5.0] {
-            let (Reference::Cartesian(a, _, _), Reference::Cartesian(b, _, _), Reference::Cartesian(_, v, _)) = (p.sample(t - h), p.sample(t + h), p.sample(t)) else { panic!() };
+            let (Reference::Cartesian(a, _, _), Reference::Cartesian(b, _, _), Reference::Cartesian(_, v, _)) =
+                (p.sample(t - h), p.sample(t + h), p.sample(t))
+            else {
+                panic!()
+            };
             assert!(((b - a) / (2.0 * h) - v).norm() < 1e-8);
         }
     }

@@ -47,10 +47,7 @@ pub fn write_all(result: &RunResult, dir: &Path) -> PlotResult {
         &format!("{}: minimum distance", result.scenario.name),
         "distance [m]",
         &result.series.t_s,
-        &[
-            ("links–obstacles", &result.series.min_distance_m, BLUE),
-            ("arm–arm", &result.series.inter_arm_m, MAGENTA),
-        ],
+        &[("links–obstacles", &result.series.min_distance_m, BLUE), ("arm–arm", &result.series.inter_arm_m, MAGENTA)],
         &[("d_m", result.scenario.controller.d_m_m), ("d_b", result.scenario.controller.d_b_m), ("contact", 0.0)],
     )?;
     time_plot(
@@ -66,7 +63,10 @@ pub fn write_all(result: &RunResult, dir: &Path) -> PlotResult {
         &format!("{}: contact force", result.scenario.name),
         "force [N]",
         &result.series.t_s,
-        &[("contact force on the arm", &result.series.contact_force_n, BLACK), ("force sensor", &result.series.sensor_force_n, GREEN)],
+        &[
+            ("contact force on the arm", &result.series.contact_force_n, BLACK),
+            ("force sensor", &result.series.sensor_force_n, GREEN),
+        ],
         &[],
     )?;
     Ok(())
@@ -113,7 +113,10 @@ fn configurations(result: &RunResult, path: &Path) -> PlotResult {
         Plane::Yz => ("y [m]", "z [m]"),
     };
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{} — {} ({})", result.scenario.name, result.metrics.method, result.scenario.description), ("sans-serif", 18))
+        .caption(
+            format!("{} — {} ({})", result.scenario.name, result.metrics.method, result.scenario.description),
+            ("sans-serif", 18),
+        )
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(55)
@@ -142,7 +145,9 @@ fn configurations(result: &RunResult, path: &Path) -> PlotResult {
     }
     // Desired and actual end-effector paths.
     for path in &s.target_path {
-        chart.draw_series(LineSeries::new(path.iter().map(|p| project(p, plane)), RED.mix(0.8).stroke_width(2))).map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(path.iter().map(|p| project(p, plane)), RED.mix(0.8).stroke_width(2)))
+            .map_err(err)?;
     }
     for path in &s.ee_path {
         chart.draw_series(LineSeries::new(path.iter().map(|p| project(p, plane)), GREEN.mix(0.8))).map_err(err)?;
@@ -152,7 +157,10 @@ fn configurations(result: &RunResult, path: &Path) -> PlotResult {
         let shade = 0.2 + 0.8 * (k as f64 / count as f64);
         for arm in &snap.arms {
             chart
-                .draw_series(LineSeries::new(arm.iter().map(|p| project(p, plane)), RGBColor(20, 40, 160).mix(shade).stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    arm.iter().map(|p| project(p, plane)),
+                    RGBColor(20, 40, 160).mix(shade).stroke_width(2),
+                ))
                 .map_err(err)?;
         }
     }
@@ -161,7 +169,11 @@ fn configurations(result: &RunResult, path: &Path) -> PlotResult {
 }
 
 fn draw_circle<DB: DrawingBackend>(
-    chart: &mut ChartContext<'_, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
     c: (f64, f64),
     r: f64,
     style: ShapeStyle,
@@ -169,10 +181,12 @@ fn draw_circle<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let pts: Vec<(f64, f64)> = (0..=72).map(|k| {
-        let a = k as f64 / 72.0 * std::f64::consts::TAU;
-        (c.0 + r * a.cos(), c.1 + r * a.sin())
-    }).collect();
+    let pts: Vec<(f64, f64)> = (0..=72)
+        .map(|k| {
+            let a = k as f64 / 72.0 * std::f64::consts::TAU;
+            (c.0 + r * a.cos(), c.1 + r * a.sin())
+        })
+        .collect();
     if style.filled {
         chart.draw_series(std::iter::once(Polygon::new(pts, style))).map_err(err)?;
     } else {
@@ -181,7 +195,14 @@ where
     Ok(())
 }
 
-fn time_plot(path: &Path, title: &str, y_label: &str, t: &[f64], series: &[(&str, &Vec<f64>, RGBColor)], levels: &[(&str, f64)]) -> PlotResult {
+fn time_plot(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    t: &[f64],
+    series: &[(&str, &Vec<f64>, RGBColor)],
+    levels: &[(&str, f64)],
+) -> PlotResult {
     if t.is_empty() {
         return Ok(());
     }
@@ -215,7 +236,10 @@ fn time_plot(path: &Path, title: &str, y_label: &str, t: &[f64], series: &[(&str
         }
         let c = *color;
         chart
-            .draw_series(LineSeries::new(t.iter().zip(v.iter()).filter(|(_, y)| y.is_finite()).map(|(a, b)| (*a, *b)), c.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                t.iter().zip(v.iter()).filter(|(_, y)| y.is_finite()).map(|(a, b)| (*a, *b)),
+                c.stroke_width(2),
+            ))
             .map_err(err)?
             .label(*name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));

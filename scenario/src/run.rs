@@ -153,9 +153,13 @@ pub enum RunError {
 fn shape_of(s: &ShapeSpec) -> Shape {
     match s {
         ShapeSpec::Sphere { radius_m } => Shape::Sphere { radius_m: *radius_m },
-        ShapeSpec::Capsule { half_length_m, radius_m } => Shape::Capsule { half_length_m: *half_length_m, radius_m: *radius_m },
+        ShapeSpec::Capsule { half_length_m, radius_m } => {
+            Shape::Capsule { half_length_m: *half_length_m, radius_m: *radius_m }
+        }
         ShapeSpec::Box { half_extents_m } => Shape::Box { half_extents_m: Vector3::from(*half_extents_m) },
-        ShapeSpec::Hull { points_m } => Shape::ConvexHull { points_m: points_m.iter().map(|p| Vector3::from(*p)).collect() },
+        ShapeSpec::Hull { points_m } => {
+            Shape::ConvexHull { points_m: points_m.iter().map(|p| Vector3::from(*p)).collect() }
+        }
     }
 }
 
@@ -163,7 +167,9 @@ fn path_of(p: &PathSpec) -> ObstaclePath {
     match *p {
         PathSpec::Static => ObstaclePath::Static,
         PathSpec::Linear { velocity_m_s } => ObstaclePath::Linear { velocity_m_s: Vector3::from(velocity_m_s) },
-        PathSpec::Oscillate { amplitude_m, period_s } => ObstaclePath::Oscillate { amplitude_m: Vector3::from(amplitude_m), period_s },
+        PathSpec::Oscillate { amplitude_m, period_s } => {
+            ObstaclePath::Oscillate { amplitude_m: Vector3::from(amplitude_m), period_s }
+        }
         PathSpec::Circle { radius_m, period_s } => ObstaclePath::Circle { radius_m, period_s },
     }
 }
@@ -243,19 +249,21 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
             l.inertial.inertia_kgm2 *= spec.mass_scale;
         }
         let model = &model;
-        let ctrl = Controller::new(model.clone(), params.clone())
-            .map_err(|e| ScenarioError::Invalid { scenario: scenario.name.clone(), message: format!("[controller] {e}") })?;
+        let ctrl = Controller::new(model.clone(), params.clone()).map_err(|e| ScenarioError::Invalid {
+            scenario: scenario.name.clone(),
+            message: format!("[controller] {e}"),
+        })?;
         let mut q0 = spec.q0_rad.clone();
-        if spec.solve_ik {
-            if let Reference::Cartesian(x, _, _) = spec.task.sample(0.0) {
-                let err = solve_ik(model, &mut q0, &x, ctrl.task_dim());
-                if err > 1e-6 {
-                    return Err(ScenarioError::Invalid {
-                        scenario: scenario.name.clone(),
-                        message: format!("the path start {x:?} is out of reach (IK error {err:.3e} m)"),
-                    }
-                    .into());
+        if spec.solve_ik
+            && let Reference::Cartesian(x, _, _) = spec.task.sample(0.0)
+        {
+            let err = solve_ik(model, &mut q0, &x, ctrl.task_dim());
+            if err > 1e-6 {
+                return Err(ScenarioError::Invalid {
+                    scenario: scenario.name.clone(),
+                    message: format!("the path start {x:?} is out of reach (IK error {err:.3e} m)"),
                 }
+                .into());
             }
         }
         world_arms.push(WorldArm::new(model.clone(), &q0, mode));
@@ -269,7 +277,10 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
             obstacle: Obstacle {
                 id: o.id.unwrap_or(i as u32),
                 shape: shape_of(&o.shape),
-                pose: sim::Pose { r: sim::Pose::rotation_rpy(o.rpy_rad[0], o.rpy_rad[1], o.rpy_rad[2]), p: Vector3::from(o.position_m) },
+                pose: sim::Pose {
+                    r: sim::Pose::rotation_rpy(o.rpy_rad[0], o.rpy_rad[1], o.rpy_rad[2]),
+                    p: Vector3::from(o.position_m),
+                },
             },
             path: path_of(&o.path),
             force_sensor: o.force_sensor,
@@ -292,7 +303,8 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
     let sub_dt = dt / scenario.substeps as f64;
     let arms_n = cell.arms.len();
     let total_links: usize = cell.arms.iter().map(|a| a.dof()).sum();
-    let mut outputs: Vec<StepOutput> = (0..arms_n).map(|_| StepOutput::with_capacity(controller::MAX_CRITICAL)).collect();
+    let mut outputs: Vec<StepOutput> =
+        (0..arms_n).map(|_| StepOutput::with_capacity(controller::MAX_CRITICAL)).collect();
     let mut series = Series {
         ee_path: vec![Vec::with_capacity(steps); arms_n],
         target_path: vec![Vec::with_capacity(steps); arms_n],
@@ -300,7 +312,8 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
     };
     let mut per_link = vec![f64::INFINITY; total_links];
     let mut min_inter = f64::INFINITY;
-    let (mut max_err, mut sum_err2, mut max_force, mut max_sensor, mut contact_time) = (0.0f64, 0.0, 0.0f64, 0.0f64, 0.0);
+    let (mut max_err, mut sum_err2, mut max_force, mut max_sensor, mut contact_time) =
+        (0.0f64, 0.0, 0.0f64, 0.0f64, 0.0);
     let mut impulse = 0.0;
     let mut abort_time = None;
     let mut step_times = Vec::with_capacity(steps);
@@ -383,7 +396,12 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
                 contact_points: &arm.link_contact_point,
                 target,
             };
-            controllers[a].step(&input, &mut outputs[a]).map_err(|source| RunError::Control { scenario: scenario.name.clone(), t_s: t, arm: a, source })?;
+            controllers[a].step(&input, &mut outputs[a]).map_err(|source| RunError::Control {
+                scenario: scenario.name.clone(),
+                t_s: t,
+                arm: a,
+                source,
+            })?;
             if let Reference::Cartesian(x, _, _) = reference {
                 series.target_path[a].push(x);
             }

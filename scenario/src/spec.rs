@@ -143,7 +143,10 @@ pub struct PoseSpec {
 impl PoseSpec {
     /// As a pose.
     pub fn pose(&self) -> sim::Pose {
-        sim::Pose { r: sim::Pose::rotation_rpy(self.rpy_rad[0], self.rpy_rad[1], self.rpy_rad[2]), p: Vector3::from(self.position_m) }
+        sim::Pose {
+            r: sim::Pose::rotation_rpy(self.rpy_rad[0], self.rpy_rad[1], self.rpy_rad[2]),
+            p: Vector3::from(self.position_m),
+        }
     }
 }
 
@@ -289,7 +292,8 @@ pub enum ScenarioError {
 impl Scenario {
     /// Parse TOML text; `source_name` labels errors.
     pub fn from_toml(text: &str, source_name: &str) -> Result<Self, ScenarioError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse { source_name: source_name.into(), message: e.to_string() })?;
+        let s: Scenario = toml::from_str(text)
+            .map_err(|e| ScenarioError::Parse { source_name: source_name.into(), message: e.to_string() })?;
         s.validate()?;
         Ok(s)
     }
@@ -313,7 +317,12 @@ impl Scenario {
             return bad(format!("robot = \"{}\" is not one of {}", self.robot, sim::robots::BUILTIN_NAMES.join(", ")));
         };
         if self.arms.len() != cell.arms.len() {
-            return bad(format!("robot {} has {} arm(s) but {} [[arms]] are given", self.robot, cell.arms.len(), self.arms.len()));
+            return bad(format!(
+                "robot {} has {} arm(s) but {} [[arms]] are given",
+                self.robot,
+                cell.arms.len(),
+                self.arms.len()
+            ));
         }
         for (i, (a, m)) in self.arms.iter().zip(&cell.arms).enumerate() {
             if a.q0_rad.len() != m.dof() {
@@ -328,20 +337,20 @@ impl Scenario {
             if let Some(k) = a.q0_rad.iter().position(|v| !v.is_finite()) {
                 return bad(format!("arms[{i}].q0_rad[{k}] is not finite"));
             }
-            if let TaskPath::JointOscillate { center_rad, amplitude_rad, period_s } = &a.task {
-                if center_rad.len() != m.dof() || amplitude_rad.len() != m.dof() || !(*period_s > 0.0) {
-                    return bad(format!("arms[{i}].task: joint-oscillate needs {} centres, {} amplitudes and period_s > 0", m.dof(), m.dof()));
+            let pos = |v: f64| v.is_finite() && v > 0.0;
+            let task_ok = match &a.task {
+                TaskPath::JointOscillate { center_rad, amplitude_rad, period_s } => {
+                    center_rad.len() == m.dof() && amplitude_rad.len() == m.dof() && pos(*period_s)
                 }
-            }
-            if let TaskPath::Line { accel_m_s2, max_velocity_m_s, .. } = &a.task {
-                if !(*accel_m_s2 > 0.0 && *max_velocity_m_s > 0.0) {
-                    return bad(format!("arms[{i}].task: accel_m_s2 and max_velocity_m_s must be > 0"));
-                }
-            }
-            if let TaskPath::Circle { radius_m, period_s, .. } = &a.task {
-                if !(*radius_m > 0.0 && *period_s > 0.0) {
-                    return bad(format!("arms[{i}].task: radius_m and period_s must be > 0"));
-                }
+                TaskPath::Line { accel_m_s2, max_velocity_m_s, .. } => pos(*accel_m_s2) && pos(*max_velocity_m_s),
+                TaskPath::Circle { radius_m, period_s, .. } => pos(*radius_m) && pos(*period_s),
+                TaskPath::PaperPath | TaskPath::None => true,
+            };
+            if !task_ok {
+                return bad(format!(
+                    "arms[{i}].task: lengths and rates must be positive and finite (joint-oscillate needs {} centres and amplitudes)",
+                    m.dof()
+                ));
             }
         }
         for (i, o) in self.obstacles.iter().enumerate() {

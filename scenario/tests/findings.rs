@@ -22,7 +22,8 @@ fn every_finding_of_the_paper_holds() {
     }
     let findings = evaluate(&runs).unwrap();
     assert!(findings.len() >= 13, "{} findings", findings.len());
-    let failed: Vec<_> = findings.iter().filter(|f| !f.holds).map(|f| format!("{}: {}", f.figure, f.statement)).collect();
+    let failed: Vec<_> =
+        findings.iter().filter(|f| !f.holds).map(|f| format!("{}: {}", f.figure, f.statement)).collect();
     for f in &findings {
         eprintln!("[{}] {} {}", if f.holds { "ok" } else { "NO" }, f.figure, f.statement);
     }

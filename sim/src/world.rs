@@ -95,7 +95,10 @@ impl ObstaclePath {
             ObstaclePath::Circle { radius_m, period_s } => {
                 let w = TAU / period_s;
                 let (s, c) = (w * t_s).sin_cos();
-                (Vector3::new(radius_m * (c - 1.0), radius_m * s, 0.0), Vector3::new(-radius_m * w * s, radius_m * w * c, 0.0))
+                (
+                    Vector3::new(radius_m * (c - 1.0), radius_m * s, 0.0),
+                    Vector3::new(-radius_m * w * s, radius_m * w * c, 0.0),
+                )
             }
         }
     }
@@ -331,7 +334,6 @@ impl World {
         }
         self.t_s += dt_s;
         self.sync_obstacles()
-
     }
 
     /// Contact forces from the current geometry (held over the next step).
@@ -390,7 +392,14 @@ impl World {
                     self.sensor_force_n -= force;
                 }
                 if self.contacts.len() < self.contacts.capacity() {
-                    self.contacts.push(ContactInfo { arm: a, link: pr.link, other: pr.other, point, force_n: force, depth_m: depth });
+                    self.contacts.push(ContactInfo {
+                        arm: a,
+                        link: pr.link,
+                        other: pr.other,
+                        point,
+                        force_n: force,
+                        depth_m: depth,
+                    });
                 }
             }
         }

@@ -239,10 +239,10 @@ impl Controller {
                 }
             } else if crit.len() < MAX_CRITICAL {
                 crit.push(critical_from(p, avoided));
-            } else if let Some(far) = crit.iter_mut().max_by(|a, b| a.distance_m.total_cmp(&b.distance_m)) {
-                if p.distance_m < far.distance_m {
-                    *far = critical_from(p, avoided);
-                }
+            } else if let Some(far) = crit.iter_mut().max_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
+                && p.distance_m < far.distance_m
+            {
+                *far = critical_from(p, avoided);
             }
         };
         for p in &self.prox {
@@ -315,7 +315,8 @@ impl Controller {
         for (k, c) in out.status.critical.iter().enumerate() {
             self.model.point_jacobian(&self.data, c.link, &c.point_robot, &mut self.jo6);
             for col in 0..n {
-                self.jdo[(k, col)] = c.normal.x * self.jo6[(0, col)] + c.normal.y * self.jo6[(1, col)] + c.normal.z * self.jo6[(2, col)];
+                self.jdo[(k, col)] =
+                    c.normal.x * self.jo6[(0, col)] + c.normal.y * self.jo6[(1, col)] + c.normal.z * self.jo6[(2, col)];
             }
         }
     }
@@ -368,7 +369,8 @@ impl Controller {
         out.status.tracking_error = self.task_velocity(&input.target, input.q);
         let cartesian = matches!(input.target, TaskTarget::Cartesian { .. }) && !self.aborted;
         let count = out.status.critical.len();
-        let nearest = (0..count).min_by(|&a, &b| out.status.critical[a].distance_m.total_cmp(&out.status.critical[b].distance_m));
+        let nearest =
+            (0..count).min_by(|&a, &b| out.status.critical[a].distance_m.total_cmp(&out.status.critical[b].distance_m));
         self.qdot.copy_from(&self.tmp_n);
         match p.method {
             MethodKind::Ex | MethodKind::Ap => {
@@ -416,12 +418,17 @@ impl Controller {
                             continue;
                         }
                         // N J_do# ẋ_o, J_do# = J_doᵀ / (J_do J_doᵀ)
-                        let s: f64 = (0..n).map(|i| self.jdo[(k, i)] * self.jdo[(k, i)]).sum::<f64>() + p.damping_1d * p.damping_1d;
+                        let s: f64 = (0..n).map(|i| self.jdo[(k, i)] * self.jdo[(k, i)]).sum::<f64>()
+                            + p.damping_1d * p.damping_1d;
                         for i in 0..n {
                             self.tmp_n2[i] = self.jdo[(k, i)] * xo / s;
                         }
                         for i in 0..n {
-                            let v: f64 = if cartesian { (0..n).map(|j| self.nproj[(i, j)] * self.tmp_n2[j]).sum() } else { self.tmp_n2[i] };
+                            let v: f64 = if cartesian {
+                                (0..n).map(|j| self.nproj[(i, j)] * self.tmp_n2[j]).sum()
+                            } else {
+                                self.tmp_n2[i]
+                            };
                             self.qdot[i] += v;
                         }
                     }
@@ -432,7 +439,8 @@ impl Controller {
                     let c = &mut out.status.critical[k];
                     let lambda = gains::lambda(c.distance_m, p.d_m, p.order);
                     c.activation = lambda;
-                    let s: f64 = (0..n).map(|i| self.jdo[(k, i)] * self.jdo[(k, i)]).sum::<f64>() + p.damping_1d * p.damping_1d;
+                    let s: f64 =
+                        (0..n).map(|i| self.jdo[(k, i)] * self.jdo[(k, i)]).sum::<f64>() + p.damping_1d * p.damping_1d;
                     // q̇ = J_do# λ v_o + (I − λ J_do# J_do) q̇_b
                     let proj: f64 = (0..n).map(|i| self.jdo[(k, i)] * self.tmp_n[i]).sum();
                     for i in 0..n {
@@ -467,7 +475,9 @@ impl Controller {
         for (i, jnt) in self.model.joints.iter().enumerate() {
             let lim = &jnt.limits;
             let margin = 0.02;
-            if (input.q[i] >= lim.q_max_rad - margin && self.qdot[i] > 0.0) || (input.q[i] <= lim.q_min_rad + margin && self.qdot[i] < 0.0) {
+            if (input.q[i] >= lim.q_max_rad - margin && self.qdot[i] > 0.0)
+                || (input.q[i] <= lim.q_min_rad + margin && self.qdot[i] < 0.0)
+            {
                 self.qdot[i] = 0.0;
             }
             scale = scale.max(self.qdot[i].abs() / lim.qd_max_rad_s);
@@ -522,7 +532,11 @@ impl Controller {
         // φ̇ (65): H⁻¹ k_p ∇p, p = −½ Σ ((q − q_mid) / half_range)²
         for (i, j) in model.joints.iter().enumerate() {
             let l = &j.limits;
-            self.tmp_n2[i] = if p.method == MethodKind::Vf && p.null_space_kp > 0.0 && l.q_max_rad.is_finite() && l.q_min_rad.is_finite() {
+            self.tmp_n2[i] = if p.method == MethodKind::Vf
+                && p.null_space_kp > 0.0
+                && l.q_max_rad.is_finite()
+                && l.q_min_rad.is_finite()
+            {
                 let mid = 0.5 * (l.q_max_rad + l.q_min_rad);
                 let half = 0.5 * (l.q_max_rad - l.q_min_rad);
                 -p.null_space_kp * (input.q[i] - mid) / (half * half)
@@ -535,7 +549,8 @@ impl Controller {
         for i in 0..n {
             let mut v = 0.0;
             for j in 0..n {
-                v += self.ts.nbar_dot[(i, j)] * (self.tmp_n2[j] - input.qd[j]) + p.kn * self.ts.nbar[(i, j)] * (self.tmp_n2[j] - input.qd[j]);
+                v += self.ts.nbar_dot[(i, j)] * (self.tmp_n2[j] - input.qd[j])
+                    + p.kn * self.ts.nbar[(i, j)] * (self.tmp_n2[j] - input.qd[j]);
             }
             self.tmp_n[i] = v;
         }
@@ -598,7 +613,9 @@ impl Controller {
                         let normal = if side == 0 { -left } else { left };
                         let point = match p.contact_point {
                             ContactPointModel::MidLink => (a + b) * 0.5,
-                            ContactPointModel::Measured => input.contact_points.get(link).copied().unwrap_or((a + b) * 0.5),
+                            ContactPointModel::Measured => {
+                                input.contact_points.get(link).copied().unwrap_or((a + b) * 0.5)
+                            }
                         };
                         let f = normal * (alpha_t * p.f0);
                         add_jt_f(model, &self.data, link, &point, &f, &mut self.jo6, &mut self.tau_o);
@@ -624,7 +641,11 @@ impl Controller {
         }
         if any {
             for i in 0..n {
-                let v: f64 = if self.aborted { self.tau_o[i] } else { (0..n).map(|j| self.ts.nbar[(j, i)] * self.tau_o[j]).sum() };
+                let v: f64 = if self.aborted {
+                    self.tau_o[i]
+                } else {
+                    (0..n).map(|j| self.ts.nbar[(j, i)] * self.tau_o[j]).sum()
+                };
                 out.command[i] += v;
             }
         }
@@ -645,7 +666,8 @@ impl Controller {
         self.model.rnea(&mut self.data, input.qd, &zeros[..n], Gravity::On, None);
         for i in 0..n {
             let damp: f64 = (0..n).map(|j| self.data.mass_matrix[(i, j)] * -self.params.kn_1_s * input.qd[j]).sum();
-            out.command[i] = (self.data.tau[i] + damp).clamp(-self.model.joints[i].limits.tau_max_nm, self.model.joints[i].limits.tau_max_nm);
+            out.command[i] = (self.data.tau[i] + damp)
+                .clamp(-self.model.joints[i].limits.tau_max_nm, self.model.joints[i].limits.tau_max_nm);
         }
         out.mode = CommandMode::Torque;
         out.status.tracking_error = 0.0;
@@ -760,4 +782,3 @@ impl AvoidanceController for Controller {
         Ok(())
     }
 }
-

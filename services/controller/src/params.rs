@@ -201,7 +201,12 @@ impl ControllerParams {
             check(name, v, fin(v), "finite and >= 0")?;
         }
         check("alpha_t_max", self.alpha_t_max, self.alpha_t_max >= 1.0, ">= 1")?;
-        check("abort_tracking_error_m", self.abort_tracking_error_m, self.abort_tracking_error_m > 0.0, "> 0 (may be inf)")?;
+        check(
+            "abort_tracking_error_m",
+            self.abort_tracking_error_m,
+            self.abort_tracking_error_m > 0.0,
+            "> 0 (may be inf)",
+        )?;
         Ok(())
     }
 }

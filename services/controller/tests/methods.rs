@@ -19,11 +19,23 @@ fn setup() -> (ArmModel, ArmData, ObstacleSet) {
     let dir = d.link_pose[2].p - d.link_pose[1].p;
     let perp = Vector3::new(-dir.y, dir.x, 0.0).normalize();
     let o = mid + perp * 0.1;
-    let set = ObstacleSet::new(&[Obstacle { id: 0, shape: Shape::Sphere { radius_m: 0.02 }, pose: Pose::translation(o.x, o.y, 0.0) }]).unwrap();
+    let set = ObstacleSet::new(&[Obstacle {
+        id: 0,
+        shape: Shape::Sphere { radius_m: 0.02 },
+        pose: Pose::translation(o.x, o.y, 0.0),
+    }])
+    .unwrap();
     (arm, d, set)
 }
 
-fn step(arm: &ArmModel, d: &ArmData, set: &ObstacleSet, params: ControllerParams, v: Vector3<f64>, qd: &[f64]) -> StepOutput {
+fn step(
+    arm: &ArmModel,
+    d: &ArmData,
+    set: &ObstacleSet,
+    params: ControllerParams,
+    v: Vector3<f64>,
+    qd: &[f64],
+) -> StepOutput {
     let mut c = Controller::new(arm.clone(), params).unwrap();
     let input = StepInput {
         t_s: 0.0,
@@ -41,7 +53,15 @@ fn step(arm: &ArmModel, d: &ArmData, set: &ObstacleSet, params: ControllerParams
 }
 
 fn params(method: MethodKind) -> ControllerParams {
-    ControllerParams { method, d_m_m: 0.085, d_i_m: 0.09, v0_m_s: 0.1, damping_1d_m: 1e-6, damping: 1e-9, ..ControllerParams::default() }
+    ControllerParams {
+        method,
+        d_m_m: 0.085,
+        d_i_m: 0.09,
+        v0_m_s: 0.1,
+        damping_1d_m: 1e-6,
+        damping: 1e-9,
+        ..ControllerParams::default()
+    }
 }
 
 /// (end-effector velocity, velocity of the critical point along n_o, α_v v_o).
@@ -85,7 +105,8 @@ fn pt_gives_way_when_inside_dm() {
     let (arm, d, set) = setup();
     let v = Vector3::new(0.0, 0.05, 0.0);
     // Inside d_m, λ = 1: the critical point moves away at v_o whatever the task wants.
-    let out = step(&arm, &d, &set, ControllerParams { d_m_m: 0.3, d_i_m: 0.31, ..params(MethodKind::Pt) }, v, &[0.0; 4]);
+    let out =
+        step(&arm, &d, &set, ControllerParams { d_m_m: 0.3, d_i_m: 0.31, ..params(MethodKind::Pt) }, v, &[0.0; 4]);
     let c = out.status.critical.iter().min_by(|a, b| a.distance_m.total_cmp(&b.distance_m)).unwrap();
     assert_eq!(c.activation, 1.0);
     let qd = DVector::from_column_slice(&out.command[..4]);
@@ -107,7 +128,16 @@ fn vf_forces_act_in_the_null_space_only() {
     // Eq. (67): the virtual torques N̄ᵀ τ_o produce no end-effector acceleration.
     let (arm, d, set) = setup();
     let mut d2 = d.clone();
-    let p = ControllerParams { kp_1_s2: 0.0, kv_1_s: 0.0, kn_1_s: 0.0, f0_n: 5.0, d_m_m: 0.085, d_i_m: 0.09, method: MethodKind::Vf, ..ControllerParams::default() };
+    let p = ControllerParams {
+        kp_1_s2: 0.0,
+        kv_1_s: 0.0,
+        kn_1_s: 0.0,
+        f0_n: 5.0,
+        d_m_m: 0.085,
+        d_i_m: 0.09,
+        method: MethodKind::Vf,
+        ..ControllerParams::default()
+    };
     let zero = [0.0; 4];
     let with = step(&arm, &d, &set, p.clone(), Vector3::zeros(), &zero);
     let without = step(&arm, &d, &ObstacleSet::new(&[]).unwrap(), p, Vector3::zeros(), &zero);
@@ -144,6 +174,12 @@ fn bad_inputs_are_rejected() {
     let nan_box: &'static [f64] = Box::leak(Box::new(nan));
     assert!(c.step(&mk(nan_box), &mut out).unwrap_err().to_string().contains("q[1]"));
     assert!(c.step(&mk(&[0.0, 0.0, 0.0]), &mut out).unwrap_err().to_string().contains("3 values"));
-    assert!(ControllerParams { d_b_m: 0.3, ..ControllerParams::default() }.validate().unwrap_err().to_string().contains("d_b_m"));
+    assert!(
+        ControllerParams { d_b_m: 0.3, ..ControllerParams::default() }
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("d_b_m")
+    );
     assert!(ControllerParams { kn_1_s: f64::NAN, ..ControllerParams::default() }.validate().is_err());
 }

@@ -63,7 +63,11 @@ fn obstacles(n: u32, spread: f64) -> ObstacleSet {
                 1 => Shape::Capsule { half_length_m: 0.1, radius_m: 0.02 },
                 _ => Shape::Sphere { radius_m: 0.05 },
             };
-            Obstacle { id: k, shape, pose: Pose::translation(0.25 + spread * a.cos(), spread * a.sin() - 0.1, 0.3 * (k % 4) as f64) }
+            Obstacle {
+                id: k,
+                shape,
+                pose: Pose::translation(0.25 + spread * a.cos(), spread * a.sin() - 0.1, 0.3 * (k % 4) as f64),
+            }
         })
         .collect();
     ObstacleSet::new(&list).unwrap()
@@ -80,7 +84,11 @@ fn every_method_steps_without_allocating() {
     let bumpers = vec![[true, false], [false, true], [false, false], [true, true]];
     let contact_points = vec![Vector3::new(0.1, 0.0, 0.0); 4];
     for method in [MethodKind::Ex, MethodKind::Ap, MethodKind::Pt, MethodKind::Cf, MethodKind::Tf, MethodKind::Vf] {
-        let mut c = Controller::new(arm.clone(), ControllerParams { method, d_m_m: 0.3, d_i_m: 0.4, ..ControllerParams::default() }).unwrap();
+        let mut c = Controller::new(
+            arm.clone(),
+            ControllerParams { method, d_m_m: 0.3, d_i_m: 0.4, ..ControllerParams::default() },
+        )
+        .unwrap();
         let mut out = StepOutput::with_capacity(controller::MAX_CRITICAL);
         let mut step = |k: usize| {
             let input = StepInput {
@@ -105,7 +113,10 @@ fn every_method_steps_without_allocating() {
                 step(k);
             }
         });
-        assert!(out.status.critical.len() > 0 || method == MethodKind::Tf, "{method:?}: the obstacles are not active");
+        assert!(
+            !out.status.critical.is_empty() || method == MethodKind::Tf,
+            "{method:?}: the obstacles are not active"
+        );
         assert_eq!(n, 0, "{method:?}: {n} heap allocations in 199 steps");
     }
 }
@@ -121,7 +132,11 @@ fn dual_lwr_pt_with_ten_obstacles_does_not_allocate() {
     let mut g2 = ArmGeometry::new(&cell.arms[1]);
     g2.update(&d2);
     let others = [&g2];
-    let mut c = Controller::new(cell.arms[0].clone(), ControllerParams { method: MethodKind::Pt, ..ControllerParams::default() }).unwrap();
+    let mut c = Controller::new(
+        cell.arms[0].clone(),
+        ControllerParams { method: MethodKind::Pt, ..ControllerParams::default() },
+    )
+    .unwrap();
     let mut out = StepOutput::with_capacity(controller::MAX_CRITICAL);
     let qd = [0.0; 7];
     let mut target = [0.0; sim::model::MAX_DOF];
