@@ -19,34 +19,14 @@ pub struct Finding {
     pub holds: bool,
 }
 
-/// The scenarios the findings need.
-pub const NEEDED: &[&str] = &[
-    "fig4a-ex",
-    "fig4b-ap",
-    "fig5-pt",
-    "fig6-cf-compliant",
-    "fig7-cf-stiff",
-    "fig10-tf",
-    "fig12-vf",
-    "fig15-velocity",
-    "fig17-cf-stiff",
-    "fig17-cf-medium",
-    "fig17-cf-compliant",
-    "fig18-tf-bumpers",
-    "fig19-vf-0",
-    "fig19-vf-1",
-    "fig19-vf-2",
-    "fig19-vf-3",
-    "dual-lwr-self-collision",
-];
-
 fn get<'a>(runs: &'a BTreeMap<String, RunResult>, name: &str) -> Result<&'a RunResult, RunError> {
     runs.get(name).ok_or_else(|| {
         RunError::Scenario(crate::spec::ScenarioError::Unknown(format!("{name} (needed by the findings)")))
     })
 }
 
-/// Check every finding on `runs` (keyed by scenario name, holding at least [`NEEDED`]).
+/// Check every finding on `runs` (keyed by scenario name; every scenario a finding uses
+/// must be there, else an error names it).
 pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunError> {
     let mut out = Vec::new();
     let mm = |v: Option<f64>| v.map(|x| x * 1e3).unwrap_or(f64::NAN);

@@ -322,13 +322,10 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
     let mut jumps_over = 0usize;
     let mut next_snapshot = 0.0;
     let mut prox = Vec::with_capacity(1024);
-    let mut geoms: Vec<ArmGeometry> = world.arms.iter().map(|a| a.geometry().clone()).collect();
     for k in 0..=steps {
         let t = k as f64 * dt;
         // Measure: true distances over every link and obstacle.
-        for (a, arm) in world.arms.iter().enumerate() {
-            geoms[a] = arm.geometry().clone();
-        }
+        let geoms: Vec<&ArmGeometry> = world.arms.iter().map(WorldArm::geometry).collect();
         let mut step_min = f64::INFINITY;
         let mut offset = 0;
         for (a, g) in geoms.iter().enumerate() {
@@ -344,7 +341,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
         }
         if arms_n == 2 {
             prox.clear();
-            arm_arm_proximities(&geoms[0], &geoms[1], 1e3, &mut prox);
+            arm_arm_proximities(geoms[0], geoms[1], 1e3, &mut prox);
             let d = prox.iter().map(|p| p.distance_m).fold(f64::INFINITY, f64::min);
             min_inter = min_inter.min(d);
             series.inter_arm_m.push(d);
@@ -384,7 +381,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
                 Reference::Joint(q, qd) => TaskTarget::Joint { q_rad: q, qd_rad_s: qd },
                 Reference::None => TaskTarget::None,
             };
-            let others: Vec<&ArmGeometry> = (0..arms_n).filter(|&b| b != a).map(|b| &geoms[b]).collect();
+            let others: Vec<&ArmGeometry> = (0..arms_n).filter(|&b| b != a).map(|b| geoms[b]).collect();
             let arm = &world.arms[a];
             let input = StepInput {
                 t_s: t,

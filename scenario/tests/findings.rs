@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 
 use scenario::catalog::{BUILTIN, load};
-use scenario::findings::{NEEDED, evaluate};
+use scenario::findings::evaluate;
 
 #[test]
 fn every_finding_of_the_paper_holds() {
@@ -16,9 +16,6 @@ fn every_finding_of_the_paper_holds() {
         let r = scenario::run(&s, |_| {}).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(r.metrics.steps, s.steps());
         runs.insert(name.to_string(), r);
-    }
-    for n in NEEDED {
-        assert!(runs.contains_key(*n), "{n} missing from the catalog");
     }
     let findings = evaluate(&runs).unwrap();
     assert!(findings.len() >= 13, "{} findings", findings.len());

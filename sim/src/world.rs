@@ -371,7 +371,7 @@ impl World {
                     Other::Link(_) => (Vector3::zeros(), false),
                 };
                 let arm = &self.arms[a];
-                let v_robot = arm.data.velocity_at(&arm.model, pr.link, &point, arm.state.qd.as_slice());
+                let v_robot = arm.data.velocity_at(pr.link, &point, arm.state.qd.as_slice());
                 let depth_rate = (v_other - v_robot).dot(&pr.normal);
                 let f = (p.stiffness_n_m * depth + p.damping_n_s_m * depth_rate).max(0.0);
                 if f <= 0.0 {
@@ -424,8 +424,7 @@ pub fn link_side(geometry: &ArmGeometry, link: usize, normal: &Vector3<f64>) -> 
 impl ArmData {
     /// Linear velocity of the point `p` (world) fixed on `link`, from joint velocities `qd`
     /// (uses the joint axes of the last forward kinematics).
-    pub fn velocity_at(&self, model: &ArmModel, link: usize, p: &Vector3<f64>, qd: &[f64]) -> Vector3<f64> {
-        let _ = model;
+    pub fn velocity_at(&self, link: usize, p: &Vector3<f64>, qd: &[f64]) -> Vector3<f64> {
         let mut v = Vector3::zeros();
         for j in 0..=link {
             v += self.axis[j].point_velocity(p) * qd[j];

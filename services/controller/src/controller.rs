@@ -649,7 +649,6 @@ impl Controller {
                 out.command[i] += v;
             }
         }
-        let _ = xd_m_s;
         out.mode = CommandMode::Torque;
         for (i, j) in model.joints.iter().enumerate() {
             out.command[i] = out.command[i].clamp(-j.limits.tau_max_nm, j.limits.tau_max_nm);
