@@ -1,0 +1,156 @@
+//! The wire format: golden bytes derived from the postcard specification (varint
+//! integers, little-endian f64, enum variants as varint indices, sequences length-prefixed),
+//! round trips, and rejection of bad payloads.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
+use protocol::*;
+
+fn f64le(x: f64) -> Vec<u8> {
+    x.to_le_bytes().to_vec()
+}
+
+#[test]
+fn arm_command_golden_bytes() {
+    let cmd = ArmCommand { version: 1, seq: 7, stamp_ns: 1000, mode: CommandMode::Velocity, values: vec![0.5, -1.0] };
+    let mut want = vec![0x01, 0x07, 0xE8, 0x07, 0x00, 0x02];
+    want.extend(f64le(0.5));
+    want.extend(f64le(-1.0));
+    assert_eq!(encode(&cmd), want);
+    assert_eq!(decode::<ArmCommand>(&want).unwrap(), cmd);
+}
+
+#[test]
+fn arm_state_golden_bytes() {
+    let s = ArmState {
+        version: 1,
+        seq: 3,
+        stamp_ns: 5,
+        q_rad: vec![1.0],
+        qd_rad_s: vec![0.0],
+        tau_nm: vec![2.0],
+        bumpers: vec![[true, false]],
+        contact_points_m: vec![[0.0, 0.0, 0.0]],
+        held: false,
+    };
+    let mut want = vec![0x01, 0x03, 0x05, 0x01];
+    want.extend(f64le(1.0));
+    want.push(0x01);
+    want.extend(f64le(0.0));
+    want.push(0x01);
+    want.extend(f64le(2.0));
+    want.extend([0x01, 0x01, 0x00, 0x01]);
+    want.extend([0u8; 24]);
+    want.push(0x00);
+    assert_eq!(encode(&s), want);
+    assert_eq!(decode::<ArmState>(&want).unwrap(), s);
+}
+
+#[test]
+fn obstacle_set_golden_bytes() {
+    let o = ObstacleSet::new(
+        2,
+        "sc",
+        vec![ObstacleMsg {
+            id: 9,
+            shape: ShapeMsg::Capsule { half_length_m: 0.25, radius_m: 0.5 },
+            position_m: [1.0, 0.0, 0.0],
+            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            velocity_m_s: [0.0, 0.0, 0.0],
+        }],
+    );
+    let mut want = vec![0x01, 0x02, 0x02, b's', b'c', 0x01, 0x09, 0x01];
+    want.extend(f64le(0.25));
+    want.extend(f64le(0.5));
+    for x in [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0] {
+        want.extend(f64le(x));
+    }
+    assert_eq!(encode(&o), want);
+    assert_eq!(decode::<ObstacleSet>(&want).unwrap(), o);
+}
+
+#[test]
+fn every_message_round_trips() {
+    let t = TaskTargetMsg::new(4, TargetKind::Joint { q_rad: vec![0.1, 0.2], qd_rad_s: vec![0.0, 0.0] });
+    assert_eq!(decode::<TaskTargetMsg>(&encode(&t)).unwrap(), t);
+    let h = HumanPose {
+        version: 1,
+        stamp_ns: 1,
+        joints: vec![HumanJoint { name: "Head".into(), position_m: [0.0, 0.1, 1.7], confidence: 0.9 }],
+    };
+    assert_eq!(decode::<HumanPose>(&encode(&h)).unwrap(), h);
+    let c = Contacts {
+        version: 1,
+        stamp_ns: 1,
+        contacts: vec![ContactMsg { arm: 0, link: 2, point_m: [0.1; 3], force_n: [1.0, 0.0, 0.0] }],
+        sensor_force_n: [0.0, -1.0, 0.0],
+    };
+    assert_eq!(decode::<Contacts>(&encode(&c)).unwrap(), c);
+    let st = ControllerStatus {
+        version: 1,
+        seq: 1,
+        stamp_ns: 2,
+        method: "EX".into(),
+        critical: vec![],
+        min_distance_m: 0.3,
+        tracking_error: 0.001,
+        aborted: false,
+        stale_perception: true,
+        compute_time_ns: 1500,
+        dropped: vec![DropCount { topic: "state".into(), count: 3, last_reason: "NaN".into() }],
+    };
+    assert_eq!(decode::<ControllerStatus>(&encode(&st)).unwrap(), st);
+}
+
+#[test]
+fn bad_payloads_are_rejected_with_the_reason() {
+    let cmd = ArmCommand { version: 1, seq: 7, stamp_ns: 1000, mode: CommandMode::Torque, values: vec![0.5, -1.0] };
+    let good = encode(&cmd);
+    // Trailing bytes.
+    let mut long = good.clone();
+    long.push(0);
+    assert!(matches!(decode::<ArmCommand>(&long), Err(DecodeError::Trailing { extra: 1, .. })));
+    // Truncated.
+    assert!(matches!(decode::<ArmCommand>(&good[..good.len() - 1]), Err(DecodeError::Malformed { .. })));
+    // Garbage.
+    assert!(decode::<ArmCommand>(&[0xff; 3]).is_err());
+    assert!(decode::<ArmCommand>(&[]).is_err());
+    // Another version.
+    let v2 = ArmCommand { version: 2, ..cmd.clone() };
+    assert!(matches!(decode::<ArmCommand>(&encode(&v2)), Err(DecodeError::Version { got: 2, expected: 1, .. })));
+    // NaN.
+    let nan = ArmCommand { values: vec![0.5, f64::NAN], ..cmd.clone() };
+    let e = decode::<ArmCommand>(&encode(&nan)).unwrap_err().to_string();
+    assert!(e.contains("values[1]") && e.contains("NaN"), "{e}");
+    // Wrong lengths within one message.
+    let s = ArmState {
+        version: 1,
+        seq: 0,
+        stamp_ns: 0,
+        q_rad: vec![0.0; 4],
+        qd_rad_s: vec![0.0; 3],
+        tau_nm: vec![0.0; 4],
+        bumpers: vec![],
+        contact_points_m: vec![],
+        held: false,
+    };
+    let e = decode::<ArmState>(&encode(&s)).unwrap_err().to_string();
+    assert!(e.contains("qd_rad_s") && e.contains("expected 4"), "{e}");
+    let ok = ArmState { qd_rad_s: vec![0.0; 4], ..s };
+    assert!(ok.validate_for(7).is_err() && ok.validate_for(4).is_ok());
+    // Non-unit quaternion.
+    let o = ObstacleSet::new(
+        0,
+        "x",
+        vec![ObstacleMsg {
+            id: 0,
+            shape: ShapeMsg::Sphere { radius_m: 0.1 },
+            position_m: [0.0; 3],
+            orientation_xyzw: [0.0; 4],
+            velocity_m_s: [0.0; 3],
+        }],
+    );
+    assert!(decode::<ObstacleSet>(&encode(&o)).unwrap_err().to_string().contains("orientation"));
+    // A message of another type does not pass for this one.
+    assert!(decode::<ArmState>(&good).is_err());
+}
