@@ -6,10 +6,10 @@
 
 pub mod catalog;
 pub mod findings;
-pub mod path;
 pub mod plot;
 pub mod run;
 pub mod spec;
 
-pub use run::{Metrics, RunResult, run};
+pub use perception::path;
+pub use run::{Metrics, RunResult, build, run};
 pub use spec::{Scenario, ScenarioError};

@@ -3,14 +3,15 @@
 
 use std::time::Instant;
 
-use controller::{AvoidanceController, CommandMode, Controller, StepInput, StepOutput, TaskTarget};
+use controller::ControlCore;
 use nalgebra::{Matrix6xX, Vector3};
+use perception::{Reference, ScenarioSource};
 use serde::Serialize;
 use sim::distance::{ArmGeometry, Obstacle, Other, Shape, arm_arm_proximities, arm_obstacle_proximities};
 use sim::world::{ContactParams, ControlMode, ObstaclePath, World, WorldArm, WorldObstacle};
 use sim::{ArmData, ArmModel, Cell};
+use simulator::SimCore;
 
-use crate::path::Reference;
 use crate::spec::{PathSpec, Scenario, ScenarioError, ShapeSpec};
 
 /// Step-time percentiles (µs of wall clock for all arms' controller steps of one period).
@@ -146,7 +147,15 @@ pub enum RunError {
         /// Arm.
         arm: usize,
         /// Cause.
-        source: controller::ControlError,
+        source: controller::CoreError,
+    },
+    /// The simulator refused a command.
+    #[error("{scenario}: {source}")]
+    Command {
+        /// Scenario.
+        scenario: String,
+        /// Cause.
+        source: simulator::CommandError,
     },
 }
 
@@ -229,15 +238,15 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[k.min(sorted.len() - 1)]
 }
 
-/// Run `scenario` to the end; `progress` is called with the completed fraction now and
-/// then.
-pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResult, RunError> {
+/// The pieces of a scenario: the simulated world, one controller core per arm, and the
+/// perception source of obstacles and task targets. `veer scenario run` steps them
+/// in-process; the services (`veer sim`, `veer control`, `veer perceive`) take one each.
+pub fn build(scenario: &Scenario) -> Result<(World, Vec<ControlCore>, ScenarioSource), RunError> {
     scenario.validate()?;
     let cell = cell_of(scenario)?;
     let params = scenario.controller.clone();
-    let method = params.method;
-    let mode = if method.is_torque_level() { ControlMode::Torque } else { ControlMode::Velocity };
-    let mut controllers = Vec::new();
+    let mode = if params.method.is_torque_level() { ControlMode::Torque } else { ControlMode::Velocity };
+    let mut models = Vec::new();
     let mut world_arms = Vec::new();
     for (spec, model) in scenario.arms.iter().zip(&cell.arms) {
         let mut model = model.clone();
@@ -248,16 +257,17 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
             l.inertial.mass_kg *= spec.mass_scale;
             l.inertial.inertia_kgm2 *= spec.mass_scale;
         }
-        let model = &model;
-        let ctrl = Controller::new(model.clone(), params.clone()).map_err(|e| ScenarioError::Invalid {
-            scenario: scenario.name.clone(),
-            message: format!("[controller] {e}"),
-        })?;
+        let task_dim = controller::Controller::new(model.clone(), params.clone())
+            .map_err(|e| ScenarioError::Invalid {
+                scenario: scenario.name.clone(),
+                message: format!("[controller] {e}"),
+            })?
+            .task_dim();
         let mut q0 = spec.q0_rad.clone();
         if spec.solve_ik
             && let Reference::Cartesian(x, _, _) = spec.task.sample(0.0)
         {
-            let err = solve_ik(model, &mut q0, &x, ctrl.task_dim());
+            let err = solve_ik(&model, &mut q0, &x, task_dim);
             if err > 1e-6 {
                 return Err(ScenarioError::Invalid {
                     scenario: scenario.name.clone(),
@@ -267,7 +277,17 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
             }
         }
         world_arms.push(WorldArm::new(model.clone(), &q0, mode));
-        controllers.push(ctrl);
+        models.push(model);
+    }
+    let mut cores = Vec::new();
+    for (a, model) in models.iter().enumerate() {
+        let others: Vec<ArmModel> =
+            models.iter().enumerate().filter(|(b, _)| *b != a).map(|(_, m)| m.clone()).collect();
+        let core = ControlCore::new(model.clone(), params.clone(), others).map_err(|e| ScenarioError::Invalid {
+            scenario: scenario.name.clone(),
+            message: format!("[controller] {e}"),
+        })?;
+        cores.push(core);
     }
     let obstacles: Vec<WorldObstacle> = scenario
         .obstacles
@@ -293,18 +313,29 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
         bumper_threshold_n: c.bumper_threshold_n,
         velocity_gain_1_s: c.velocity_gain_1_s,
     };
+    let source = ScenarioSource::new(obstacles.clone(), scenario.arms.iter().map(|a| a.task.clone()).collect());
+    let world = World::new(world_arms, obstacles, contact).map_err(|source| RunError::World {
+        scenario: scenario.name.clone(),
+        t_s: 0.0,
+        source,
+    })?;
+    Ok((world, cores, source))
+}
+
+/// Run `scenario` to the end; `progress` is called with the completed fraction now and
+/// then.
+pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResult, RunError> {
+    let (world, mut cores, source) = build(scenario)?;
+    let method = scenario.controller.method;
+    let arms_n = world.arms.len();
+    let total_links: usize = world.arms.iter().map(|a| a.model.dof()).sum();
+    let mut sim = SimCore::new(world, scenario.control_rate_hz, scenario.substeps);
     let world_err = |t_s: f64| {
         let name = scenario.name.clone();
         move |source| RunError::World { scenario: name, t_s, source }
     };
-    let mut world = World::new(world_arms, obstacles, contact).map_err(world_err(0.0))?;
     let steps = scenario.steps();
     let dt = scenario.dt_s();
-    let sub_dt = dt / scenario.substeps as f64;
-    let arms_n = cell.arms.len();
-    let total_links: usize = cell.arms.iter().map(|a| a.dof()).sum();
-    let mut outputs: Vec<StepOutput> =
-        (0..arms_n).map(|_| StepOutput::with_capacity(controller::MAX_CRITICAL)).collect();
     let mut series = Series {
         ee_path: vec![Vec::with_capacity(steps); arms_n],
         target_path: vec![Vec::with_capacity(steps); arms_n],
@@ -322,8 +353,13 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
     let mut jumps_over = 0usize;
     let mut next_snapshot = 0.0;
     let mut prox = Vec::with_capacity(1024);
+    let control_err = |t_s: f64, arm: usize| {
+        let name = scenario.name.clone();
+        move |source| RunError::Control { scenario: name, t_s, arm, source }
+    };
     for k in 0..=steps {
         let t = k as f64 * dt;
+        let world = sim.world();
         // Measure: true distances over every link and obstacle.
         let geoms: Vec<&ArmGeometry> = world.arms.iter().map(WorldArm::geometry).collect();
         let mut step_min = f64::INFINITY;
@@ -369,59 +405,42 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
         if k == steps {
             break;
         }
-        // Control.
-        let started = Instant::now();
+        // Perception, then control: the same messages the services exchange over the bus.
+        let obstacles = source.obstacles(t);
+        let states: Vec<protocol::ArmState> = (0..arms_n).map(|a| sim.state(a)).collect();
         let mut step_err: f64 = 0.0;
         let mut step_act: f64 = 0.0;
+        let mut step_us = 0.0;
+        let mut commands = Vec::with_capacity(arms_n);
         for a in 0..arms_n {
-            let spec = &scenario.arms[a];
-            let reference = spec.task.sample(t);
-            let target = match reference {
-                Reference::Cartesian(x, v, acc) => TaskTarget::Cartesian { x_m: x, xd_m_s: v, xdd_m_s2: acc },
-                Reference::Joint(q, qd) => TaskTarget::Joint { q_rad: q, qd_rad_s: qd },
-                Reference::None => TaskTarget::None,
-            };
-            let others: Vec<&ArmGeometry> = (0..arms_n).filter(|&b| b != a).map(|b| geoms[b]).collect();
-            let arm = &world.arms[a];
-            let input = StepInput {
-                t_s: t,
-                q: arm.state.q.as_slice(),
-                qd: arm.state.qd.as_slice(),
-                obstacles: world.obstacle_set(),
-                other_arms: &others,
-                bumpers: &arm.bumpers,
-                contact_points: &arm.link_contact_point,
-                target,
-            };
-            controllers[a].step(&input, &mut outputs[a]).map_err(|source| RunError::Control {
-                scenario: scenario.name.clone(),
-                t_s: t,
-                arm: a,
-                source,
-            })?;
-            if let Reference::Cartesian(x, _, _) = reference {
-                series.target_path[a].push(x);
+            let core = &mut cores[a];
+            let target = source.target(a, t);
+            core.on_obstacles(&obstacles).map_err(control_err(t, a))?;
+            core.on_target(&target).map_err(control_err(t, a))?;
+            for (i, b) in (0..arms_n).filter(|&b| b != a).enumerate() {
+                core.on_other_state(i, &states[b]).map_err(control_err(t, a))?;
             }
-            series.ee_path[a].push(outputs[a].status.ee_m);
-            step_err = step_err.max(outputs[a].status.tracking_error);
-            step_act = step_act.max(outputs[a].status.max_activation);
-            if outputs[a].status.aborted && abort_time.is_none() {
+            let started = Instant::now();
+            let (cmd, _status) = core.step(&states[a]).map_err(control_err(t, a))?;
+            step_us += started.elapsed().as_secs_f64() * 1e6;
+            let st = &core.output().status;
+            if let protocol::TargetKind::Cartesian { x_m, .. } = target.target {
+                series.target_path[a].push(Vector3::from(x_m));
+            }
+            series.ee_path[a].push(st.ee_m);
+            step_err = step_err.max(st.tracking_error);
+            step_act = step_act.max(st.max_activation);
+            if st.aborted && abort_time.is_none() {
                 abort_time = Some(t);
             }
+            commands.push(cmd);
         }
-        step_times.push(started.elapsed().as_secs_f64() * 1e6);
-        for a in 0..arms_n {
-            let n = world.arms[a].model.dof();
-            let out = &outputs[a];
-            let arm = &mut world.arms[a];
-            arm.mode = match out.mode {
-                CommandMode::Velocity => ControlMode::Velocity,
-                CommandMode::Torque => ControlMode::Torque,
-            };
-            arm.command.copy_from_slice(&out.command[..n]);
+        step_times.push(step_us);
+        for (a, cmd) in commands.iter().enumerate() {
+            sim.command(a, cmd).map_err(|source| RunError::Command { scenario: scenario.name.clone(), source })?;
         }
         if !method.is_torque_level() {
-            let cmd: Vec<f64> = outputs[0].command[..world.arms[0].model.dof()].to_vec();
+            let cmd = commands[0].values.clone();
             if let Some(prev) = &prev_cmd {
                 let jump = prev.iter().zip(&cmd).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                 max_jump = max_jump.max(jump);
@@ -440,10 +459,8 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
         series.contact_force_n.push(force);
         series.sensor_force_n.push(sensor);
         series.activation.push(step_act);
-        for _ in 0..scenario.substeps {
-            let t_now = world.t_s;
-            world.step(sub_dt).map_err(world_err(t_now))?;
-        }
+        let t_now = sim.world().t_s;
+        sim.step().map_err(world_err(t_now))?;
         if k % 200 == 0 {
             progress(k as f64 / steps as f64);
         }

@@ -96,7 +96,7 @@ fn dual(c: &mut Criterion) {
             .collect();
         let mut outs =
             [StepOutput::with_capacity(controller::MAX_CRITICAL), StepOutput::with_capacity(controller::MAX_CRITICAL)];
-        let others: [[&ArmGeometry; 1]; 2] = [[&geoms[1].0], [&geoms[0].0]];
+        let others: [[ArmGeometry; 1]; 2] = [[geoms[1].0.clone()], [geoms[0].0.clone()]];
         let mut both = || {
             for a in 0..2 {
                 let input = StepInput {

@@ -42,7 +42,7 @@ pub struct StepInput<'a> {
     /// Obstacles at this time.
     pub obstacles: &'a ObstacleSet,
     /// Other arms of the cell, for self-collision avoidance.
-    pub other_arms: &'a [&'a ArmGeometry],
+    pub other_arms: &'a [ArmGeometry],
     /// Bumper switches per link, `[left, right]` (empty when the arm has none).
     pub bumpers: &'a [[bool; 2]],
     /// Measured contact point per link (used by TF with the measured contact model).

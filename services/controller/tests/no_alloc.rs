@@ -131,7 +131,7 @@ fn dual_lwr_pt_with_ten_obstacles_does_not_allocate() {
     cell.arms[1].forward_kinematics(&mut d2, &q2);
     let mut g2 = ArmGeometry::new(&cell.arms[1]);
     g2.update(&d2);
-    let others = [&g2];
+    let others = [g2];
     let mut c = Controller::new(
         cell.arms[0].clone(),
         ControllerParams { method: MethodKind::Pt, ..ControllerParams::default() },

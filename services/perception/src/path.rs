@@ -56,8 +56,8 @@ pub enum TaskPath {
 pub enum Reference {
     /// Position, velocity, acceleration (m, m/s, m/s²).
     Cartesian(Vector3<f64>, Vector3<f64>, Vector3<f64>),
-    /// Joint positions and velocities.
-    Joint([f64; MAX_DOF], [f64; MAX_DOF]),
+    /// Joint positions and velocities, and how many joints are used.
+    Joint([f64; MAX_DOF], [f64; MAX_DOF], usize),
     /// No task.
     None,
 }
@@ -129,7 +129,7 @@ impl TaskPath {
                     q[i] = c + a * (w * t_s).sin();
                     qd[i] = a * w * (w * t_s).cos();
                 }
-                Reference::Joint(q, qd)
+                Reference::Joint(q, qd, center_rad.len().min(MAX_DOF))
             }
             TaskPath::None => Reference::None,
         }

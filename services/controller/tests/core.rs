@@ -1,0 +1,72 @@
+//! The controller core behind messages: stale perception stops the task, avoidance goes on.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
+use controller::{ControlCore, ControllerParams, MethodKind};
+use protocol::{ArmState, ObstacleMsg, ObstacleSet, SCHEMA_VERSION, ShapeMsg, TargetKind, TaskTargetMsg};
+
+fn state(stamp_ns: u64) -> ArmState {
+    ArmState {
+        version: SCHEMA_VERSION,
+        seq: 1,
+        stamp_ns,
+        q_rad: vec![0.3, 0.5, 0.6, 0.4],
+        qd_rad_s: vec![0.0; 4],
+        tau_nm: vec![0.0; 4],
+        bumpers: vec![],
+        contact_points_m: vec![],
+        held: false,
+    }
+}
+
+#[test]
+fn stale_perception_stops_the_task_but_not_avoidance() {
+    let mut c = ControlCore::new(
+        sim::robots::lab_arm(),
+        ControllerParams { method: MethodKind::Ex, ..ControllerParams::default() },
+        vec![],
+    )
+    .unwrap();
+    let obstacle = ObstacleSet::new(
+        0,
+        "test",
+        vec![ObstacleMsg {
+            id: 4,
+            shape: ShapeMsg::Sphere { radius_m: 0.02 },
+            position_m: [0.25, 0.25, 0.0],
+            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            velocity_m_s: [0.0; 3],
+        }],
+    );
+    c.on_obstacles(&obstacle).unwrap();
+    c.on_target(&TaskTargetMsg::new(
+        0,
+        TargetKind::Cartesian { x_m: [0.5, 0.1, 0.0], xd_m_s: [0.0, 0.2, 0.0], xdd_m_s2: [0.0; 3] },
+    ))
+    .unwrap();
+    let (fresh_cmd, fresh) = c.step(&state(50_000_000)).unwrap();
+    assert!(!fresh.stale_perception);
+    assert!(fresh.tracking_error > 0.0);
+    // 200 ms later with no new perception: stale; the task stops, avoidance still acts.
+    let (stale_cmd, stale) = c.step(&state(250_000_000)).unwrap();
+    assert!(stale.stale_perception);
+    assert!(!stale.critical.is_empty() && stale.critical[0].other == 4, "still avoiding obstacle 4");
+    assert_ne!(fresh_cmd.values, stale_cmd.values);
+    // Without the task and the obstacle's push, the command is the pure avoidance term:
+    // a fresh target restores the task.
+    c.on_obstacles(&ObstacleSet { stamp_ns: 250_000_000, ..obstacle.clone() }).unwrap();
+    c.on_target(&TaskTargetMsg::new(
+        250_000_000,
+        TargetKind::Cartesian { x_m: [0.5, 0.1, 0.0], xd_m_s: [0.0, 0.2, 0.0], xdd_m_s2: [0.0; 3] },
+    ))
+    .unwrap();
+    let (_, back) = c.step(&state(260_000_000)).unwrap();
+    assert!(!back.stale_perception);
+    // Wrong joint counts are refused.
+    let mut bad = state(0);
+    bad.q_rad.pop();
+    assert!(c.step(&bad).is_err());
+    assert!(
+        c.on_target(&TaskTargetMsg::new(0, TargetKind::Joint { q_rad: vec![0.0; 7], qd_rad_s: vec![0.0; 7] })).is_err()
+    );
+}
