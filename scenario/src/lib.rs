@@ -7,6 +7,7 @@
 pub mod catalog;
 pub mod findings;
 pub mod plot;
+pub mod record;
 pub mod run;
 pub mod spec;
 

@@ -7,11 +7,12 @@ use controller::ControlCore;
 use nalgebra::{Matrix6xX, Vector3};
 use perception::{Reference, ScenarioSource};
 use serde::Serialize;
-use sim::distance::{ArmGeometry, Obstacle, Other, Shape, arm_arm_proximities, arm_obstacle_proximities};
+use sim::distance::{Obstacle, Shape};
 use sim::world::{ContactParams, ControlMode, ObstaclePath, World, WorldArm, WorldObstacle};
 use sim::{ArmData, ArmModel, Cell};
 use simulator::SimCore;
 
+use crate::record::Recorder;
 use crate::spec::{PathSpec, Scenario, ScenarioError, ShapeSpec};
 
 /// Step-time percentiles (µs of wall clock for all arms' controller steps of one period).
@@ -223,20 +224,7 @@ pub fn solve_ik(model: &ArmModel, q: &mut [f64], x: &Vector3<f64>, m: usize) -> 
     err
 }
 
-fn chain_points(model: &ArmModel, d: &ArmData) -> Vec<Vector3<f64>> {
-    let mut pts = vec![model.base.p];
-    pts.extend(d.link_pose.iter().map(|p| p.p));
-    pts.push(d.ee_pose.p);
-    pts
-}
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[k.min(sorted.len() - 1)]
-}
 
 /// The pieces of a scenario: the simulated world, one controller core per arm, and the
 /// perception source of obstacles and task targets. `veer scenario run` steps them
@@ -326,91 +314,24 @@ pub fn build(scenario: &Scenario) -> Result<(World, Vec<ControlCore>, ScenarioSo
 /// then.
 pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResult, RunError> {
     let (world, mut cores, source) = build(scenario)?;
-    let method = scenario.controller.method;
     let arms_n = world.arms.len();
-    let total_links: usize = world.arms.iter().map(|a| a.model.dof()).sum();
+    let mut rec = Recorder::new(scenario, &world);
     let mut sim = SimCore::new(world, scenario.control_rate_hz, scenario.substeps);
-    let world_err = |t_s: f64| {
-        let name = scenario.name.clone();
-        move |source| RunError::World { scenario: name, t_s, source }
-    };
     let steps = scenario.steps();
     let dt = scenario.dt_s();
-    let mut series = Series {
-        ee_path: vec![Vec::with_capacity(steps); arms_n],
-        target_path: vec![Vec::with_capacity(steps); arms_n],
-        ..Series::default()
-    };
-    let mut per_link = vec![f64::INFINITY; total_links];
-    let mut min_inter = f64::INFINITY;
-    let (mut max_err, mut sum_err2, mut max_force, mut max_sensor, mut contact_time) =
-        (0.0f64, 0.0, 0.0f64, 0.0f64, 0.0);
-    let mut impulse = 0.0;
-    let mut abort_time = None;
-    let mut step_times = Vec::with_capacity(steps);
-    let mut prev_cmd: Option<Vec<f64>> = None;
-    let mut max_jump: f64 = 0.0;
-    let mut jumps_over = 0usize;
-    let mut next_snapshot = 0.0;
-    let mut prox = Vec::with_capacity(1024);
     let control_err = |t_s: f64, arm: usize| {
         let name = scenario.name.clone();
         move |source| RunError::Control { scenario: name, t_s, arm, source }
     };
     for k in 0..=steps {
         let t = k as f64 * dt;
-        let world = sim.world();
-        // Measure: true distances over every link and obstacle.
-        let geoms: Vec<&ArmGeometry> = world.arms.iter().map(WorldArm::geometry).collect();
-        let mut step_min = f64::INFINITY;
-        let mut offset = 0;
-        for (a, g) in geoms.iter().enumerate() {
-            prox.clear();
-            arm_obstacle_proximities(g, world.obstacle_set(), 1e3, &mut prox);
-            for p in &prox {
-                if let Other::Obstacle(_) = p.other {
-                    per_link[offset + p.link] = per_link[offset + p.link].min(p.distance_m);
-                    step_min = step_min.min(p.distance_m);
-                }
-            }
-            offset += world.arms[a].model.dof();
-        }
-        if arms_n == 2 {
-            prox.clear();
-            arm_arm_proximities(geoms[0], geoms[1], 1e3, &mut prox);
-            let d = prox.iter().map(|p| p.distance_m).fold(f64::INFINITY, f64::min);
-            min_inter = min_inter.min(d);
-            series.inter_arm_m.push(d);
-        }
-        let force: f64 = world.contacts.iter().map(|c| c.force_n.norm()).sum();
-        let sensor = world.sensor_force_n.norm();
-        if k > 0 {
-            max_force = max_force.max(force);
-            max_sensor = max_sensor.max(sensor);
-            if !world.contacts.is_empty() {
-                contact_time += dt;
-            }
-            impulse += force * dt;
-        }
-        if t + 1e-12 >= next_snapshot {
-            next_snapshot += scenario.plot.snapshot_every_s;
-            series.snapshots.push(Snapshot {
-                t_s: t,
-                arms: world.arms.iter().map(|a| chain_points(&a.model, a.data())).collect(),
-                obstacles: (0..world.obstacles.len())
-                    .map(|i| Obstacle { pose: world.obstacle_state(i).0, ..world.obstacles[i].obstacle.clone() })
-                    .collect(),
-            });
-        }
+        rec.measure(k, t, sim.world());
         if k == steps {
             break;
         }
         // Perception, then control: the same messages the services exchange over the bus.
         let obstacles = source.obstacles(t);
         let states: Vec<protocol::ArmState> = (0..arms_n).map(|a| sim.state(a)).collect();
-        let mut step_err: f64 = 0.0;
-        let mut step_act: f64 = 0.0;
-        let mut step_us = 0.0;
         let mut commands = Vec::with_capacity(arms_n);
         for a in 0..arms_n {
             let core = &mut cores[a];
@@ -421,78 +342,26 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
                 core.on_other_state(i, &states[b]).map_err(control_err(t, a))?;
             }
             let started = Instant::now();
-            let (cmd, _status) = core.step(&states[a]).map_err(control_err(t, a))?;
-            step_us += started.elapsed().as_secs_f64() * 1e6;
-            let st = &core.output().status;
-            if let protocol::TargetKind::Cartesian { x_m, .. } = target.target {
-                series.target_path[a].push(Vector3::from(x_m));
-            }
-            series.ee_path[a].push(st.ee_m);
-            step_err = step_err.max(st.tracking_error);
-            step_act = step_act.max(st.max_activation);
-            if st.aborted && abort_time.is_none() {
-                abort_time = Some(t);
-            }
+            let (cmd, status) = core.step(&states[a]).map_err(control_err(t, a))?;
+            let step_us = started.elapsed().as_secs_f64() * 1e6;
+            let target_m = match target.target {
+                protocol::TargetKind::Cartesian { x_m, .. } => Some(Vector3::from(x_m)),
+                _ => None,
+            };
+            rec.control(t, a, &status, &cmd, sim.world().arms[a].data().ee_pose.p, target_m, step_us);
             commands.push(cmd);
         }
-        step_times.push(step_us);
+        rec.end_step(t);
         for (a, cmd) in commands.iter().enumerate() {
             sim.command(a, cmd).map_err(|source| RunError::Command { scenario: scenario.name.clone(), source })?;
         }
-        if !method.is_torque_level() {
-            let cmd = commands[0].values.clone();
-            if let Some(prev) = &prev_cmd {
-                let jump = prev.iter().zip(&cmd).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                max_jump = max_jump.max(jump);
-                if jump > 1.0 {
-                    jumps_over += 1;
-                }
-            }
-            series.command_arm0.push(cmd.clone());
-            prev_cmd = Some(cmd);
-        }
-        max_err = max_err.max(step_err);
-        sum_err2 += step_err * step_err;
-        series.t_s.push(t);
-        series.min_distance_m.push(step_min);
-        series.tracking_error.push(step_err);
-        series.contact_force_n.push(force);
-        series.sensor_force_n.push(sensor);
-        series.activation.push(step_act);
         let t_now = sim.world().t_s;
-        sim.step().map_err(world_err(t_now))?;
+        sim.step().map_err(|source| RunError::World { scenario: scenario.name.clone(), t_s: t_now, source })?;
         if k % 200 == 0 {
             progress(k as f64 / steps as f64);
         }
     }
     progress(1.0);
-    step_times.sort_by(f64::total_cmp);
-    let finite = |v: f64| if v.is_finite() { Some(v) } else { None };
-    let overall = per_link.iter().copied().fold(f64::INFINITY, f64::min);
-    let metrics = Metrics {
-        scenario: scenario.name.clone(),
-        method: method.label().into(),
-        steps,
-        duration_s: scenario.duration_s,
-        min_distance_m: finite(overall),
-        min_distance_per_link_m: per_link.iter().map(|v| finite(*v)).collect(),
-        max_tracking_error_m: max_err,
-        rms_tracking_error_m: (sum_err2 / steps.max(1) as f64).sqrt(),
-        max_contact_force_n: max_force,
-        max_sensor_force_n: max_sensor,
-        contact_time_s: contact_time,
-        contact_impulse_n_s: impulse,
-        mean_contact_force_n: if contact_time > 0.0 { impulse / contact_time } else { 0.0 },
-        aborted: abort_time.is_some(),
-        abort_time_s: abort_time,
-        max_command_jump_rad_s: if method.is_torque_level() { None } else { Some(max_jump) },
-        command_jumps_over_1_rad_s: if method.is_torque_level() { None } else { Some(jumps_over) },
-        step_time_us: StepTime {
-            p50: percentile(&step_times, 0.5),
-            p99: percentile(&step_times, 0.99),
-            max: step_times.last().copied().unwrap_or(0.0),
-        },
-        min_inter_arm_distance_m: if arms_n == 2 { finite(min_inter) } else { None },
-    };
+    let (metrics, series) = rec.finish();
     Ok(RunResult { scenario: scenario.clone(), metrics, series })
 }
