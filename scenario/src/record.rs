@@ -4,13 +4,30 @@
 
 use nalgebra::Vector3;
 use protocol::{ArmCommand, ControllerStatus};
-use sim::ArmModel;
 use sim::ArmData;
+use sim::ArmModel;
 use sim::distance::{ArmGeometry, Obstacle, Other, Proximity, arm_arm_proximities, arm_obstacle_proximities};
 use sim::world::{World, WorldArm};
 
 use crate::run::{Metrics, Series, Snapshot, StepTime};
 use crate::spec::Scenario;
+
+/// What one arm's controller did in one control step.
+#[derive(Debug, Clone, Copy)]
+pub struct ArmObservation<'a> {
+    /// Arm index.
+    pub arm: usize,
+    /// The controller's status.
+    pub status: &'a ControllerStatus,
+    /// Its command.
+    pub cmd: &'a ArmCommand,
+    /// End-effector position (m).
+    pub ee_m: Vector3<f64>,
+    /// Desired end-effector position (Cartesian tasks).
+    pub target_m: Option<Vector3<f64>>,
+    /// Controller compute time (µs, wall clock).
+    pub step_us: f64,
+}
 
 /// Accumulates [`Metrics`] and [`Series`].
 #[derive(Debug, Clone)]
@@ -66,7 +83,11 @@ impl Recorder {
         let links = world.arms.iter().map(|a| a.model.dof()).sum();
         Self {
             scenario: scenario.clone(),
-            series: Series { ee_path: vec![Vec::with_capacity(steps); arms], target_path: vec![Vec::with_capacity(steps); arms], ..Series::default() },
+            series: Series {
+                ee_path: vec![Vec::with_capacity(steps); arms],
+                target_path: vec![Vec::with_capacity(steps); arms],
+                ..Series::default()
+            },
             per_link: vec![f64::INFINITY; links],
             min_inter: f64::INFINITY,
             max_err: 0.0,
@@ -132,7 +153,9 @@ impl Recorder {
             self.series.snapshots.push(Snapshot {
                 t_s,
                 arms: world.arms.iter().map(|a| chain_points(&a.model, a.data())).collect(),
-                obstacles: (0..world.obstacles.len()).map(|i| Obstacle { pose: world.obstacle_state(i).0, ..world.obstacles[i].obstacle.clone() }).collect(),
+                obstacles: (0..world.obstacles.len())
+                    .map(|i| Obstacle { pose: world.obstacle_state(i).0, ..world.obstacles[i].obstacle.clone() })
+                    .collect(),
             });
         }
         self.step_err = 0.0;
@@ -140,8 +163,9 @@ impl Recorder {
         self.step_us = 0.0;
     }
 
-    /// Observe what the controller of arm `arm` did at time `t_s`.
-    pub fn control(&mut self, t_s: f64, arm: usize, status: &ControllerStatus, cmd: &ArmCommand, ee_m: Vector3<f64>, target_m: Option<Vector3<f64>>, step_us: f64) {
+    /// Observe what the controller of one arm did at time `t_s`.
+    pub fn control(&mut self, t_s: f64, o: &ArmObservation<'_>) {
+        let ArmObservation { arm, status, cmd, ee_m, target_m, step_us } = *o;
         if let Some(x) = target_m {
             self.series.target_path[arm].push(x);
         }

@@ -12,7 +12,7 @@ use sim::world::{ContactParams, ControlMode, ObstaclePath, World, WorldArm, Worl
 use sim::{ArmData, ArmModel, Cell};
 use simulator::SimCore;
 
-use crate::record::Recorder;
+use crate::record::{ArmObservation, Recorder};
 use crate::spec::{PathSpec, Scenario, ScenarioError, ShapeSpec};
 
 /// Step-time percentiles (µs of wall clock for all arms' controller steps of one period).
@@ -224,8 +224,6 @@ pub fn solve_ik(model: &ArmModel, q: &mut [f64], x: &Vector3<f64>, m: usize) -> 
     err
 }
 
-
-
 /// The pieces of a scenario: the simulated world, one controller core per arm, and the
 /// perception source of obstacles and task targets. `veer scenario run` steps them
 /// in-process; the services (`veer sim`, `veer control`, `veer perceive`) take one each.
@@ -348,7 +346,8 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
                 protocol::TargetKind::Cartesian { x_m, .. } => Some(Vector3::from(x_m)),
                 _ => None,
             };
-            rec.control(t, a, &status, &cmd, sim.world().arms[a].data().ee_pose.p, target_m, step_us);
+            let ee_m = sim.world().arms[a].data().ee_pose.p;
+            rec.control(t, &ArmObservation { arm: a, status: &status, cmd: &cmd, ee_m, target_m, step_us });
             commands.push(cmd);
         }
         rec.end_step(t);
