@@ -30,6 +30,7 @@ builtin![
     "fig19-vf-2",
     "fig19-vf-3",
     "dual-lwr-self-collision",
+    "demo-dual-lwr",
 ];
 
 /// A built-in scenario by name, or a scenario file by path.

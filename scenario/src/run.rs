@@ -316,13 +316,13 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
     let mut rec = Recorder::new(scenario, &world);
     let mut sim = SimCore::new(world, scenario.control_rate_hz, scenario.substeps);
     let steps = scenario.steps();
-    let dt = scenario.dt_s();
     let control_err = |t_s: f64, arm: usize| {
         let name = scenario.name.clone();
         move |source| RunError::Control { scenario: name, t_s, arm, source }
     };
     for k in 0..=steps {
-        let t = k as f64 * dt;
+        // Time comes from the state stamp, as it does for the services on the bus.
+        let t = sim.t_s();
         rec.measure(k, t, sim.world());
         if k == steps {
             break;

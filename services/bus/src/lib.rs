@@ -43,23 +43,23 @@ impl Mode {
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct BusArgs {
     /// Zenoh JSON5 configuration file; the flags below override what it sets.
-    #[arg(long, value_name = "FILE", global = true)]
+    #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
     /// Zenoh mode: peer, client or router. Default: the file's, else peer.
-    #[arg(long, value_enum, global = true)]
+    #[arg(long, value_enum)]
     pub mode: Option<Mode>,
     /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).
-    #[arg(long, value_name = "ENDPOINT", global = true)]
+    #[arg(long, value_name = "ENDPOINT")]
     pub connect: Vec<String>,
     /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
-    #[arg(long, value_name = "ENDPOINT", global = true)]
+    #[arg(long, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// Cell name: every key is `veer/<cell>/…`.
-    #[arg(long, default_value = "lab", global = true)]
+    #[arg(long, default_value = "lab")]
     pub cell: String,
     /// Find peers by UDP multicast scouting (off by default: a lab network is not a
     /// laptop's loopback; give --connect/--listen instead).
-    #[arg(long, global = true)]
+    #[arg(long)]
     pub scouting: bool,
 }
 

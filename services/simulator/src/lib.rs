@@ -92,9 +92,15 @@ impl SimCore {
         self.seq
     }
 
-    /// Stamp of the current state (ns).
+    /// Stamp of the current state (ns): `seq · dt`, exact in integer nanoseconds, so every
+    /// service derives the same time from it.
     pub fn stamp_ns(&self) -> u64 {
-        ns(self.world.t_s)
+        self.seq * ns(self.dt_s)
+    }
+
+    /// Time of the current state (s), from its stamp.
+    pub fn t_s(&self) -> f64 {
+        self.stamp_ns() as f64 / 1e9
     }
 
     /// Whether arm `arm` is held by the watchdog.

@@ -1,4 +1,4 @@
-//! The `veer` command: robot models, and (in later issues) scenarios, services, benchmarks.
+//! The `veer` command: robot models, scenarios, and the services on the bus.
 
 use std::process::ExitCode;
 
@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 mod model_cmd;
 mod scenario_cmd;
+mod serve;
 
 /// On-line obstacle avoidance for redundant robot arms (Žlajpah & Petrič).
 #[derive(Parser, Debug)]
@@ -15,12 +16,69 @@ struct Cli {
     command: Command,
 }
 
+/// `veer up`.
+#[derive(clap::Args, Debug)]
+struct UpArgs {
+    /// Scenario (built-in name or .toml file). Default: the dual-LWR demo.
+    scenario: Option<String>,
+    /// Lockstep instead of real time.
+    #[arg(long)]
+    lockstep: bool,
+    /// Stop after this much simulated time (s); default: run until Ctrl-C (real time) or
+    /// the scenario's duration (lockstep).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Write metrics.json here at the end (lockstep).
+    #[arg(long, value_name = "DIR")]
+    out: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    bus: bus::BusArgs,
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Run the whole cell in one process: simulator, controller and perception, each with
+    /// its own Zenoh session. Other processes and languages can join with --listen/--connect.
+    Up(UpArgs),
+    /// The simulator service: steps the scenario's world against the bus.
+    Sim(serve::SimArgs),
+    /// The controller service: one avoidance controller per arm.
+    Control(serve::ControlArgs),
+    /// The perception service: publishes the scenario's obstacles and task targets.
+    Perceive(serve::PerceiveArgs),
+    /// A Zenoh router for services on several machines.
+    Router(serve::RouterArgs),
     /// Robot models: export as URDF, evaluate kinematics and dynamics.
     Model(model_cmd::ModelArgs),
     /// Scenarios: the paper's figures and experiments, run headless in simulated time.
     Scenario(scenario_cmd::ScenarioArgs),
+}
+
+fn init_logs() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+fn runtime(cmd: impl std::future::Future<Output = anyhow::Result<()>>) -> Result<(), CliError> {
+    init_logs();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::from(anyhow::anyhow!("cannot start the async runtime: {e}")))?;
+    rt.block_on(cmd).map_err(CliError::from)
+}
+
+async fn service<F, Fut>(bus_args: bus::BusArgs, run: F) -> anyhow::Result<()>
+where
+    F: FnOnce(bus::Bus, tokio::sync::watch::Receiver<bool>) -> Fut,
+    Fut: std::future::Future<Output = anyhow::Result<()>>,
+{
+    let stop = serve::ctrl_c();
+    let bus = bus::open(&bus_args).await?;
+    let result = run(bus.clone(), stop).await;
+    let _ = bus.close().await;
+    result
 }
 
 fn main() -> ExitCode {
@@ -28,6 +86,19 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Model(args) => model_cmd::run(args),
         Command::Scenario(args) => scenario_cmd::run(args),
+        Command::Sim(args) => runtime(service(args.common.bus.clone(), |b, s| serve::sim(args, b, s))),
+        Command::Control(args) => runtime(service(args.common.bus.clone(), |b, s| serve::control(args, b, s))),
+        Command::Perceive(args) => runtime(service(args.common.bus.clone(), |b, s| serve::perceive(args, b, s))),
+        Command::Router(args) => runtime(async move { serve::router(args, serve::ctrl_c()).await }),
+        Command::Up(up) => runtime(async move {
+            let stop = serve::ctrl_c();
+            let common = serve::ServiceArgs {
+                scenario: up.scenario.unwrap_or_else(|| "demo-dual-lwr".into()),
+                lockstep: up.lockstep,
+                bus: up.bus.clone(),
+            };
+            serve::up(serve::SimArgs { common, duration_s: up.duration_s, out: up.out }, up.bus, stop).await
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -17,7 +17,7 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-const ALL: [&str; 17] = [
+const ALL: [&str; 18] = [
     "fig4a-ex",
     "fig4b-ap",
     "fig5-pt",
@@ -35,6 +35,7 @@ const ALL: [&str; 17] = [
     "fig19-vf-2",
     "fig19-vf-3",
     "dual-lwr-self-collision",
+    "demo-dual-lwr",
 ];
 
 fn is_png(p: &std::path::Path) -> bool {
