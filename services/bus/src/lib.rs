@@ -6,12 +6,13 @@
 //! instead of passing them on ([`Drops`]), liveliness tokens at `veer/<cell>/health/<service>`,
 //! and a parameters queryable at `veer/<cell>/params/<service>` ([`serve_params`]).
 
+use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use protocol::{Message, Topic};
-use zenoh::handlers::{FifoChannelHandler, RingChannel, RingChannelHandler};
+use tokio::sync::Notify;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
@@ -166,23 +167,59 @@ impl Bus {
     }
 
     /// A latest-value subscriber: a slow reader only ever sees the newest message, and never
-    /// holds the bus back.
-    pub async fn subscriber<M: Message>(&self, topic: &Topic<M>) -> Result<Sub<M>, BusError> {
-        let sub =
-            self.session.declare_subscriber(topic.key().to_string()).with(RingChannel::new(1)).await.map_err(zerr)?;
-        Ok(Sub { inner: SubInner::Latest(sub), drops: Drops::new(topic.key()), _m: std::marker::PhantomData })
+    /// holds the bus back. Every message is decoded and validated as it arrives, so bad
+    /// messages are counted even when a newer one replaces them before anyone reads.
+    pub async fn subscriber<M: Message + Send + 'static>(&self, topic: &Topic<M>) -> Result<Sub<M>, BusError> {
+        self.subscribe(topic, 1).await
     }
 
     /// A FIFO subscriber keeping up to `capacity` messages (for streams where every message
-    /// counts, e.g. lockstep commands or a recorder).
-    pub async fn queue_subscriber<M: Message>(&self, topic: &Topic<M>, capacity: usize) -> Result<Sub<M>, BusError> {
+    /// counts, e.g. lockstep commands or a recorder); the oldest go first when it is full.
+    pub async fn queue_subscriber<M: Message + Send + 'static>(
+        &self,
+        topic: &Topic<M>,
+        capacity: usize,
+    ) -> Result<Sub<M>, BusError> {
+        self.subscribe(topic, capacity.max(1)).await
+    }
+
+    async fn subscribe<M: Message + Send + 'static>(
+        &self,
+        topic: &Topic<M>,
+        capacity: usize,
+    ) -> Result<Sub<M>, BusError> {
+        let shared = Arc::new(Shared {
+            queue: Mutex::new(VecDeque::with_capacity(capacity)),
+            capacity,
+            drops: Mutex::new(Drops::new(topic.key())),
+            notify: Notify::new(),
+        });
+        let inbox = shared.clone();
         let sub = self
             .session
             .declare_subscriber(topic.key().to_string())
-            .with(zenoh::handlers::FifoChannel::new(capacity))
+            .callback(move |sample: Sample| {
+                let bytes = sample.payload().to_bytes();
+                match protocol::decode::<M>(&bytes) {
+                    Ok(m) => {
+                        if let Ok(mut q) = inbox.queue.lock() {
+                            if q.len() >= inbox.capacity {
+                                q.pop_front();
+                            }
+                            q.push_back(m);
+                        }
+                        inbox.notify.notify_one();
+                    }
+                    Err(e) => {
+                        if let Ok(mut d) = inbox.drops.lock() {
+                            d.record(&e.to_string());
+                        }
+                    }
+                }
+            })
             .await
             .map_err(zerr)?;
-        Ok(Sub { inner: SubInner::Fifo(sub), drops: Drops::new(topic.key()), _m: std::marker::PhantomData })
+        Ok(Sub { _sub: sub, shared })
     }
 
     /// Declare this service alive at `veer/<cell>/health/<service>` until the token drops.
@@ -239,53 +276,34 @@ impl<M: Message> Pub<M> {
     }
 }
 
-enum SubInner {
-    Latest(Subscriber<RingChannelHandler<Sample>>),
-    Fifo(Subscriber<FifoChannelHandler<Sample>>),
+struct Shared<M> {
+    queue: Mutex<VecDeque<M>>,
+    capacity: usize,
+    drops: Mutex<Drops>,
+    notify: Notify,
 }
 
 /// A typed subscriber that drops and counts messages that fail to decode or validate.
 pub struct Sub<M> {
-    inner: SubInner,
-    drops: Drops,
-    _m: std::marker::PhantomData<fn() -> M>,
+    _sub: Subscriber<()>,
+    shared: Arc<Shared<M>>,
 }
 
 impl<M: Message> Sub<M> {
-    fn accept(&mut self, sample: Sample) -> Option<M> {
-        let bytes = sample.payload().to_bytes();
-        match protocol::decode::<M>(&bytes) {
-            Ok(m) => Some(m),
-            Err(e) => {
-                self.drops.record(&e.to_string());
-                None
-            }
-        }
-    }
-
-    /// The newest valid message that arrived since the last call, if any.
+    /// The next valid message waiting (the newest, for a latest-value subscriber), if any.
     pub fn try_next(&mut self) -> Option<M> {
-        loop {
-            let sample = match &self.inner {
-                SubInner::Latest(s) => s.try_recv().ok().flatten(),
-                SubInner::Fifo(s) => s.try_recv().ok().flatten(),
-            }?;
-            if let Some(m) = self.accept(sample) {
-                return Some(m);
-            }
-        }
+        self.shared.queue.lock().ok()?.pop_front()
     }
 
-    /// Wait for the next valid message; `None` when the subscriber closed.
+    /// Wait for the next valid message.
     pub async fn next(&mut self) -> Option<M> {
+        let shared = self.shared.clone();
         loop {
-            let sample = match &self.inner {
-                SubInner::Latest(s) => s.recv_async().await.ok()?,
-                SubInner::Fifo(s) => s.recv_async().await.ok()?,
-            };
-            if let Some(m) = self.accept(sample) {
+            let notified = shared.notify.notified();
+            if let Some(m) = shared.queue.lock().ok()?.pop_front() {
                 return Some(m);
             }
+            notified.await;
         }
     }
 
@@ -295,8 +313,8 @@ impl<M: Message> Sub<M> {
     }
 
     /// Bad messages dropped so far.
-    pub fn drops(&self) -> &Drops {
-        &self.drops
+    pub fn drops(&self) -> Drops {
+        self.shared.drops.lock().map(|d| d.clone()).unwrap_or_else(|p| p.into_inner().clone())
     }
 }
 

@@ -713,7 +713,7 @@ impl ControllerParams {
             alpha_t_max: self.alpha_t_max,
             contact_point: self.contact_point,
             null_space_kp: self.null_space_kp,
-            abort_tracking_error: self.abort_tracking_error_m,
+            abort_tracking_error: self.abort_tracking_error_m.unwrap_or(f64::INFINITY),
             damping_1d: self.damping_1d_m,
         }
     }

@@ -121,8 +121,8 @@ pub struct ControllerParams {
     /// joint-limit centres. Default 0 (off).
     pub null_space_kp: f64,
     /// CF has no distance sensing: it aborts the task when the tracking error exceeds this
-    /// (m). Default infinity (never).
-    pub abort_tracking_error_m: f64,
+    /// (m). Default none (never).
+    pub abort_tracking_error_m: Option<f64>,
     /// Damping of the task pseudo-inverse `J#` near singularities. Default 1e-3.
     pub damping: f64,
     /// Damping of the 1-D pseudo-inverses `(J_do N)#`, `J_do#` (m): keeps the avoiding
@@ -153,7 +153,7 @@ impl Default for ControllerParams {
             alpha_t_max: 20.0,
             contact_point: ContactPointModel::MidLink,
             null_space_kp: 0.0,
-            abort_tracking_error_m: f64::INFINITY,
+            abort_tracking_error_m: None,
             damping: 1e-3,
             damping_1d_m: 0.02,
             task_space: TaskSpaceKind::Auto,
@@ -201,12 +201,9 @@ impl ControllerParams {
             check(name, v, fin(v), "finite and >= 0")?;
         }
         check("alpha_t_max", self.alpha_t_max, self.alpha_t_max >= 1.0, ">= 1")?;
-        check(
-            "abort_tracking_error_m",
-            self.abort_tracking_error_m,
-            self.abort_tracking_error_m > 0.0,
-            "> 0 (may be inf)",
-        )?;
+        if let Some(e) = self.abort_tracking_error_m {
+            check("abort_tracking_error_m", e, e.is_finite() && e > 0.0, "finite and > 0 (or absent)")?;
+        }
         Ok(())
     }
 }

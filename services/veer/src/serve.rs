@@ -380,7 +380,7 @@ async fn control_arm(
         core.dropped = [state_sub.drops(), obstacles_sub.drops(), target_sub.drops()]
             .into_iter()
             .filter(|d| d.count > 0)
-            .map(|d| protocol::DropCount { topic: d.topic.clone(), count: d.count, last_reason: d.last_reason.clone() })
+            .map(|d| protocol::DropCount { topic: d.topic, count: d.count, last_reason: d.last_reason })
             .collect();
         let started = Instant::now();
         match core.step(&state) {

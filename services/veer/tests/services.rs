@@ -1,0 +1,219 @@
+//! System tests of the services as separate processes on loopback (a unique port per
+//! test): lockstep reproduces the in-process metrics; liveliness; parameters over the
+//! queryable; bad messages are dropped, counted and survived; the watchdog holds the arm
+//! when the controller dies and resumes when it returns.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use protocol::{ArmCommand, CommandMode, SCHEMA_VERSION, arm, cell};
+use serde_json::Value;
+
+fn veer() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_veer"));
+    c.env("RUST_LOG", "info,zenoh=warn").stdin(Stdio::null());
+    c
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("veer-services-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn spawn(args: &[&str], log: &std::path::Path) -> Proc {
+    let f = std::fs::File::create(log).unwrap();
+    Proc(veer().args(args).stdout(f.try_clone().unwrap()).stderr(f).spawn().unwrap())
+}
+
+fn client(port: u16, cell: &str) -> tokio::runtime::Runtime {
+    let _ = (port, cell);
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap()
+}
+
+async fn connect(port: u16, cell: &str) -> bus::Bus {
+    bus::open(&bus::BusArgs {
+        connect: vec![format!("tcp/127.0.0.1:{port}")],
+        cell: cell.into(),
+        ..bus::BusArgs::default()
+    })
+    .await
+    .unwrap()
+}
+
+#[test]
+fn lockstep_processes_reproduce_the_in_process_metrics() {
+    let dir = tmp("lockstep");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let name = "fig10-tf";
+    let _c = spawn(&["control", "--scenario", name, "--lockstep", "--connect", &ep], &dir.join("control.log"));
+    let _p = spawn(&["perceive", "--scenario", name, "--lockstep", "--connect", &ep], &dir.join("perceive.log"));
+    let out = dir.join("bus");
+    let status = veer()
+        .args(["sim", "--scenario", name, "--lockstep", "--listen", &ep, "--out"])
+        .arg(&out)
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let inproc = dir.join("inproc");
+    assert!(
+        veer()
+            .args(["scenario", "run", name, "--no-plots", "--out"])
+            .arg(&inproc)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .unwrap()
+            .success()
+    );
+    let read = |p: PathBuf| {
+        let mut v: Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        v.as_object_mut().unwrap().remove("step_time_us");
+        v
+    };
+    let (a, b) = (read(out.join("metrics.json")), read(inproc.join("metrics.json")));
+    assert_eq!(a, b, "lockstep over the bus differs from the in-process run");
+    assert!(a["contact_time_s"].as_f64().unwrap() > 0.0, "the scenario exercised contacts");
+}
+
+#[test]
+fn liveliness_params_bad_messages_and_the_watchdog() {
+    let dir = tmp("live");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let cellname = format!("t{port}");
+    let scen = "fig4a-ex";
+    let _s = spawn(
+        &["sim", "--scenario", scen, "--listen", &ep, "--cell", &cellname, "--duration-s", "600"],
+        &dir.join("sim.log"),
+    );
+    let _p = spawn(&["perceive", "--scenario", scen, "--connect", &ep, "--cell", &cellname], &dir.join("perceive.log"));
+    let mut control =
+        Some(spawn(&["control", "--scenario", scen, "--connect", &ep, "--cell", &cellname], &dir.join("control.log")));
+    let rt = client(port, &cellname);
+    rt.block_on(async {
+        let bus = connect(port, &cellname).await;
+        // Liveliness: all three services appear.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            let alive = bus.alive().await.unwrap();
+            if ["control", "perceive", "sim"].iter().all(|s| alive.iter().any(|a| a == s)) {
+                break;
+            }
+            assert!(Instant::now() < deadline, "services not alive: {alive:?}");
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        let mut status = bus.subscriber(&arm::STATUS.topic(&cellname, "lab-arm")).await.unwrap();
+        let st = status.next_timeout(Duration::from_secs(10)).await.expect("status flows");
+        assert_eq!(st.method, "EX");
+
+        // Garbage on every input topic: dropped, counted, and nobody dies.
+        let raw_state = bus.publisher(&arm::STATE.topic(&cellname, "lab-arm")).await.unwrap();
+        let raw_obst = bus.publisher(&cell::OBSTACLES.topic(&cellname)).await.unwrap();
+        let raw_target = bus.publisher(&arm::TARGET.topic(&cellname, "lab-arm")).await.unwrap();
+        let raw_cmd = bus.publisher(&arm::COMMAND.topic(&cellname, "lab-arm")).await.unwrap();
+        for bytes in [vec![0xff, 0x00, 0x13], vec![], vec![0x02, 0x01, 0x02]] {
+            raw_state.put_raw(bytes.clone()).await.unwrap();
+            raw_obst.put_raw(bytes.clone()).await.unwrap();
+            raw_target.put_raw(bytes.clone()).await.unwrap();
+            raw_cmd.put_raw(bytes).await.unwrap();
+        }
+        // A well-formed command with NaN and one with the wrong joint count.
+        raw_cmd
+            .put(&ArmCommand {
+                version: SCHEMA_VERSION,
+                seq: 0,
+                stamp_ns: 0,
+                mode: CommandMode::Velocity,
+                values: vec![0.0; 3],
+            })
+            .await
+            .unwrap();
+        raw_cmd
+            .put_raw(protocol::encode(&ArmCommand {
+                version: SCHEMA_VERSION,
+                seq: 0,
+                stamp_ns: 0,
+                mode: CommandMode::Velocity,
+                values: vec![f64::NAN; 4],
+            }))
+            .await
+            .unwrap();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let st = status.next_timeout(Duration::from_secs(5)).await.expect("controller still running after garbage");
+            let total: u64 = st.dropped.iter().map(|d| d.count).sum();
+            if total >= 3 {
+                break;
+            }
+            assert!(Instant::now() < deadline, "drops not counted: {:?}", st.dropped);
+        }
+
+        // Parameters over the queryable change the controller's behaviour.
+        let key = protocol::cell::params(&cellname, "control");
+        let replies = bus.session().get(key.as_str()).payload(r#"{"method": "ap"}"#).await.unwrap();
+        let reply = replies.recv_async().await.unwrap();
+        let text = String::from_utf8(reply.result().expect("params accepted").payload().to_bytes().to_vec()).unwrap();
+        assert!(text.contains("\"ap\""), "{text}");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let st = status.next_timeout(Duration::from_secs(5)).await.unwrap();
+            if st.method == "AP" {
+                break;
+            }
+            assert!(Instant::now() < deadline, "method did not change");
+        }
+        let replies = bus.session().get(key.as_str()).payload(r#"{"d_b_m": 5.0}"#).await.unwrap();
+        let reply = replies.recv_async().await.unwrap();
+        assert!(reply.result().is_err(), "an invalid parameter is refused");
+
+        // Kill the controller: the simulator holds; restart it: the loop resumes.
+        let mut state = bus.subscriber(&arm::STATE.topic(&cellname, "lab-arm")).await.unwrap();
+        drop(control.take());
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let s = state.next_timeout(Duration::from_secs(5)).await.expect("simulator keeps publishing");
+            if s.held {
+                break;
+            }
+            assert!(Instant::now() < deadline, "simulator did not hold");
+        }
+        let alive = bus.alive().await.unwrap();
+        assert!(!alive.iter().any(|a| a == "control"), "liveliness token gone with the controller: {alive:?}");
+        let _c2 =
+            spawn(&["control", "--scenario", scen, "--connect", &ep, "--cell", &cellname], &dir.join("control2.log"));
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut fresh = 0;
+        loop {
+            let s = state.next_timeout(Duration::from_secs(5)).await.expect("simulator keeps publishing");
+            fresh = if s.held { 0 } else { fresh + 1 };
+            if fresh >= 20 {
+                break;
+            }
+            assert!(Instant::now() < deadline, "loop did not resume");
+        }
+        assert!(
+            std::fs::read_to_string(dir.join("sim.log")).unwrap().contains("dropped a bad message"),
+            "the simulator logged its drops"
+        );
+    });
+}
