@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench_cmd;
 mod model_cmd;
 mod scenario_cmd;
 mod serve;
@@ -50,6 +51,8 @@ enum Command {
     Router(serve::RouterArgs),
     /// Robot models: export as URDF, evaluate kinematics and dynamics.
     Model(model_cmd::ModelArgs),
+    /// Benchmarks: the control loop across processes (`veer bench loop`).
+    Bench(bench_cmd::BenchArgs),
     /// Scenarios: the paper's figures and experiments, run headless in simulated time.
     Scenario(scenario_cmd::ScenarioArgs),
 }
@@ -58,6 +61,13 @@ fn init_logs() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// Run `cmd` on a fresh multi-threaded runtime with logging set up.
+pub fn runtime_anyhow(cmd: impl std::future::Future<Output = anyhow::Result<()>>) -> anyhow::Result<()> {
+    init_logs();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().map_err(|e| anyhow::anyhow!("cannot start the async runtime: {e}"))?;
+    rt.block_on(cmd)
 }
 
 fn runtime(cmd: impl std::future::Future<Output = anyhow::Result<()>>) -> Result<(), CliError> {
@@ -85,6 +95,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Model(args) => model_cmd::run(args),
+        Command::Bench(args) => bench_cmd::run(args).map_err(CliError::from),
         Command::Scenario(args) => scenario_cmd::run(args),
         Command::Sim(args) => runtime(service(args.common.bus.clone(), |b, s| serve::sim(args, b, s))),
         Command::Control(args) => runtime(service(args.common.bus.clone(), |b, s| serve::control(args, b, s))),
