@@ -50,7 +50,16 @@ impl Drop for Kill {
 
 fn child(args: &[&str]) -> anyhow::Result<Kill> {
     let exe = std::env::current_exe().context("locating the veer binary")?;
-    Ok(Kill(Command::new(exe).args(args).env("RUST_LOG", "warn").stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("starting a child service")?))
+    Ok(Kill(
+        Command::new(exe)
+            .args(args)
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("starting a child service")?,
+    ))
 }
 
 fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
@@ -67,8 +76,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.command {
         BenchCommand::Echo { bus } => crate::runtime_anyhow(async move {
             let b = bus::open(&bus).await?;
-            let pong = b.session().declare_publisher(format!("veer/{}/bench/pong", b.cell())).await.map_err(|e| anyhow!("{e}"))?;
-            let sub = b.session().declare_subscriber(format!("veer/{}/bench/ping", b.cell())).await.map_err(|e| anyhow!("{e}"))?;
+            let pong = b
+                .session()
+                .declare_publisher(format!("veer/{}/bench/pong", b.cell()))
+                .await
+                .map_err(|e| anyhow!("{e}"))?;
+            let sub = b
+                .session()
+                .declare_subscriber(format!("veer/{}/bench/ping", b.cell()))
+                .await
+                .map_err(|e| anyhow!("{e}"))?;
             while let Ok(s) = sub.recv_async().await {
                 let _ = pong.put(s.payload().clone()).await;
             }
@@ -85,7 +102,8 @@ fn bench_loop(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyhow::Res
     let ep = format!("tcp/127.0.0.1:{port}");
     let cell = format!("bench{port}");
     crate::runtime_anyhow(async move {
-        let hub = bus::open(&bus::BusArgs { listen: vec![ep.clone()], cell: cell.clone(), ..bus::BusArgs::default() }).await?;
+        let hub = bus::open(&bus::BusArgs { listen: vec![ep.clone()], cell: cell.clone(), ..bus::BusArgs::default() })
+            .await?;
         let _control = child(&["control", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?;
         let _perceive = child(&["perceive", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?;
         let _echo = child(&["bench", "echo", "--connect", &ep, "--cell", &cell])?;
@@ -142,8 +160,10 @@ fn bench_loop(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyhow::Res
             core.step().map_err(|e| anyhow!("{e}"))?;
         }
         // Raw ping-pong with the same payload size.
-        let ping = hub.session().declare_publisher(format!("veer/{cell}/bench/ping")).await.map_err(|e| anyhow!("{e}"))?;
-        let pong = hub.session().declare_subscriber(format!("veer/{cell}/bench/pong")).await.map_err(|e| anyhow!("{e}"))?;
+        let ping =
+            hub.session().declare_publisher(format!("veer/{cell}/bench/ping")).await.map_err(|e| anyhow!("{e}"))?;
+        let pong =
+            hub.session().declare_subscriber(format!("veer/{cell}/bench/pong")).await.map_err(|e| anyhow!("{e}"))?;
         let payload = vec![0u8; payload_len];
         let mut raw_us = Vec::with_capacity(steps as usize);
         for _ in 0..200 {
@@ -165,10 +185,28 @@ fn bench_loop(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyhow::Res
         let (lp50, lp99, lmax) = stats(loop_us.clone());
         let (rp50, rp99, rmax) = stats(raw_us.clone());
         println!("{:44} {:>9} {:>9} {:>9} {:>8}", "", "p50 µs", "p99 µs", "max µs", "samples");
-        println!("{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}", "loop: state published → command received", lp50, lp99, lmax, loop_us.len());
-        println!("{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}", format!("raw Zenoh round trip ({payload_len} bytes)"), rp50, rp99, rmax, raw_us.len());
+        println!(
+            "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+            "loop: state published → command received",
+            lp50,
+            lp99,
+            lmax,
+            loop_us.len()
+        );
+        println!(
+            "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+            format!("raw Zenoh round trip ({payload_len} bytes)"),
+            rp50,
+            rp99,
+            rmax,
+            raw_us.len()
+        );
         println!("missed commands: {missed} of {steps}; loop p50 / raw p50 = {:.2}", lp50 / rp50);
-        println!("targets: loop p99 < 1000 µs: {}; loop p50 within 2× raw: {}", if lp99 < 1000.0 { "met" } else { "NOT met" }, if lp50 <= 2.0 * rp50 { "met" } else { "NOT met" });
+        println!(
+            "targets: loop p99 < 1000 µs: {}; loop p50 within 2× raw: {}",
+            if lp99 < 1000.0 { "met" } else { "NOT met" },
+            if lp50 <= 2.0 * rp50 { "met" } else { "NOT met" }
+        );
         Ok(())
     })
 }

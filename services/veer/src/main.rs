@@ -66,7 +66,10 @@ fn init_logs() {
 /// Run `cmd` on a fresh multi-threaded runtime with logging set up.
 pub fn runtime_anyhow(cmd: impl std::future::Future<Output = anyhow::Result<()>>) -> anyhow::Result<()> {
     init_logs();
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().map_err(|e| anyhow::anyhow!("cannot start the async runtime: {e}"))?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| anyhow::anyhow!("cannot start the async runtime: {e}"))?;
     rt.block_on(cmd)
 }
 

@@ -13,7 +13,10 @@ fn python_zenoh_client_sees_veer_up() {
     match probe {
         Ok(o) if o.status.success() => {}
         Ok(o) => {
-            eprintln!("SKIPPED: python3 has no `zenoh` module (pip install eclipse-zenoh==1.10.*): {}", String::from_utf8_lossy(&o.stderr).trim());
+            eprintln!(
+                "SKIPPED: python3 has no `zenoh` module (pip install eclipse-zenoh==1.10.*): {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            );
             return;
         }
         Err(e) => {
@@ -32,7 +35,11 @@ fn python_zenoh_client_sees_veer_up() {
         .spawn()
         .unwrap();
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tools/clients/zenoh_client.py");
-    let out = Command::new("python3").arg(&script).args(["--connect", &ep, "--cell", &cell, "--states", "20", "--timeout", "15"]).output().unwrap();
+    let out = Command::new("python3")
+        .arg(&script)
+        .args(["--connect", &ep, "--cell", &cell, "--states", "20", "--timeout", "15"])
+        .output()
+        .unwrap();
     let _ = up.kill();
     let _ = up.wait();
     assert!(out.status.success(), "client failed: {}", String::from_utf8_lossy(&out.stderr));
