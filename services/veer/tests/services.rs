@@ -197,8 +197,18 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
             }
             assert!(Instant::now() < deadline, "simulator did not hold");
         }
-        let alive = bus.alive().await.unwrap();
-        assert!(!alive.iter().any(|a| a == "control"), "liveliness token gone with the controller: {alive:?}");
+        // The killed controller's liveliness token disappears (once its session is seen
+        // closed).
+        let deadline = Instant::now() + Duration::from_secs(15);
+        loop {
+            let alive = bus.alive().await.unwrap();
+            if !alive.iter().any(|a| a == "control") {
+                assert!(alive.iter().any(|a| a == "sim"), "the simulator is still alive: {alive:?}");
+                break;
+            }
+            assert!(Instant::now() < deadline, "liveliness token of the dead controller still there: {alive:?}");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
         let _c2 =
             spawn(&["control", "--scenario", scen, "--connect", &ep, "--cell", &cellname], &dir.join("control2.log"));
         let deadline = Instant::now() + Duration::from_secs(20);
