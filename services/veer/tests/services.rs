@@ -227,3 +227,30 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
         );
     });
 }
+
+#[test]
+fn services_meet_across_a_router() {
+    let dir = tmp("router");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let _r = spawn(&["router", "--listen", &ep], &dir.join("router.log"));
+    std::thread::sleep(Duration::from_millis(300));
+    let name = "fig4b-ap";
+    let client = ["--mode", "client", "--connect", ep.as_str()];
+    let _c =
+        spawn(&[&["control", "--scenario", name, "--lockstep"][..], &client[..]].concat(), &dir.join("control.log"));
+    let _p =
+        spawn(&[&["perceive", "--scenario", name, "--lockstep"][..], &client[..]].concat(), &dir.join("perceive.log"));
+    let out = dir.join("bus");
+    let status = veer()
+        .args([&["sim", "--scenario", name, "--lockstep", "--duration-s", "0.5"][..], &client[..]].concat())
+        .arg("--out")
+        .arg(&out)
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["steps"], 200, "{m}");
+    assert_eq!(m["method"], "AP");
+}
