@@ -305,6 +305,12 @@ impl ArmGeometry {
         self.links
     }
 
+    /// Core segment of the first capsule of `link` (world); a unit segment along x at the
+    /// origin when the link has none.
+    pub fn link_segment(&self, link: usize) -> (Vector3<f64>, Vector3<f64>) {
+        self.capsules.iter().find(|c| c.0 == link).map(|c| (c.1, c.2)).unwrap_or((Vector3::zeros(), Vector3::x()))
+    }
+
     /// World capsules: (link, a, b, radius).
     pub fn capsules(&self) -> &[(usize, Vector3<f64>, Vector3<f64>, f64)] {
         &self.capsules

@@ -139,6 +139,16 @@ impl ArmModel {
         }
     }
 
+    /// Linear velocity of the point `p` (world) fixed on `link`, from joint velocities `qd`
+    /// (uses the joint axes of the last forward kinematics): `J_o q̇` without the matrix.
+    pub fn velocity_at(&self, data: &ArmData, link: usize, p: &Vector3<f64>, qd: &[f64]) -> Vector3<f64> {
+        let mut v = Vector3::zeros();
+        for j in 0..=link {
+            v += data.axis[j].point_velocity(p) * qd[j];
+        }
+        v
+    }
+
     /// The end-effector Jacobian (6×n, world-aligned, linear rows at the tool origin).
     pub fn ee_jacobian(&self, data: &ArmData, out: &mut Matrix6xX<f64>) {
         let p = data.ee_pose.p;

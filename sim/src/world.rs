@@ -371,7 +371,7 @@ impl World {
                     Other::Link(_) => (Vector3::zeros(), false),
                 };
                 let arm = &self.arms[a];
-                let v_robot = arm.data.velocity_at(pr.link, &point, arm.state.qd.as_slice());
+                let v_robot = arm.model.velocity_at(&arm.data, pr.link, &point, arm.state.qd.as_slice());
                 let depth_rate = (v_other - v_robot).dot(&pr.normal);
                 let f = (p.stiffness_n_m * depth + p.damping_n_s_m * depth_rate).max(0.0);
                 if f <= 0.0 {
@@ -409,26 +409,9 @@ impl World {
 /// Which bumper a contact with normal `n` (pointing at the robot) presses: 0 = the left
 /// side of the link (seen along the link in the x–y plane), 1 = the right side.
 pub fn link_side(geometry: &ArmGeometry, link: usize, normal: &Vector3<f64>) -> usize {
-    let (a, b) = geometry
-        .capsules()
-        .iter()
-        .find(|c| c.0 == link)
-        .map(|c| (c.1, c.2))
-        .unwrap_or((Vector3::zeros(), Vector3::x()));
+    let (a, b) = geometry.link_segment(link);
     let u = b - a;
     let left = Vector3::z().cross(&u);
     // The obstacle is on the left when the force on the robot points to the right.
     if normal.dot(&left) < 0.0 { 0 } else { 1 }
-}
-
-impl ArmData {
-    /// Linear velocity of the point `p` (world) fixed on `link`, from joint velocities `qd`
-    /// (uses the joint axes of the last forward kinematics).
-    pub fn velocity_at(&self, link: usize, p: &Vector3<f64>, qd: &[f64]) -> Vector3<f64> {
-        let mut v = Vector3::zeros();
-        for j in 0..=link {
-            v += self.axis[j].point_velocity(p) * qd[j];
-        }
-        v
-    }
 }

@@ -606,7 +606,7 @@ impl Controller {
                         if alpha_t < 1e-3 {
                             continue;
                         }
-                        let (a, b) = link_segment(&self.geometry, link);
+                        let (a, b) = self.geometry.link_segment(link);
                         let dir = (b - a).try_normalize(1e-12).unwrap_or_else(Vector3::x);
                         let left = Vector3::z().cross(&dir);
                         // Pressed on the left: push to the right, and vice versa.
@@ -732,10 +732,6 @@ fn critical_from(p: &Proximity, avoided: Avoided) -> CriticalPoint {
         weight: 0.0,
         virtual_force_n: Vector3::zeros(),
     }
-}
-
-fn link_segment(geometry: &sim::distance::ArmGeometry, link: usize) -> (Vector3<f64>, Vector3<f64>) {
-    geometry.capsules().iter().find(|c| c.0 == link).map(|c| (c.1, c.2)).unwrap_or((Vector3::zeros(), Vector3::x()))
 }
 
 /// `tau += J_o(point)ᵀ f` (linear rows).
