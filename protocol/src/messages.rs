@@ -350,8 +350,11 @@ pub struct CriticalPointMsg {
     pub point_robot_m: [f64; 3],
     /// Point on the other body (m).
     pub point_other_m: [f64; 3],
-    /// Activation of the method at the point.
+    /// Activation of the method at the point: α_v (EX, AP), λ (PT), α_f (VF), α_t (TF),
+    /// 0 (CF).
     pub activation: f64,
+    /// α_h of eq. (20) (EX), else 0.
+    pub alpha_h: f64,
     /// Virtual force (N).
     pub virtual_force_n: [f64; 3],
 }
@@ -378,6 +381,9 @@ pub struct ControllerStatus {
     pub stamp_ns: u64,
     /// Method label (EX, AP, PT, CF, TF, VF).
     pub method: String,
+    /// Revision of the parameters in force: 0 as loaded, +1 for every change accepted over
+    /// the parameters queryable (applied from this step on).
+    pub params_rev: u32,
     /// Critical points.
     pub critical: Vec<CriticalPointMsg>,
     /// Smallest distance (m; infinity encoded as f64::MAX).
@@ -398,7 +404,7 @@ impl ControllerStatus {
     fn check(&self) -> Result<(), ValidationError> {
         count("critical", self.critical.len(), MAX_ITEMS)?;
         for (i, c) in self.critical.iter().enumerate() {
-            finite(&format!("critical[{i}]"), &[c.distance_m, c.activation])?;
+            finite(&format!("critical[{i}]"), &[c.distance_m, c.activation, c.alpha_h])?;
             finite(&format!("critical[{i}].point_robot_m"), &c.point_robot_m)?;
             finite(&format!("critical[{i}].point_other_m"), &c.point_other_m)?;
             finite(&format!("critical[{i}].virtual_force_n"), &c.virtual_force_n)?;

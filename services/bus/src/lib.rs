@@ -155,12 +155,15 @@ impl Bus {
         &self.session
     }
 
-    /// A typed publisher. Control-path data is never blocked on: congestion drops.
+    /// A typed publisher. Control-path data is never blocked on (congestion drops) and never
+    /// waits in a batch: every message is sent at once (Zenoh `express`), the lowest latency
+    /// for veer's small, periodic messages.
     pub async fn publisher<M: Message>(&self, topic: &Topic<M>) -> Result<Pub<M>, BusError> {
         let publisher = self
             .session
             .declare_publisher(topic.key().to_string())
             .congestion_control(CongestionControl::Drop)
+            .express(true)
             .await
             .map_err(zerr)?;
         Ok(Pub { publisher, _m: std::marker::PhantomData })
@@ -220,6 +223,41 @@ impl Bus {
             .await
             .map_err(zerr)?;
         Ok(Sub { _sub: sub, shared })
+    }
+
+    /// Hand every valid message to `handler` on the session's receiving thread, together with
+    /// the topic's drop counts so far. No queue and no task wake-up between the network and the
+    /// handler: the lowest-latency path, for real-time control loops. The handler runs on a
+    /// Zenoh thread, so it must not block (publishing with [`Pub::put_blocking`] does not
+    /// block: control-path publishers drop on congestion). Bad messages are dropped and
+    /// counted as for [`Bus::subscriber`].
+    pub async fn on_message<M, F>(&self, topic: &Topic<M>, handler: F) -> Result<Handler, BusError>
+    where
+        M: Message + Send + 'static,
+        F: FnMut(M, &Drops) + Send + 'static,
+    {
+        let drops = Arc::new(Mutex::new(Drops::new(topic.key())));
+        let counts = drops.clone();
+        let handler = Mutex::new(handler);
+        let sub = self
+            .session
+            .declare_subscriber(topic.key().to_string())
+            .callback(move |sample: Sample| {
+                let bytes = sample.payload().to_bytes();
+                let decoded = protocol::decode::<M>(&bytes);
+                let Ok(mut d) = counts.lock() else { return };
+                match decoded {
+                    Ok(m) => {
+                        if let Ok(mut h) = handler.lock() {
+                            (*h)(m, &d);
+                        }
+                    }
+                    Err(e) => d.record(&e.to_string()),
+                }
+            })
+            .await
+            .map_err(zerr)?;
+        Ok(Handler { _sub: sub, drops })
     }
 
     /// Declare this service alive at `veer/<cell>/health/<service>` until the token drops.
@@ -315,6 +353,19 @@ impl<M: Message> Sub<M> {
     /// Bad messages dropped so far.
     pub fn drops(&self) -> Drops {
         self.shared.drops.lock().map(|d| d.clone()).unwrap_or_else(|p| p.into_inner().clone())
+    }
+}
+
+/// A callback subscription made by [`Bus::on_message`]; dropping it unsubscribes.
+pub struct Handler {
+    _sub: Subscriber<()>,
+    drops: Arc<Mutex<Drops>>,
+}
+
+impl Handler {
+    /// Bad messages dropped so far.
+    pub fn drops(&self) -> Drops {
+        self.drops.lock().map(|d| d.clone()).unwrap_or_else(|p| p.into_inner().clone())
     }
 }
 

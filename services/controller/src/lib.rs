@@ -15,4 +15,4 @@ pub mod service;
 pub use controller::{AvoidanceController, ControlError, Controller, MAX_CRITICAL};
 pub use io::{Avoided, CommandMode, CriticalPoint, Status, StepInput, StepOutput, TaskTarget};
 pub use params::{ContactPointModel, ControllerParams, MethodKind, MultiObstacle, TaskSpaceKind};
-pub use service::{ControlCore, CoreError, DEFAULT_MAX_PERCEPTION_AGE_NS};
+pub use service::{ControlCore, CoreError};

@@ -130,6 +130,9 @@ pub struct ControllerParams {
     pub damping_1d_m: f64,
     /// Task space. Default auto.
     pub task_space: TaskSpaceKind,
+    /// Safety across the network: obstacle or target data older than this (s, message time)
+    /// stops the task; avoidance goes on with the last obstacles. Default 0.1.
+    pub max_perception_age_s: f64,
 }
 
 impl Default for ControllerParams {
@@ -157,6 +160,7 @@ impl Default for ControllerParams {
             damping: 1e-3,
             damping_1d_m: 0.02,
             task_space: TaskSpaceKind::Auto,
+            max_perception_age_s: 0.1,
         }
     }
 }
@@ -180,8 +184,9 @@ impl ControllerParams {
             if ok && !value.is_nan() { Ok(()) } else { Err(ParamError { name, value, expected }) }
         };
         let fin = |v: f64| v.is_finite() && v >= 0.0;
-        check("d_b_m", self.d_b_m, fin(self.d_b_m) && self.d_b_m < self.d_m_m, "finite, >= 0 and below d_m_m")?;
+        // d_m first: the other two are checked against it, so a bad d_m must be named itself.
         check("d_m_m", self.d_m_m, fin(self.d_m_m) && self.d_m_m > 0.0, "finite and > 0")?;
+        check("d_b_m", self.d_b_m, fin(self.d_b_m) && self.d_b_m < self.d_m_m, "finite, >= 0 and below d_m_m")?;
         check("d_i_m", self.d_i_m, fin(self.d_i_m) && self.d_i_m > self.d_m_m, "finite and above d_m_m")?;
         check("order", self.order as f64, (1..=8).contains(&self.order), "an integer from 1 to 8")?;
         for (name, v) in [
@@ -201,6 +206,12 @@ impl ControllerParams {
             check(name, v, fin(v), "finite and >= 0")?;
         }
         check("alpha_t_max", self.alpha_t_max, self.alpha_t_max >= 1.0, ">= 1")?;
+        check(
+            "max_perception_age_s",
+            self.max_perception_age_s,
+            self.max_perception_age_s.is_finite() && self.max_perception_age_s > 0.0,
+            "finite and > 0",
+        )?;
         if let Some(e) = self.abort_tracking_error_m {
             check("abort_tracking_error_m", e, e.is_finite() && e > 0.0, "finite and > 0 (or absent)")?;
         }

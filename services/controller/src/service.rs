@@ -2,8 +2,8 @@
 //! No I/O and no clock: `veer control` wires it to the bus, `veer scenario run` calls it
 //! in-process, so both compute the same numbers.
 //!
-//! Safety: perception older than [`ControlCore::max_perception_age_ns`] (default 100 ms,
-//! measured in message time) stops the task; avoidance goes on with the last obstacles, and
+//! Safety: perception older than [`ControllerParams::max_perception_age_s`] (default
+//! 100 ms, measured in message time) stops the task; avoidance goes on with the last obstacles, and
 //! the status says so.
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
@@ -18,9 +18,6 @@ use sim::{ArmData, ArmModel, Pose};
 use crate::controller::{AvoidanceController, ControlError, Controller};
 use crate::io::{Avoided, CommandMode, StepInput, StepOutput, TaskTarget};
 use crate::params::{ControllerParams, ParamError};
-
-/// Default allowed age of perception data (ns).
-pub const DEFAULT_MAX_PERCEPTION_AGE_NS: u64 = 100_000_000;
 
 #[derive(Debug, Clone)]
 struct OtherArm {
@@ -62,10 +59,9 @@ pub struct ControlCore {
     others: Vec<OtherArm>,
     other_geometry: Vec<ArmGeometry>,
     out: StepOutput,
-    /// Perception older than this (ns, message time) stops the task.
-    pub max_perception_age_ns: u64,
     /// Dropped-message counts to report in the status.
     pub dropped: Vec<DropCount>,
+    params_rev: u32,
 }
 
 fn shape_of(s: &ShapeMsg) -> Shape {
@@ -101,8 +97,8 @@ impl ControlCore {
                 .map(|m| OtherArm { data: ArmData::new(&m), model: m, seen: false })
                 .collect(),
             out: StepOutput::with_capacity(crate::MAX_CRITICAL),
-            max_perception_age_ns: DEFAULT_MAX_PERCEPTION_AGE_NS,
             dropped: Vec::new(),
+            params_rev: 0,
         })
     }
 
@@ -114,6 +110,20 @@ impl ControlCore {
     /// The controller, to change parameters.
     pub fn controller_mut(&mut self) -> &mut Controller {
         &mut self.controller
+    }
+
+    /// Replace the parameters from the next step on. Accepted changes bump the revision
+    /// reported in every status ([`ControllerStatus::params_rev`]); a refused change leaves
+    /// parameters and revision as they were.
+    pub fn set_params(&mut self, params: ControllerParams) -> Result<u32, ParamError> {
+        self.controller.set_params(params)?;
+        self.params_rev = self.params_rev.wrapping_add(1);
+        Ok(self.params_rev)
+    }
+
+    /// Revision of the parameters in force (0 as built).
+    pub fn params_rev(&self) -> u32 {
+        self.params_rev
     }
 
     /// The output of the last step.
@@ -186,7 +196,8 @@ impl ControlCore {
 
     /// Whether perception is older than allowed at state time `stamp_ns`.
     pub fn perception_stale(&self, stamp_ns: u64) -> bool {
-        let old = |s: Option<u64>| s.is_none_or(|s| stamp_ns.saturating_sub(s) > self.max_perception_age_ns);
+        let max_age_ns = (self.controller.params().max_perception_age_s * 1e9).round() as u64;
+        let old = |s: Option<u64>| s.is_none_or(|s| stamp_ns.saturating_sub(s) > max_age_ns);
         old(self.obstacles_stamp_ns) || old(self.target_stamp_ns)
     }
 
@@ -234,6 +245,7 @@ impl ControlCore {
             seq: state.seq,
             stamp_ns: state.stamp_ns,
             method: s.method.label().into(),
+            params_rev: self.params_rev,
             critical: s
                 .critical
                 .iter()
@@ -248,6 +260,7 @@ impl ControlCore {
                     point_robot_m: c.point_robot.into(),
                     point_other_m: c.point_other.into(),
                     activation: c.activation,
+                    alpha_h: c.alpha_h,
                     virtual_force_n: c.virtual_force_n.into(),
                 })
                 .collect(),

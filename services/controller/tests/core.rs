@@ -70,3 +70,19 @@ fn stale_perception_stops_the_task_but_not_avoidance() {
         c.on_target(&TaskTargetMsg::new(0, TargetKind::Joint { q_rad: vec![0.0; 7], qd_rad_s: vec![0.0; 7] })).is_err()
     );
 }
+
+#[test]
+fn accepted_parameter_changes_show_in_the_status_refused_ones_do_not() {
+    let mut c = ControlCore::new(sim::robots::lab_arm(), ControllerParams::default(), vec![]).unwrap();
+    let (_, s0) = c.step(&state(0)).unwrap();
+    assert_eq!((s0.params_rev, s0.method.as_str()), (0, "EX"));
+    let ap = ControllerParams { method: MethodKind::Ap, ..ControllerParams::default() };
+    assert_eq!(c.set_params(ap.clone()).unwrap(), 1);
+    let (_, s1) = c.step(&state(1_000_000)).unwrap();
+    assert_eq!((s1.params_rev, s1.method.as_str()), (1, "AP"));
+    let bad = ControllerParams { d_m_m: f64::NAN, ..ap };
+    let err = c.set_params(bad).unwrap_err().to_string();
+    assert!(err.contains("`d_m_m` = NaN"), "the error names the parameter and value: {err}");
+    let (_, s2) = c.step(&state(2_000_000)).unwrap();
+    assert_eq!((s2.params_rev, s2.method.as_str()), (1, "AP"), "a refused change leaves the revision");
+}

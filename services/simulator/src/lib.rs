@@ -45,11 +45,17 @@ struct Watchdog {
     held: bool,
 }
 
+/// A control rate that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("control rate {0} Hz is invalid: finite, from {min} to {max} Hz", min = SimCore::MIN_RATE_HZ, max = SimCore::MAX_RATE_HZ)]
+pub struct RateError(pub f64);
+
 /// The simulator of a cell, one control period per [`SimCore::step`].
 #[derive(Debug, Clone)]
 pub struct SimCore {
     world: World,
     seq: u64,
+    stamp_ns: u64,
     dt_s: f64,
     substeps: u32,
     watchdogs: Vec<Watchdog>,
@@ -69,6 +75,7 @@ impl SimCore {
         Self {
             world,
             seq: 0,
+            stamp_ns: 0,
             dt_s: 1.0 / control_rate_hz,
             substeps: substeps.max(1),
             watchdogs: vec![Watchdog::default(); n],
@@ -87,15 +94,37 @@ impl SimCore {
         self.dt_s
     }
 
+    /// Slowest control rate [`SimCore::set_rate_hz`] takes (Hz).
+    pub const MIN_RATE_HZ: f64 = 1.0;
+    /// Fastest control rate [`SimCore::set_rate_hz`] takes (Hz).
+    pub const MAX_RATE_HZ: f64 = 10_000.0;
+
+    /// Whether `rate_hz` is a control rate [`SimCore::set_rate_hz`] takes.
+    pub fn check_rate_hz(rate_hz: f64) -> Result<(), RateError> {
+        if rate_hz.is_finite() && (Self::MIN_RATE_HZ..=Self::MAX_RATE_HZ).contains(&rate_hz) {
+            Ok(())
+        } else {
+            Err(RateError(rate_hz))
+        }
+    }
+
+    /// Change the control rate from the next step on (the physics sub-steps per period stay).
+    pub fn set_rate_hz(&mut self, rate_hz: f64) -> Result<(), RateError> {
+        Self::check_rate_hz(rate_hz)?;
+        self.dt_s = 1.0 / rate_hz;
+        Ok(())
+    }
+
     /// Sequence number of the current state.
     pub fn seq(&self) -> u64 {
         self.seq
     }
 
-    /// Stamp of the current state (ns): `seq · dt`, exact in integer nanoseconds, so every
-    /// service derives the same time from it.
+    /// Stamp of the current state (ns): the sum of the periods stepped, each rounded to
+    /// integer nanoseconds (`seq · dt` at a constant rate), so every service derives the same
+    /// time from it.
     pub fn stamp_ns(&self) -> u64 {
-        self.seq * ns(self.dt_s)
+        self.stamp_ns
     }
 
     /// Time of the current state (s), from its stamp.
@@ -188,6 +217,7 @@ impl SimCore {
             self.world.step(sub)?;
         }
         self.seq += 1;
+        self.stamp_ns += ns(self.dt_s);
         Ok(())
     }
 }

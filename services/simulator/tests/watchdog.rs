@@ -62,3 +62,21 @@ fn bad_commands_are_refused() {
     s.step().unwrap();
     assert!(s.held(0));
 }
+
+#[test]
+fn a_rate_change_applies_from_the_next_period_and_bad_rates_are_refused() {
+    let mut s = core();
+    for _ in 0..4 {
+        s.step().unwrap();
+    }
+    assert_eq!(s.stamp_ns(), 4 * 2_500_000);
+    s.set_rate_hz(1000.0).unwrap();
+    s.step().unwrap();
+    assert_eq!(s.stamp_ns(), 4 * 2_500_000 + 1_000_000, "stamps keep adding the periods stepped");
+    assert_eq!(s.seq(), 5);
+    for bad in [f64::NAN, 0.0, -5.0, 1e6, f64::INFINITY] {
+        let e = s.set_rate_hz(bad).unwrap_err().to_string();
+        assert!(e.contains(&format!("{bad}")), "{e}");
+    }
+    assert_eq!(s.dt_s(), 1e-3, "refused rates leave the period alone");
+}

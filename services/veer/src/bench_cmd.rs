@@ -1,7 +1,11 @@
 //! `veer bench loop`: the control loop's latency across processes, beside a raw Zenoh
-//! ping-pong of the same payload size measured in the same run.
+//! ping-pong of the same payload size measured in the same run, interleaved period by
+//! period so both see the same load. Both replies are stamped in their subscription
+//! callback (the moment the session hands them over), with the same QoS (drop on
+//! congestion, express).
 
 use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
@@ -71,23 +75,38 @@ fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
     (p(0.5), p(0.99), v[v.len() - 1])
 }
 
+/// QoS of the raw round trip: the same as the typed control-path publishers
+/// (`bus::Bus::publisher`: drop on congestion, express).
+async fn raw_publisher(bus: &bus::Bus, key: String) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    bus.session()
+        .declare_publisher(key)
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .express(true)
+        .await
+        .map_err(|e| anyhow!("{e}"))
+}
+
 /// Run `veer bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.command {
         BenchCommand::Echo { bus } => crate::runtime_anyhow(async move {
             let b = bus::open(&bus).await?;
-            let pong = b
-                .session()
-                .declare_publisher(format!("veer/{}/bench/pong", b.cell()))
-                .await
-                .map_err(|e| anyhow!("{e}"))?;
-            let sub = b
+            let pong = raw_publisher(&b, format!("veer/{}/bench/pong", b.cell())).await?;
+            // Echo inside the callback, as the controller answers states inside its own.
+            let _sub = b
                 .session()
                 .declare_subscriber(format!("veer/{}/bench/ping", b.cell()))
+                .callback(move |s| {
+                    let _ = pong.put(s.payload().clone()).wait();
+                })
                 .await
                 .map_err(|e| anyhow!("{e}"))?;
-            while let Ok(s) = sub.recv_async().await {
-                let _ = pong.put(s.payload().clone()).await;
+            let stop = crate::serve::ctrl_c();
+            let mut stop = stop;
+            while !*stop.borrow() {
+                if stop.changed().await.is_err() {
+                    break;
+                }
             }
             Ok(())
         }),
@@ -95,7 +114,33 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
 }
 
+/// Wait for the reply tagged `id` (older replies are skipped), up to `timeout`; the time it
+/// was received, stamped in the subscription callback.
+fn wait_reply(rx: &mpsc::Receiver<(u64, Instant)>, id: u64, timeout: Duration) -> Option<Instant> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let left = deadline.checked_duration_since(Instant::now())?;
+        match rx.recv_timeout(left) {
+            Ok((got, at)) if got == id => return Some(at),
+            Ok(_) => {}
+            Err(_) => return None,
+        }
+    }
+}
+
+fn sleep_until(t: Instant) {
+    if let Some(d) = t.checked_duration_since(Instant::now()) {
+        std::thread::sleep(d);
+    }
+}
+
 fn bench_loop(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyhow::Result<()> {
+    if !(rate_hz.is_finite() && (1.0..=10_000.0).contains(&rate_hz)) {
+        return Err(anyhow!("--rate-hz {rate_hz} is invalid: finite, from 1 to 10000"));
+    }
+    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 3600.0) {
+        return Err(anyhow!("--duration-s {duration_s} is invalid: finite, above 0 and at most 3600"));
+    }
     let s = scenario::catalog::load(scenario_name).map_err(|e| anyhow!("{e}"))?;
     let names = crate::serve::arm_names(&s)?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
@@ -110,103 +155,127 @@ fn bench_loop(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyhow::Res
         let (world, _, _) = scenario::build(&s).map_err(|e| anyhow!("{e}"))?;
         let mut core = simulator::SimCore::new(world, rate_hz, s.substeps);
         let state_pub = hub.publisher(&arm::STATE.topic(&cell, &names[0])).await?;
-        let mut cmd_sub = hub.queue_subscriber(&arm::COMMAND.topic(&cell, &names[0]), 64).await?;
-        eprintln!("waiting for the controller process …");
-        let warm = Instant::now();
-        loop {
-            state_pub.put(&core.state(0)).await?;
-            if cmd_sub.next_timeout(Duration::from_millis(100)).await.is_some() {
-                break;
-            }
-            if warm.elapsed() > Duration::from_secs(20) {
-                return Err(anyhow!("the controller process did not answer within 20 s"));
-            }
-        }
-        while cmd_sub.try_next().is_some() {}
-        let steps = (duration_s * rate_hz).round() as u64;
-        let period = Duration::from_secs_f64(1.0 / rate_hz);
-        let mut loop_us = Vec::with_capacity(steps as usize);
-        let mut missed = 0u64;
+        let (cmd_tx, cmd_rx) = mpsc::channel();
+        let cmds: Arc<Mutex<Option<protocol::ArmCommand>>> = Arc::default();
+        let latest = cmds.clone();
+        let _cmd_sub = hub
+            .on_message(&arm::COMMAND.topic(&cell, &names[0]), move |c: protocol::ArmCommand, _: &bus::Drops| {
+                let at = Instant::now();
+                let seq = c.seq;
+                if let Ok(mut l) = latest.lock() {
+                    *l = Some(c);
+                }
+                let _ = cmd_tx.send((seq, at));
+            })
+            .await?;
+        let ping = raw_publisher(&hub, format!("veer/{cell}/bench/ping")).await?;
+        let (pong_tx, pong_rx) = mpsc::channel();
+        let _pong = hub
+            .session()
+            .declare_subscriber(format!("veer/{cell}/bench/pong"))
+            .callback(move |s| {
+                let at = Instant::now();
+                let b = s.payload().to_bytes();
+                if b.len() >= 8 {
+                    let mut id = [0u8; 8];
+                    id.copy_from_slice(&b[..8]);
+                    let _ = pong_tx.send((u64::from_le_bytes(id), at));
+                }
+            })
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
         let payload_len = protocol::encode(&core.state(0)).len();
-        eprintln!("loop: {steps} steps at {rate_hz} Hz, state payload {payload_len} bytes");
-        let start = Instant::now();
-        for k in 0..steps {
-            let due = start + period.mul_f64(k as f64);
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                tokio::time::sleep(wait).await;
+        let steps = (duration_s * rate_hz).round() as u64;
+        tokio::task::spawn_blocking(move || -> anyhow::Result<()> {
+            eprintln!("waiting for the controller and echo processes …");
+            let warm = Instant::now();
+            let mut id = u64::MAX / 2;
+            loop {
+                state_pub.put_blocking(&core.state(0))?;
+                let mut p = vec![0u8; payload_len];
+                id += 1;
+                p[..8].copy_from_slice(&id.to_le_bytes());
+                ping.put(p).wait().map_err(|e| anyhow!("{e}"))?;
+                let cmd = wait_reply(&cmd_rx, 0, Duration::from_millis(100));
+                let pong = wait_reply(&pong_rx, id, Duration::from_millis(100));
+                if cmd.is_some() && pong.is_some() {
+                    break;
+                }
+                if warm.elapsed() > Duration::from_secs(20) {
+                    return Err(anyhow!("the controller or echo process did not answer within 20 s"));
+                }
             }
-            let st = core.state(0);
-            let sent = Instant::now();
-            state_pub.put(&st).await?;
-            let deadline = sent + Duration::from_millis(50);
-            let mut got = None;
-            while Instant::now() < deadline {
-                match cmd_sub.next_timeout(deadline.saturating_duration_since(Instant::now())).await {
-                    Some(c) if c.seq == st.seq => {
-                        got = Some(c);
-                        break;
+            while cmd_rx.try_recv().is_ok() {}
+            let period = Duration::from_secs_f64(1.0 / rate_hz);
+            let timeout = Duration::from_millis(50);
+            let (mut loop_us, mut raw_us) = (Vec::with_capacity(steps as usize), Vec::with_capacity(steps as usize));
+            let (mut missed, mut raw_missed) = (0u64, 0u64);
+            eprintln!(
+                "loop: {steps} steps at {rate_hz} Hz, state payload {payload_len} bytes; a raw round trip of the \
+                 same size half a period after each state"
+            );
+            let start = Instant::now();
+            for k in 0..steps {
+                let due = start + period.mul_f64(k as f64);
+                sleep_until(due);
+                let st = core.state(0);
+                let sent = Instant::now();
+                state_pub.put_blocking(&st)?;
+                match wait_reply(&cmd_rx, st.seq, timeout) {
+                    Some(at) => {
+                        loop_us.push(at.duration_since(sent).as_secs_f64() * 1e6);
+                        let cmd = cmds.lock().ok().and_then(|c| c.clone());
+                        if let Some(c) = cmd.filter(|c| c.seq == st.seq) {
+                            let _ = core.command(0, &c);
+                        }
                     }
-                    Some(_) => {}
-                    None => break,
+                    None => missed += 1,
+                }
+                core.step().map_err(|e| anyhow!("{e}"))?;
+                // The raw round trip, in the same conditions (controller and perception busy
+                // with the same stream), after the loop's traffic of this period.
+                sleep_until(due + period / 2);
+                let mut p = vec![0u8; payload_len];
+                p[..8].copy_from_slice(&k.to_le_bytes());
+                let sent = Instant::now();
+                ping.put(p).wait().map_err(|e| anyhow!("{e}"))?;
+                match wait_reply(&pong_rx, k, timeout) {
+                    Some(at) => raw_us.push(at.duration_since(sent).as_secs_f64() * 1e6),
+                    None => raw_missed += 1,
                 }
             }
-            match got {
-                Some(c) => {
-                    loop_us.push(sent.elapsed().as_secs_f64() * 1e6);
-                    let _ = core.command(0, &c);
-                }
-                None => missed += 1,
-            }
-            core.step().map_err(|e| anyhow!("{e}"))?;
-        }
-        // Raw ping-pong with the same payload size.
-        let ping =
-            hub.session().declare_publisher(format!("veer/{cell}/bench/ping")).await.map_err(|e| anyhow!("{e}"))?;
-        let pong =
-            hub.session().declare_subscriber(format!("veer/{cell}/bench/pong")).await.map_err(|e| anyhow!("{e}"))?;
-        let payload = vec![0u8; payload_len];
-        let mut raw_us = Vec::with_capacity(steps as usize);
-        for _ in 0..200 {
-            ping.put(payload.clone()).wait().map_err(|e| anyhow!("{e}"))?;
-            let _ = tokio::time::timeout(Duration::from_millis(200), pong.recv_async()).await;
-        }
-        let start = Instant::now();
-        for k in 0..steps {
-            let due = start + period.mul_f64(k as f64);
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                tokio::time::sleep(wait).await;
-            }
-            let sent = Instant::now();
-            ping.put(payload.clone()).await.map_err(|e| anyhow!("{e}"))?;
-            if tokio::time::timeout(Duration::from_millis(50), pong.recv_async()).await.is_ok() {
-                raw_us.push(sent.elapsed().as_secs_f64() * 1e6);
-            }
-        }
-        let (lp50, lp99, lmax) = stats(loop_us.clone());
-        let (rp50, rp99, rmax) = stats(raw_us.clone());
-        println!("{:44} {:>9} {:>9} {:>9} {:>8}", "", "p50 µs", "p99 µs", "max µs", "samples");
-        println!(
-            "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
-            "loop: state published → command received",
-            lp50,
-            lp99,
-            lmax,
-            loop_us.len()
-        );
-        println!(
-            "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
-            format!("raw Zenoh round trip ({payload_len} bytes)"),
-            rp50,
-            rp99,
-            rmax,
-            raw_us.len()
-        );
-        println!("missed commands: {missed} of {steps}; loop p50 / raw p50 = {:.2}", lp50 / rp50);
-        println!(
-            "targets: loop p99 < 1000 µs: {}; loop p50 within 2× raw: {}",
-            if lp99 < 1000.0 { "met" } else { "NOT met" },
-            if lp50 <= 2.0 * rp50 { "met" } else { "NOT met" }
-        );
-        Ok(())
+            let (lp50, lp99, lmax) = stats(loop_us.clone());
+            let (rp50, rp99, rmax) = stats(raw_us.clone());
+            println!("{:44} {:>9} {:>9} {:>9} {:>8}", "", "p50 µs", "p99 µs", "max µs", "samples");
+            println!(
+                "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+                "loop: state published → command received",
+                lp50,
+                lp99,
+                lmax,
+                loop_us.len()
+            );
+            println!(
+                "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+                format!("raw Zenoh round trip ({payload_len} bytes)"),
+                rp50,
+                rp99,
+                rmax,
+                raw_us.len()
+            );
+            println!(
+                "missed (no answer within 50 ms): commands {missed} of {steps}, raw {raw_missed} of {steps}; \
+                 loop p50 / raw p50 = {:.2}",
+                lp50 / rp50
+            );
+            println!(
+                "targets: loop p99 < 1000 µs: {}; loop p50 within 2× raw: {}",
+                if lp99 < 1000.0 { "met" } else { "NOT met" },
+                if lp50 <= 2.0 * rp50 { "met" } else { "NOT met" }
+            );
+            Ok(())
+        })
+        .await
+        .map_err(|e| anyhow!("benchmark thread: {e}"))?
     })
 }
