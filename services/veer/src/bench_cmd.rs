@@ -35,6 +35,17 @@ enum BenchCommand {
         #[arg(long, default_value = "fig4a-ex")]
         scenario: String,
     },
+    /// How late this machine wakes a thread that sleeps to a periodic deadline, as the
+    /// real-time simulator does: if this is often more than a period, expect watchdog holds
+    /// in real time (use --lockstep, or a lower rate).
+    Clock {
+        /// Rate (Hz).
+        #[arg(long, default_value_t = 500.0)]
+        rate_hz: f64,
+        /// Duration (s).
+        #[arg(long, default_value_t = 10.0)]
+        duration_s: f64,
+    },
     /// (internal) Echo `veer/<cell>/bench/ping` to `veer/<cell>/bench/pong`.
     #[command(hide = true)]
     Echo {
@@ -87,8 +98,14 @@ async fn raw_publisher(bus: &bus::Bus, key: String) -> anyhow::Result<zenoh::pub
 }
 
 /// Run `veer bench`.
-pub fn run(args: BenchArgs) -> anyhow::Result<()> {
-    match args.command {
+pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
+    match &args.command {
+        BenchCommand::Loop { rate_hz, duration_s, .. } | BenchCommand::Clock { rate_hz, duration_s } => {
+            check_run(*rate_hz, *duration_s).map_err(crate::CliError::input)?
+        }
+        BenchCommand::Echo { .. } => {}
+    }
+    Ok(match args.command {
         BenchCommand::Echo { bus } => crate::runtime_anyhow(async move {
             let b = bus::open(&bus).await?;
             let pong = raw_publisher(&b, format!("veer/{}/bench/pong", b.cell())).await?;
@@ -111,7 +128,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             Ok(())
         }),
         BenchCommand::Loop { rate_hz, duration_s, scenario } => bench_loop(rate_hz, duration_s, &scenario),
-    }
+        BenchCommand::Clock { rate_hz, duration_s } => bench_clock(rate_hz, duration_s),
+    }?)
 }
 
 /// Wait for the reply tagged `id` (older replies are skipped), up to `timeout`; the time it
@@ -134,13 +152,40 @@ fn sleep_until(t: Instant) {
     }
 }
 
-fn bench_loop(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyhow::Result<()> {
+fn check_run(rate_hz: f64, duration_s: f64) -> anyhow::Result<()> {
     if !(rate_hz.is_finite() && (1.0..=10_000.0).contains(&rate_hz)) {
         return Err(anyhow!("--rate-hz {rate_hz} is invalid: finite, from 1 to 10000"));
     }
     if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 3600.0) {
         return Err(anyhow!("--duration-s {duration_s} is invalid: finite, above 0 and at most 3600"));
     }
+    Ok(())
+}
+
+fn bench_clock(rate_hz: f64, duration_s: f64) -> anyhow::Result<()> {
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let steps = (duration_s * rate_hz).round() as u64;
+    eprintln!("sleeping to {steps} deadlines at {rate_hz} Hz …");
+    let mut late_us = Vec::with_capacity(steps as usize);
+    let mut next = Instant::now();
+    for _ in 0..steps {
+        next += period;
+        sleep_until(next);
+        let late = Instant::now().saturating_duration_since(next);
+        late_us.push(late.as_secs_f64() * 1e6);
+        if late > period {
+            next = Instant::now();
+        }
+    }
+    let over = late_us.iter().filter(|&&l| l > period.as_secs_f64() * 1e6).count();
+    let over3 = late_us.iter().filter(|&&l| l > 3.0 * period.as_secs_f64() * 1e6).count();
+    let (p50, p99, max) = stats(late_us);
+    println!("wake-up lateness at {rate_hz} Hz: p50 {p50:.1} µs, p99 {p99:.1} µs, max {max:.1} µs");
+    println!("late by more than 1 period: {over} of {steps}; by more than 3 periods (a watchdog hold): {over3}");
+    Ok(())
+}
+
+fn bench_loop(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyhow::Result<()> {
     let s = scenario::catalog::load(scenario_name).map_err(|e| anyhow!("{e}"))?;
     let names = crate::serve::arm_names(&s)?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();

@@ -51,7 +51,8 @@ enum Command {
     Router(serve::RouterArgs),
     /// Robot models: export as URDF, evaluate kinematics and dynamics.
     Model(model_cmd::ModelArgs),
-    /// Benchmarks: the control loop across processes (`veer bench loop`).
+    /// Benchmarks: the control loop across processes (`veer bench loop`), this machine's
+    /// timer wake-up lateness (`veer bench clock`).
     Bench(bench_cmd::BenchArgs),
     /// Scenarios: the paper's figures and experiments, run headless in simulated time.
     Scenario(scenario_cmd::ScenarioArgs),
@@ -98,7 +99,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Model(args) => model_cmd::run(args),
-        Command::Bench(args) => bench_cmd::run(args).map_err(CliError::from),
+        Command::Bench(args) => bench_cmd::run(args),
         Command::Scenario(args) => scenario_cmd::run(args),
         Command::Sim(args) => runtime(service(args.common.bus.clone(), |b, s| serve::sim(args, b, s))),
         Command::Control(args) => runtime(service(args.common.bus.clone(), |b, s| serve::control(args, b, s))),

@@ -279,9 +279,9 @@ impl SimIo {
 }
 
 /// Real time, on a thread of its own: publish the state, sleep to the next absolute
-/// deadline, apply the newest command of each arm, step. A period that overruns by more
-/// than 5 periods resets the clock (no burst of catch-up steps) and is logged; periods
-/// woken more than one period late are counted and reported at the end.
+/// deadline, apply the newest command of each arm, step. A wake-up more than a period late
+/// slips the schedule (no burst of catch-up steps); such periods and the time slipped are
+/// reported at the end.
 fn sim_realtime(
     mut core: SimCore,
     io: &SimIo,
@@ -294,6 +294,7 @@ fn sim_realtime(
     let mut refused: Vec<Throttled> = io.names.iter().map(|_| Throttled::new()).collect();
     let mut behind = Throttled::new();
     let mut late_periods = 0u64;
+    let mut slipped = Duration::ZERO;
     let mut rate_hz = 1.0 / core.dt_s();
     let started = Instant::now();
     let mut next = started;
@@ -315,14 +316,22 @@ fn sim_realtime(
         if let Some(wait) = next.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
+        // Woken more than a period late (the machine stalled): slip the schedule instead of
+        // stepping in a burst to catch up, which would leave the controller no time to answer
+        // and trip the watchdog. Simulated time then lags the wall clock by the stall.
         let late = Instant::now().saturating_duration_since(next);
         if late > dt {
             late_periods += 1;
-        }
-        if late > dt * 5 {
-            behind.warn(|n| {
-                tracing::warn!(behind_ms = late.as_secs_f64() * 1e3, suppressed = n, "simulator fell behind the wall clock: skipping ahead")
-            });
+            slipped += late;
+            if late > dt * 5 {
+                behind.warn(|n| {
+                    tracing::warn!(
+                        late_ms = late.as_secs_f64() * 1e3,
+                        suppressed = n,
+                        "simulator woke late (machine stalled): simulated time slips"
+                    )
+                });
+            }
             next = Instant::now();
         }
         for (a, sub) in cmd_subs.iter_mut().enumerate() {
@@ -340,6 +349,7 @@ fn sim_realtime(
         steps = core.seq(),
         wall_s = started.elapsed().as_secs_f64(),
         late_periods,
+        slipped_s = slipped.as_secs_f64(),
         watchdog_holds = holds.holds,
         "simulator stopped"
     );
@@ -452,9 +462,10 @@ pub async fn control(args: ControlArgs, bus: Bus, stop: watch::Receiver<bool>) -
     let (_, cores, _) = scenario::build(&s).map_err(|e| anyhow!("{e}"))?;
     let _token = bus.liveliness("control").await?;
     let params = Arc::new(Mutex::new(s.controller.clone()));
-    let _params_task =
-        bus::serve_params(&bus, "control", params.clone(), |p: &ControllerParams| p.validate().map_err(|e| e.to_string()))
-            .await?;
+    let _params_task = bus::serve_params(&bus, "control", params.clone(), |p: &ControllerParams| {
+        p.validate().map_err(|e| e.to_string())
+    })
+    .await?;
     let c = bus.cell().to_string();
     let mut loops = Vec::new();
     for (a, core) in cores.into_iter().enumerate() {
@@ -475,7 +486,8 @@ pub async fn control(args: ControlArgs, bus: Bus, stop: watch::Receiver<bool>) -
         let mut handlers = Vec::new();
         for mut lp in loops {
             let topic = arm::STATE.topic(&c, &names[lp.arm]);
-            handlers.push(bus.on_message(&topic, move |state: ArmState, drops: &Drops| lp.answer(&state, drops)).await?);
+            handlers
+                .push(bus.on_message(&topic, move |state: ArmState, drops: &Drops| lp.answer(&state, drops)).await?);
         }
         wait_stop(stop).await;
         drop(handlers);
@@ -558,7 +570,8 @@ impl ArmLoop {
             if let Some(m) = sub.try_next() {
                 self.others_seq[i] = Some(m.seq);
                 if let Err(e) = self.core.on_other_state(i, &m) {
-                    self.refused.warn(|n| tracing::warn!(arm = %name, suppressed = n, "other arm's state refused: {e}"));
+                    self.refused
+                        .warn(|n| tracing::warn!(arm = %name, suppressed = n, "other arm's state refused: {e}"));
                 }
             }
         }
@@ -626,7 +639,11 @@ impl ArmLoop {
     }
 }
 
-async fn control_lockstep(mut lp: ArmLoop, mut states: Sub<ArmState>, stop: watch::Receiver<bool>) -> anyhow::Result<()> {
+async fn control_lockstep(
+    mut lp: ArmLoop,
+    mut states: Sub<ArmState>,
+    stop: watch::Receiver<bool>,
+) -> anyhow::Result<()> {
     loop {
         let state = tokio::select! {
             s = states.next() => match s { Some(s) => s, None => break },
@@ -702,9 +719,8 @@ impl PerceiveOut {
     /// Obstacles when `min_gap_ns` passed since the last (or time went back), targets always.
     fn answer(&mut self, state: &ArmState, min_gap_ns: u64) {
         let t = state.stamp_ns as f64 / 1e9;
-        let due = self
-            .last_obstacles_ns
-            .is_none_or(|l| state.stamp_ns < l || state.stamp_ns.saturating_sub(l) >= min_gap_ns);
+        let due =
+            self.last_obstacles_ns.is_none_or(|l| state.stamp_ns < l || state.stamp_ns.saturating_sub(l) >= min_gap_ns);
         let mut result = Ok(());
         if due {
             result = self.obstacles_pub.put_blocking(&self.source.obstacles(t));

@@ -43,8 +43,7 @@ fn spawn(args: &[&str], log: &std::path::Path) -> Proc {
     Proc(veer().args(args).stdout(f.try_clone().unwrap()).stderr(f).spawn().unwrap())
 }
 
-fn client(port: u16, cell: &str) -> tokio::runtime::Runtime {
-    let _ = (port, cell);
+fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap()
 }
 
@@ -109,7 +108,7 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
     let _p = spawn(&["perceive", "--scenario", scen, "--connect", &ep, "--cell", &cellname], &dir.join("perceive.log"));
     let mut control =
         Some(spawn(&["control", "--scenario", scen, "--connect", &ep, "--cell", &cellname], &dir.join("control.log")));
-    let rt = client(port, &cellname);
+    let rt = runtime();
     rt.block_on(async {
         let bus = connect(port, &cellname).await;
         // Liveliness: all three services appear.
@@ -178,16 +177,49 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
         loop {
             let st = status.next_timeout(Duration::from_secs(5)).await.unwrap();
             if st.method == "AP" {
+                assert_eq!(st.params_rev, 1, "the status carries the revision of the change");
                 break;
             }
+            assert_eq!(st.params_rev, 0);
             assert!(Instant::now() < deadline, "method did not change");
         }
         let replies = bus.session().get(key.as_str()).payload(r#"{"d_b_m": 5.0}"#).await.unwrap();
         let reply = replies.recv_async().await.unwrap();
-        assert!(reply.result().is_err(), "an invalid parameter is refused");
+        let err = String::from_utf8(
+            reply.result().expect_err("an invalid parameter is refused").payload().to_bytes().to_vec(),
+        )
+        .unwrap();
+        assert!(err.contains("d_b_m") && err.contains('5'), "the refusal names parameter and value: {err}");
+        let st = status.next_timeout(Duration::from_secs(5)).await.unwrap();
+        assert_eq!((st.params_rev, st.method.as_str()), (1, "AP"), "a refused change changes nothing");
+
+        // The simulator's rate is a parameter too: state stamps follow it.
+        let mut state = bus.subscriber(&arm::STATE.topic(&cellname, "lab-arm")).await.unwrap();
+        let sim_key = protocol::cell::params(&cellname, "sim");
+        let replies = bus.session().get(sim_key.as_str()).payload(r#"{"control_rate_hz": 0}"#).await.unwrap();
+        assert!(replies.recv_async().await.unwrap().result().is_err(), "a zero rate is refused");
+        let replies = bus.session().get(sim_key.as_str()).payload(r#"{"control_rate_hz": 100}"#).await.unwrap();
+        assert!(replies.recv_async().await.unwrap().result().is_ok());
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let mut previous = state.next_timeout(Duration::from_secs(5)).await.unwrap();
+        loop {
+            let s = state.next_timeout(Duration::from_secs(5)).await.unwrap();
+            if s.seq == previous.seq + 1 && s.stamp_ns - previous.stamp_ns == 10_000_000 {
+                break;
+            }
+            previous = s;
+            assert!(Instant::now() < deadline, "the control rate did not change");
+        }
+        let replies = bus.session().get(sim_key.as_str()).payload(r#"{"control_rate_hz": 400}"#).await.unwrap();
+        assert!(replies.recv_async().await.unwrap().result().is_ok());
+        let perceive_key = protocol::cell::params(&cellname, "perceive");
+        let replies = bus.session().get(perceive_key.as_str()).await.unwrap();
+        let text =
+            String::from_utf8(replies.recv_async().await.unwrap().result().unwrap().payload().to_bytes().to_vec())
+                .unwrap();
+        assert!(text.contains("obstacle_rate_hz"), "{text}");
 
         // Kill the controller: the simulator holds; restart it: the loop resumes.
-        let mut state = bus.subscriber(&arm::STATE.topic(&cellname, "lab-arm")).await.unwrap();
         drop(control.take());
         let deadline = Instant::now() + Duration::from_secs(10);
         loop {
@@ -253,4 +285,79 @@ fn services_meet_across_a_router() {
     let m: Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(m["steps"], 200, "{m}");
     assert_eq!(m["method"], "AP");
+}
+
+fn interrupt(p: &mut Proc) -> std::process::ExitStatus {
+    let ok = Command::new("kill").args(["-INT", &p.0.id().to_string()]).status().unwrap();
+    assert!(ok.success(), "kill -INT failed");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        if let Some(st) = p.0.try_wait().unwrap() {
+            return st;
+        }
+        assert!(Instant::now() < deadline, "did not stop within 10 s of Ctrl-C");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn ctrl_c_stops_every_service_cleanly_in_real_time_across_a_router() {
+    let dir = tmp("ctrlc");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let cellname = format!("c{port}");
+    let mut router = spawn(&["router", "--listen", &ep], &dir.join("router.log"));
+    std::thread::sleep(Duration::from_millis(300));
+    let client = ["--mode", "client", "--connect", ep.as_str(), "--cell", cellname.as_str()];
+    let scen = ["--scenario", "fig4b-ap"];
+    let mut procs: Vec<(&str, Proc)> = ["sim", "control", "perceive"]
+        .into_iter()
+        .map(|svc| (svc, spawn(&[&[svc][..], &scen[..], &client[..]].concat(), &dir.join(format!("{svc}.log")))))
+        .collect();
+    let up_port = free_port();
+    let up_ep = format!("tcp/127.0.0.1:{up_port}");
+    let up_cell = format!("u{up_port}");
+    let mut up = spawn(&["up", "fig4b-ap", "--listen", &up_ep, "--cell", &up_cell], &dir.join("up.log"));
+    let rt = runtime();
+    rt.block_on(async {
+        // The real-time loop runs across the router: commands answer states.
+        let bus = bus::open(&bus::BusArgs {
+            mode: Some(bus::Mode::Client),
+            connect: vec![ep.clone()],
+            cell: cellname.clone(),
+            ..bus::BusArgs::default()
+        })
+        .await
+        .unwrap();
+        let mut status = bus.subscriber(&arm::STATUS.topic(&cellname, "lab-arm")).await.unwrap();
+        let st = status.next_timeout(Duration::from_secs(20)).await.expect("the controller answers across the router");
+        assert_eq!(st.method, "AP");
+        let up_bus = connect(up_port, &up_cell).await;
+        let mut up_status = up_bus.subscriber(&arm::STATUS.topic(&up_cell, "lab-arm")).await.unwrap();
+        up_status.next_timeout(Duration::from_secs(20)).await.expect("veer up runs");
+        for (svc, p) in &mut procs {
+            let st = interrupt(p);
+            assert!(st.success(), "{svc} exited with {st} on Ctrl-C");
+            let log = std::fs::read_to_string(dir.join(format!("{svc}.log"))).unwrap();
+            assert!(log.contains("Ctrl-C: stopping") && log.contains("stopped"), "{svc} log: {log}");
+        }
+        let st = interrupt(&mut up);
+        assert!(st.success(), "veer up exited with {st} on Ctrl-C");
+        let log = std::fs::read_to_string(dir.join("up.log")).unwrap();
+        for line in ["simulator stopped", "controller stopped", "perception stopped"] {
+            assert!(log.contains(line), "veer up log lacks `{line}`: {log}");
+        }
+        // Their liveliness tokens went with them.
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let alive = bus.alive().await.unwrap();
+            if alive.is_empty() {
+                break;
+            }
+            assert!(Instant::now() < deadline, "tokens left after Ctrl-C: {alive:?}");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    });
+    let st = interrupt(&mut router);
+    assert!(st.success(), "router exited with {st} on Ctrl-C");
 }
