@@ -12,5 +12,5 @@ pub mod run;
 pub mod spec;
 
 pub use perception::path;
-pub use run::{Metrics, RunResult, build, run};
+pub use run::{Metrics, Observer, RunResult, build, run, run_observed};
 pub use spec::{Scenario, ScenarioError};

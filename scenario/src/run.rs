@@ -308,9 +308,39 @@ pub fn build(scenario: &Scenario) -> Result<(World, Vec<ControlCore>, ScenarioSo
     Ok((world, cores, source))
 }
 
+/// What a run shows an observer (the viewer bridge): the messages the services would
+/// exchange on the bus: obstacles, every arm's target and state, then per arm the
+/// controller's status and command, then the contacts.
+pub trait Observer {
+    /// Perception's obstacles.
+    fn obstacles(&mut self, _msg: &protocol::ObstacleSet) {}
+    /// An arm's task target.
+    fn target(&mut self, _arm: usize, _msg: &protocol::TaskTargetMsg) {}
+    /// An arm's state.
+    fn state(&mut self, _arm: usize, _msg: &protocol::ArmState) {}
+    /// A controller's status (with its compute time).
+    fn status(&mut self, _arm: usize, _msg: &protocol::ControllerStatus) {}
+    /// A controller's command.
+    fn command(&mut self, _arm: usize, _msg: &protocol::ArmCommand) {}
+    /// The simulator's contacts and force-sensor reading.
+    fn contacts(&mut self, _msg: &protocol::Contacts) {}
+}
+
+/// Observes nothing.
+impl Observer for () {}
+
 /// Run `scenario` to the end; `progress` is called with the completed fraction now and
 /// then.
-pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResult, RunError> {
+pub fn run(scenario: &Scenario, progress: impl FnMut(f64)) -> Result<RunResult, RunError> {
+    run_observed(scenario, progress, &mut ())
+}
+
+/// [`run`], showing every message to `observer`.
+pub fn run_observed(
+    scenario: &Scenario,
+    mut progress: impl FnMut(f64),
+    observer: &mut dyn Observer,
+) -> Result<RunResult, RunError> {
     let (world, mut cores, source) = build(scenario)?;
     let arms_n = world.arms.len();
     let mut rec = Recorder::new(scenario, &world);
@@ -330,18 +360,28 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
         // Perception, then control: the same messages the services exchange over the bus.
         let obstacles = source.obstacles(t);
         let states: Vec<protocol::ArmState> = (0..arms_n).map(|a| sim.state(a)).collect();
+        let targets: Vec<protocol::TaskTargetMsg> = (0..arms_n).map(|a| source.target(a, t)).collect();
+        observer.obstacles(&obstacles);
+        for a in 0..arms_n {
+            observer.target(a, &targets[a]);
+            observer.state(a, &states[a]);
+        }
         let mut commands = Vec::with_capacity(arms_n);
         for a in 0..arms_n {
             let core = &mut cores[a];
-            let target = source.target(a, t);
+            let target = &targets[a];
             core.on_obstacles(&obstacles).map_err(control_err(t, a))?;
-            core.on_target(&target).map_err(control_err(t, a))?;
+            core.on_target(target).map_err(control_err(t, a))?;
             for (i, b) in (0..arms_n).filter(|&b| b != a).enumerate() {
                 core.on_other_state(i, &states[b]).map_err(control_err(t, a))?;
             }
             let started = Instant::now();
-            let (cmd, status) = core.step(&states[a]).map_err(control_err(t, a))?;
-            let step_us = started.elapsed().as_secs_f64() * 1e6;
+            let (cmd, mut status) = core.step(&states[a]).map_err(control_err(t, a))?;
+            let elapsed = started.elapsed();
+            let step_us = elapsed.as_secs_f64() * 1e6;
+            status.compute_time_ns = elapsed.as_nanos() as u64;
+            observer.status(a, &status);
+            observer.command(a, &cmd);
             let target_m = match target.target {
                 protocol::TargetKind::Cartesian { x_m, .. } => Some(Vector3::from(x_m)),
                 _ => None,
@@ -351,6 +391,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(f64)) -> Result<RunResu
             commands.push(cmd);
         }
         rec.end_step(t);
+        observer.contacts(&sim.contacts());
         for (a, cmd) in commands.iter().enumerate() {
             sim.command(a, cmd).map_err(|source| RunError::Command { scenario: scenario.name.clone(), source })?;
         }

@@ -49,8 +49,10 @@ pub struct BusArgs {
     /// Zenoh mode: peer, client or router. Default: the file's, else peer.
     #[arg(long, value_enum)]
     pub mode: Option<Mode>,
-    /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
+    /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable). Commands that
+    /// stream to a Rerun viewer (`veer view`, `veer up`) also take the viewer's URL here
+    /// (`rerun+http://HOST:9876/proxy`), or `--connect` alone for a viewer on this machine.
+    #[arg(long, value_name = "ENDPOINT", num_args = 0..=1, default_missing_value = VIEWER_URL)]
     pub connect: Vec<String>,
     /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
@@ -63,6 +65,9 @@ pub struct BusArgs {
     #[arg(long)]
     pub scouting: bool,
 }
+
+/// What a bare `--connect` stands for: the Rerun viewer on this machine.
+pub const VIEWER_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
 
 /// Bus errors.
 #[derive(Debug, thiserror::Error)]
@@ -88,8 +93,23 @@ impl BusArgs {
         Self { cell: cell.into(), ..Self::default() }
     }
 
+    /// Remove and return the `--connect` values that are Rerun viewer URLs (`rerun…://`),
+    /// leaving the Zenoh endpoints.
+    pub fn take_viewer_urls(&mut self) -> Vec<String> {
+        let (viewer, zenoh): (Vec<String>, Vec<String>) =
+            std::mem::take(&mut self.connect).into_iter().partition(|c| is_viewer_url(c));
+        self.connect = zenoh;
+        viewer
+    }
+
     /// The Zenoh configuration these flags describe.
     pub fn config(&self) -> Result<zenoh::Config, BusError> {
+        if let Some(u) = self.connect.iter().find(|c| is_viewer_url(c)) {
+            return Err(BusError::Config(format!(
+                "--connect {u} is a Rerun viewer URL, and this command has no viewer; give a Zenoh endpoint \
+                 such as tcp/127.0.0.1:7447"
+            )));
+        }
         let mut c = match &self.zenoh_config {
             Some(p) => zenoh::Config::from_file(p).map_err(|e| BusError::Config(format!("{}: {e}", p.display())))?,
             None => zenoh::Config::default(),
@@ -119,6 +139,10 @@ impl BusArgs {
         }
         Ok(c)
     }
+}
+
+fn is_viewer_url(s: &str) -> bool {
+    s.starts_with("rerun")
 }
 
 /// An open session in a cell.
@@ -471,6 +495,19 @@ mod tests {
     struct P {
         d_m: f64,
         method: String,
+    }
+
+    #[test]
+    fn viewer_urls_are_split_from_zenoh_endpoints() {
+        let mut a = BusArgs {
+            connect: vec!["tcp/10.0.0.2:7447".into(), VIEWER_URL.into(), "rerun+http://h:1/proxy".into()],
+            ..BusArgs::default()
+        };
+        let e = a.config().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("is a Rerun viewer URL"), "{e}");
+        assert_eq!(a.take_viewer_urls(), vec![VIEWER_URL.to_string(), "rerun+http://h:1/proxy".to_string()]);
+        assert_eq!(a.connect, vec!["tcp/10.0.0.2:7447".to_string()]);
+        assert!(a.config().is_ok());
     }
 
     #[test]

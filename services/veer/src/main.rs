@@ -8,6 +8,7 @@ mod bench_cmd;
 mod model_cmd;
 mod scenario_cmd;
 mod serve;
+mod view;
 
 /// On-line obstacle avoidance for redundant robot arms (Žlajpah & Petrič).
 #[derive(Parser, Debug)]
@@ -33,6 +34,8 @@ struct UpArgs {
     #[arg(long, value_name = "DIR")]
     out: Option<std::path::PathBuf>,
     #[command(flatten)]
+    sinks: view::SinkArgs,
+    #[command(flatten)]
     bus: bus::BusArgs,
 }
 
@@ -49,6 +52,9 @@ enum Command {
     Perceive(serve::PerceiveArgs),
     /// A Zenoh router for services on several machines.
     Router(serve::RouterArgs),
+    /// The Rerun bridge: every topic of the cell to a viewer (--connect [URL], --spawn) or
+    /// a file (--save FILE.rrd).
+    View(view::ViewArgs),
     /// Robot models: export as URDF, evaluate kinematics and dynamics.
     Model(model_cmd::ModelArgs),
     /// Benchmarks: the control loop across processes (`veer bench loop`), this machine's
@@ -105,14 +111,21 @@ fn main() -> ExitCode {
         Command::Control(args) => runtime(service(args.common.bus.clone(), |b, s| serve::control(args, b, s))),
         Command::Perceive(args) => runtime(service(args.common.bus.clone(), |b, s| serve::perceive(args, b, s))),
         Command::Router(args) => runtime(async move { serve::router(args, serve::ctrl_c()).await }),
-        Command::Up(up) => runtime(async move {
+        Command::View(mut args) => {
+            let urls = args.bus.take_viewer_urls();
+            runtime(service(args.bus.clone(), |b, s| view::view(args, b, urls, s)))
+        }
+        Command::Up(mut up) => runtime(async move {
             let stop = serve::ctrl_c();
+            let urls = up.bus.take_viewer_urls();
+            let sinks = up.sinks.sinks(&urls);
+            let viewer = if sinks.any() { Some((sinks, up.sinks.params()?)) } else { None };
             let common = serve::ServiceArgs {
                 scenario: up.scenario.unwrap_or_else(|| "demo-dual-lwr".into()),
                 lockstep: up.lockstep,
                 bus: up.bus.clone(),
             };
-            serve::up(serve::SimArgs { common, duration_s: up.duration_s, out: up.out }, up.bus, stop).await
+            serve::up(serve::SimArgs { common, duration_s: up.duration_s, out: up.out }, up.bus, viewer, stop).await
         }),
     };
     match result {

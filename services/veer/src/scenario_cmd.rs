@@ -22,8 +22,8 @@ enum ScenarioCommand {
     List,
     /// Run a scenario headless in simulated time, as fast as the CPU allows.
     ///
-    /// Writes metrics.json and PNG plots (configurations.png, distance.png, tracking.png,
-    /// force.png) into --out. With --all, runs every built-in scenario into OUT/<name>/ and
+    /// Writes metrics.json, recording.rrd (open it with the Rerun viewer 0.36.3) and PNG
+    /// plots (configurations.png, distance.png, tracking.png, force.png) into --out. With --all, runs every built-in scenario into OUT/<name>/ and
     /// prints one table.
     Run {
         /// Built-in scenario name or a path to a scenario .toml file.
@@ -38,6 +38,16 @@ enum ScenarioCommand {
         /// Skip the PNG plots.
         #[arg(long)]
         no_plots: bool,
+        /// Skip recording.rrd (the Rerun recording of the run).
+        #[arg(long)]
+        no_recording: bool,
+        /// Also stream the run to a running Rerun viewer (default
+        /// rerun+http://127.0.0.1:9876/proxy).
+        #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = viewer::sink::DEFAULT_URL)]
+        connect: Option<String>,
+        /// Also start the Rerun viewer and stream the run to it.
+        #[arg(long)]
+        spawn: bool,
     },
 }
 
@@ -51,20 +61,22 @@ pub fn run(args: ScenarioArgs) -> Result<(), CliError> {
             }
             Ok(())
         }
-        ScenarioCommand::Run { scenario: Some(name), all: false, out, no_plots } => {
+        ScenarioCommand::Run { scenario: Some(name), all: false, out, no_plots, no_recording, connect, spawn } => {
             let s = scenario::catalog::load(&name).map_err(CliError::input)?;
-            let r = run_one(&s, &out, !no_plots, true)?;
+            let live = Live { record: !no_recording, connect, spawn };
+            let r = run_one(&s, &out, !no_plots, &live, true)?;
             print_table(&[r.metrics]);
             println!("wrote {}", out.display());
             Ok(())
         }
-        ScenarioCommand::Run { all: true, out, no_plots, .. } => {
+        ScenarioCommand::Run { all: true, out, no_plots, no_recording, connect, spawn, .. } => {
+            let live = Live { record: !no_recording, connect, spawn };
             let mut runs = std::collections::BTreeMap::new();
             let mut rows = Vec::new();
             for (k, (name, _)) in scenario::catalog::BUILTIN.iter().enumerate() {
                 let s = scenario::catalog::load(name).map_err(|e| anyhow!("built-in {name}: {e}"))?;
                 eprintln!("[{}/{}] {name}", k + 1, scenario::catalog::BUILTIN.len());
-                let r = run_one(&s, &out.join(name), !no_plots, false)?;
+                let r = run_one(&s, &out.join(name), !no_plots, &live, false)?;
                 rows.push(r.metrics.clone());
                 runs.insert(name.to_string(), r);
             }
@@ -82,18 +94,41 @@ pub fn run(args: ScenarioArgs) -> Result<(), CliError> {
     }
 }
 
-fn run_one(s: &Scenario, out: &Path, plots: bool, verbose: bool) -> Result<scenario::RunResult, CliError> {
+/// Where a run goes besides metrics.json.
+struct Live {
+    record: bool,
+    connect: Option<String>,
+    spawn: bool,
+}
+
+fn run_one(s: &Scenario, out: &Path, plots: bool, live: &Live, verbose: bool) -> Result<scenario::RunResult, CliError> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let started = std::time::Instant::now();
     let mut last = -1.0;
-    let result = scenario::run(s, |f| {
+    let progress = |f: f64| {
         if verbose && f - last >= 0.1 {
             last = f;
             eprint!("\r{}: {:3.0} % of {:.1} s simulated", s.name, f * 100.0, s.duration_s);
             let _ = std::io::stderr().flush();
         }
-    })
-    .map_err(|e| anyhow!("{e}"))?;
+    };
+    let sinks = viewer::sink::Sinks {
+        connect: live.connect.clone(),
+        save: live.record.then(|| out.join("recording.rrd")),
+        spawn: live.spawn,
+    };
+    let result = if sinks.any() {
+        let bridge = crate::view::open_bridge(s, &sinks, viewer::BridgeParams::default())?;
+        let mut obs = crate::view::RunObserver { bridge, error: None };
+        let r = scenario::run_observed(s, progress, &mut obs).map_err(|e| anyhow!("{e}"))?;
+        if let Some(e) = obs.error {
+            return Err(anyhow!("recording the run for Rerun: {e}").into());
+        }
+        obs.bridge.flush().map_err(|e| anyhow!("writing the Rerun recording: {e}"))?;
+        r
+    } else {
+        scenario::run(s, progress).map_err(|e| anyhow!("{e}"))?
+    };
     if verbose {
         eprintln!("\r{}: done in {:.2} s wall clock              ", s.name, started.elapsed().as_secs_f64());
     }

@@ -756,7 +756,22 @@ pub async fn router(args: RouterArgs, stop: watch::Receiver<bool>) -> anyhow::Re
 /// session listens (on `--listen`, default a free loopback port) and the others connect
 /// to it, so no multicast and no router are needed. When the simulator ends (duration or
 /// Ctrl-C) the others are stopped and their sessions closed.
-pub async fn up(args: SimArgs, bus_args: BusArgs, stop: watch::Receiver<bool>) -> anyhow::Result<()> {
+pub async fn up(
+    args: SimArgs,
+    bus_args: BusArgs,
+    viewer: Option<(viewer::sink::Sinks, viewer::BridgeParams)>,
+    stop: watch::Receiver<bool>,
+) -> anyhow::Result<()> {
+    // The viewer's sinks first: a missing viewer is reported before anything runs.
+    let bridge = match &viewer {
+        Some((sinks, params)) => {
+            let s = load(&args.common.scenario)?;
+            let b = crate::view::open_bridge(&s, sinks, params.clone())?;
+            tracing::info!(?sinks, "viewer sinks open");
+            Some((s, b))
+        }
+        None => None,
+    };
     let hub = if bus_args.listen.is_empty() {
         let port = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port")?.local_addr()?.port();
         BusArgs { listen: vec![format!("tcp/127.0.0.1:{port}")], ..bus_args.clone() }
@@ -787,11 +802,24 @@ pub async fn up(args: SimArgs, bus_args: BusArgs, stop: watch::Receiver<bool>) -
         perceive_bus.clone(),
         end.clone(),
     ));
-    // Let the controller and perception subscribe before the first state.
+    let v = match bridge {
+        Some((s, b)) => {
+            let view_bus = bus::open(&peer).await.context("opening the viewer's session")?;
+            let end = end.clone();
+            Some(tokio::spawn(async move {
+                let r = crate::view::run_bridge(&s, view_bus.clone(), b, end).await;
+                let _ = view_bus.close().await;
+                r
+            }))
+        }
+        None => None,
+    };
+    // Let the controller, perception and the viewer subscribe before the first state.
     tokio::time::sleep(Duration::from_millis(300)).await;
     let result = sim(SimArgs { common, ..args }, sim_bus.clone(), end).await;
     let _ = end_tx.send(true);
-    for (what, task) in [("controller", c), ("perception", p)] {
+    for (what, task) in [("controller", Some(c)), ("perception", Some(p)), ("viewer", v)] {
+        let Some(task) = task else { continue };
         match tokio::time::timeout(Duration::from_secs(5), task).await {
             Ok(Ok(Ok(()))) => {}
             Ok(Ok(Err(e))) => tracing::warn!("{what}: {e:#}"),

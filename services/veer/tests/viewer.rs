@@ -1,0 +1,229 @@
+//! What the Rerun bridge logged, read back with the Rerun CLI (PyPI `rerun-sdk==0.36.3`,
+//! `rerun rrd print`): the expected entity paths, with as many samples as steps logged.
+//! Without the CLI the tests say they were skipped and why, unless `VEER_REQUIRE_RERUN` is
+//! set (as `.ci/run` does after installing it), when they fail.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn veer() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_veer"));
+    c.env("RUST_LOG", "info,zenoh=warn").stdin(Stdio::null());
+    c
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("veer-viewer-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Whether the Rerun 0.36.3 CLI is here; `false` after saying why the test is skipped.
+fn have_rerun() -> bool {
+    let why = match Command::new("rerun").env("RERUN_ANALYTICS", "0").arg("--version").output() {
+        Ok(o) if String::from_utf8_lossy(&o.stdout).contains("0.36.3") => return true,
+        Ok(o) => format!("`rerun --version` is not 0.36.3: {}", String::from_utf8_lossy(&o.stdout).trim()),
+        Err(e) => format!("no `rerun` on PATH ({e})"),
+    };
+    assert!(std::env::var_os("VEER_REQUIRE_RERUN").is_none(), "VEER_REQUIRE_RERUN is set but {why}");
+    eprintln!("SKIPPED: {why}; pip install rerun-sdk==0.36.3");
+    false
+}
+
+/// `rerun rrd print` of `path`: rows of data per entity path (summed over chunks; the
+/// static series styles, `SeriesLines`, left out), and the text.
+fn rrd(path: &Path) -> (BTreeMap<String, usize>, String) {
+    let out = Command::new("rerun").env("RERUN_ANALYTICS", "0").args(["rrd", "print"]).arg(path).output().unwrap();
+    assert!(out.status.success(), "rerun rrd print failed: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    let mut rows = BTreeMap::new();
+    // Chunk(chunk_…) with 5 rows (980 B) - /plots/x - data columns: [Scalars:scalars]
+    for line in text.lines().filter(|l| l.starts_with("Chunk(")) {
+        let n: usize = line.split(" with ").nth(1).and_then(|r| r.split(' ').next()).unwrap().parse().unwrap();
+        let entity = line.split(" - ").nth(1).unwrap().to_string();
+        let columns = line.split("data columns: ").nth(1).unwrap_or("");
+        if columns.trim_matches(['[', ']']).split(' ').all(|c| c.starts_with("SeriesLines:")) {
+            continue;
+        }
+        *rows.entry(entity).or_insert(0) += n;
+    }
+    (rows, text)
+}
+
+/// Event-log lines of `path` (`rerun rrd print -vvv` shows the data).
+fn events(path: &Path) -> String {
+    let out =
+        Command::new("rerun").env("RERUN_ANALYTICS", "0").args(["rrd", "print", "-vvv"]).arg(path).output().unwrap();
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+/// Scene frames the bridge logs for `steps` states `dt_ns` apart at 50 Hz.
+fn scenes(steps: u64, dt_ns: u64) -> usize {
+    let period = 20_000_000;
+    let mut last: Option<u64> = None;
+    let mut n = 0;
+    for k in 0..steps {
+        let t = k * dt_ns;
+        if last.is_none_or(|l| t - l >= period) {
+            last = Some(t);
+            n += 1;
+        }
+    }
+    n
+}
+
+#[test]
+fn scenario_run_writes_a_recording_with_every_step() {
+    if !have_rerun() {
+        return;
+    }
+    let dir = tmp("fig12");
+    let st = veer().args(["scenario", "run", "fig12-vf", "--no-plots", "--out"]).arg(&dir).output().unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let rrd_path = dir.join("recording.rrd");
+    assert!(rrd_path.exists(), "recording.rrd beside metrics.json");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    let steps = m["steps"].as_u64().unwrap() as usize;
+    assert_eq!(steps, 800, "fig12-vf: 2 s at 400 Hz");
+    let (rows, text) = rrd(&rrd_path);
+    // Scalars at the full rate: one sample per step.
+    for e in [
+        "/plots/lab-arm/q/fraction",
+        "/plots/lab-arm/qd/fraction",
+        "/plots/lab-arm/tau_nm",
+        "/plots/lab-arm/tracking_error",
+        "/plots/lab-arm/activation/alpha_f",
+        "/plots/lab-arm/compute_time_us",
+        "/plots/lab-arm/command",
+        "/plots/forces/contact_n",
+        "/plots/forces/sensor_n",
+    ] {
+        assert_eq!(rows.get(e).copied(), Some(steps), "{e}: {:?}", rows.get(e));
+    }
+    // The scene at 50 Hz of simulated time.
+    let frames = scenes(steps as u64, 2_500_000);
+    assert_eq!(frames, 100);
+    for e in [
+        "/world/lab-arm/links",
+        "/world/lab-arm/joints",
+        "/world/lab-arm/ee",
+        "/world/lab-arm/target",
+        "/world/lab-arm/critical",
+        "/world/lab-arm/virtual_forces",
+        "/world/obstacles/spheres",
+        "/world/contacts",
+    ] {
+        assert_eq!(rows.get(e).copied(), Some(frames), "{e}: {:?}", rows.get(e));
+    }
+    // The distance plot: the links that came within d_i, and the d_m / d_b lines.
+    assert!(rows.keys().any(|k| k.starts_with("/plots/lab-arm/distance/link_")), "{rows:?}");
+    assert_eq!(rows.get("/plots/lab-arm/distance/d_m").copied(), Some(frames), "one per frame");
+    // Message rates, once per simulated second.
+    assert!(rows.get("/plots/bus/rate_hz/arm_lab-arm_state").is_some_and(|&n| n >= 1), "{rows:?}");
+    // The blueprint travels with the recording.
+    assert!(text.contains("Blueprint"), "no blueprint store in the recording");
+}
+
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn spawn(args: &[&str], log: &Path) -> Proc {
+    let f = std::fs::File::create(log).unwrap();
+    Proc(veer().args(args).stdout(f.try_clone().unwrap()).stderr(f).spawn().unwrap())
+}
+
+fn interrupt(p: &mut Proc) {
+    assert!(Command::new("kill").args(["-INT", &p.0.id().to_string()]).status().unwrap().success());
+    let deadline = Instant::now() + Duration::from_secs(15);
+    loop {
+        if let Some(st) = p.0.try_wait().unwrap() {
+            assert!(st.success(), "exit {st} on Ctrl-C");
+            return;
+        }
+        assert!(Instant::now() < deadline, "did not stop within 15 s of Ctrl-C");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn veer_view_records_the_services_with_events() {
+    if !have_rerun() {
+        return;
+    }
+    let dir = tmp("view");
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let cellname = format!("v{port}");
+    let scen = "fig4b-ap";
+    let rrd_path = dir.join("view.rrd");
+    let bus = ["--cell", cellname.as_str()];
+    let mut view = spawn(
+        &[&["view", "--scenario", scen, "--listen", &ep, "--save", rrd_path.to_str().unwrap()][..], &bus[..]].concat(),
+        &dir.join("view.log"),
+    );
+    let connect = ["--connect", ep.as_str(), "--cell", cellname.as_str()];
+    let _c = spawn(&[&["control", "--scenario", scen, "--lockstep"][..], &connect[..]].concat(), &dir.join("c.log"));
+    let _p = spawn(&[&["perceive", "--scenario", scen, "--lockstep"][..], &connect[..]].concat(), &dir.join("p.log"));
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    rt.block_on(async {
+        let b =
+            bus::open(&bus::BusArgs { connect: vec![ep.clone()], cell: cellname.clone(), ..bus::BusArgs::default() })
+                .await
+                .unwrap();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            let alive = b.alive().await.unwrap();
+            if ["control", "perceive", "view"].iter().all(|s| alive.iter().any(|a| a == s)) {
+                break;
+            }
+            assert!(Instant::now() < deadline, "services not alive: {alive:?}");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        // A parameter change and a bad message, before the run: both become events.
+        let key = protocol::cell::params(&cellname, "control");
+        let replies = b.session().get(key.as_str()).payload(r#"{"d_m_m": 0.15}"#).await.unwrap();
+        assert!(replies.recv_async().await.unwrap().result().is_ok());
+        let raw = b.publisher(&protocol::arm::STATUS.topic(&cellname, "lab-arm")).await.unwrap();
+        raw.put_raw(vec![0xde, 0xad]).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(300)).await;
+    });
+    let st = veer()
+        .args(["sim", "--scenario", scen, "--lockstep", "--duration-s", "0.5"])
+        .args(connect)
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    std::thread::sleep(Duration::from_millis(500));
+    interrupt(&mut view);
+    let (rows, _) = rrd(&rrd_path);
+    let steps = 200;
+    for e in ["/plots/lab-arm/q/fraction", "/plots/lab-arm/tracking_error", "/plots/lab-arm/command"] {
+        assert_eq!(rows.get(e).copied(), Some(steps), "{e}: every lockstep step once ({:?})", rows.get(e));
+    }
+    assert_eq!(rows.get("/world/lab-arm/links").copied(), Some(scenes(steps as u64, 2_500_000)));
+    assert!(rows.get("/events").is_some_and(|&n| n >= 2), "{rows:?}");
+    let ev = events(&rrd_path);
+    assert!(ev.contains("parameters changed"), "no parameter-change event");
+    assert!(ev.contains("bad message"), "no bad-message event");
+}
+
+#[test]
+fn up_with_spawn_and_no_viewer_says_how_to_install_it() {
+    let out = veer().env("PATH", "/nonexistent").args(["up", "--spawn", "--duration-s", "0.1"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("pip install rerun-sdk==0.36.3"), "{err}");
+}
