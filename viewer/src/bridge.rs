@@ -199,6 +199,7 @@ pub struct Bridge {
     contacts: Option<Contacts>,
     rates: BTreeMap<String, RateMeter>,
     scene_ns: Option<u64>,
+    pending_scene: Option<u64>,
     scene_period_ns: u64,
     /// Scene frames logged so far.
     scenes: u64,
@@ -254,6 +255,7 @@ impl Bridge {
             contacts: None,
             rates: BTreeMap::new(),
             scene_ns: None,
+            pending_scene: None,
             scenes: 0,
         };
         b.log_styles()?;
@@ -403,9 +405,24 @@ impl Bridge {
             self.event(msg.stamp_ns, level, &text)?;
         }
         self.rate(&topic, msg.stamp_ns)?;
-        if self.scene_ns.is_none_or(|s| msg.stamp_ns < s || msg.stamp_ns - s >= self.scene_period_ns) {
-            self.scene_ns = Some(msg.stamp_ns);
-            self.scene(msg.stamp_ns)?;
+        self.maybe_scene(msg.stamp_ns)
+    }
+
+    /// A scene is due every scene period of state time; it is drawn once every arm's state
+    /// has reached that time (so the arms are drawn at the same instant), or a period later
+    /// when an arm stays silent.
+    fn maybe_scene(&mut self, stamp_ns: u64) -> Result<(), ViewerError> {
+        let period = self.scene_period_ns;
+        if self.pending_scene.is_none() && self.scene_ns.is_none_or(|s| stamp_ns < s || stamp_ns - s >= period) {
+            self.scene_ns = Some(stamp_ns);
+            self.pending_scene = Some(stamp_ns);
+        }
+        if let Some(p) = self.pending_scene {
+            let all = self.arms.iter().all(|a| a.state.as_ref().is_some_and(|s| s.stamp_ns >= p));
+            if all || stamp_ns >= p + period || stamp_ns < p {
+                self.pending_scene = None;
+                self.scene(p)?;
+            }
         }
         Ok(())
     }

@@ -227,3 +227,191 @@ fn up_with_spawn_and_no_viewer_says_how_to_install_it() {
     assert!(!out.status.success());
     assert!(err.contains("pip install rerun-sdk==0.36.3"), "{err}");
 }
+
+/// Every element of the scene and every kind of event, from synthetic messages fed to the
+/// bridge directly: a dual-LWR cell with obstacles of each shape (one on the force sensor),
+/// critical points with virtual forces, bumpers, contacts and a human skeleton.
+#[test]
+fn the_bridge_logs_every_scene_element_and_event() {
+    use protocol::*;
+    if !have_rerun() {
+        return;
+    }
+    let dir = tmp("scene");
+    let path = dir.join("scene.rrd");
+    let cell = sim::robots::dual_lwr(&sim::robots::DualLwrBases::default());
+    let th = viewer::Thresholds { d_i_m: 0.3, d_m_m: 0.2, d_b_m: 0.02 };
+    let view = viewer::CellView {
+        arms: cell
+            .arms
+            .iter()
+            .zip(["left", "right"])
+            .map(|(m, n)| viewer::ArmView { name: n.into(), model: m.clone(), thresholds: th })
+            .collect(),
+        sensor_obstacles: vec![3],
+    };
+    let sinks = viewer::sink::Sinks { save: Some(path.clone()), ..Default::default() };
+    let rec = viewer::sink::open("veer-test", None, &sinks).unwrap();
+    let mut b = viewer::Bridge::new(rec, &view, viewer::BridgeParams::default()).unwrap();
+    let obstacle = |id: u32, shape: ShapeMsg, x: f64| ObstacleMsg {
+        id,
+        shape,
+        position_m: [x, 0.0, 0.6],
+        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        velocity_m_s: [0.0; 3],
+    };
+    let steps = 100u64;
+    for k in 0..steps {
+        let stamp = k * 2_000_000;
+        b.obstacles(&ObstacleSet::new(
+            stamp,
+            "test",
+            vec![
+                obstacle(1, ShapeMsg::Sphere { radius_m: 0.05 }, 0.5),
+                obstacle(2, ShapeMsg::Capsule { half_length_m: 0.1, radius_m: 0.03 }, 0.6),
+                obstacle(3, ShapeMsg::Box { half_extents_m: [0.05, 0.05, 0.2] }, 0.7),
+                obstacle(4, ShapeMsg::Hull { points_m: vec![[0.0; 3], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]] }, 0.8),
+            ],
+        ))
+        .unwrap();
+        b.human(&HumanPose {
+            version: SCHEMA_VERSION,
+            stamp_ns: stamp,
+            joints: [("Hips", 0.0), ("LowerBack", 0.1), ("Spine", 0.2), ("Head", 0.5)]
+                .iter()
+                .map(|(n, z)| HumanJoint { name: n.to_string(), position_m: [1.0, 0.0, 1.0 + z], confidence: 0.9 })
+                .collect(),
+        })
+        .unwrap();
+        for a in 0..2 {
+            b.target(
+                a,
+                &TaskTargetMsg::new(
+                    stamp,
+                    TargetKind::Cartesian { x_m: [0.4, 0.0, 0.8], xd_m_s: [0.0; 3], xdd_m_s2: [0.0; 3] },
+                ),
+            )
+            .unwrap();
+            b.state(
+                a,
+                &ArmState {
+                    version: SCHEMA_VERSION,
+                    seq: k,
+                    stamp_ns: stamp,
+                    q_rad: vec![0.1 * k as f64 / steps as f64; 7],
+                    qd_rad_s: vec![0.1; 7],
+                    tau_nm: vec![1.0; 7],
+                    bumpers: vec![[k % 2 == 0, false]; 7],
+                    contact_points_m: vec![],
+                    held: (40..50).contains(&k),
+                },
+            )
+            .unwrap();
+            b.status(
+                a,
+                &ControllerStatus {
+                    version: SCHEMA_VERSION,
+                    seq: k,
+                    stamp_ns: stamp,
+                    method: "VF".into(),
+                    params_rev: u32::from(k >= 60),
+                    critical: vec![CriticalPointMsg {
+                        link: 3,
+                        other: 1,
+                        distance_m: 0.15,
+                        point_robot_m: [0.4, 0.0, 0.6],
+                        point_other_m: [0.45, 0.0, 0.6],
+                        activation: 0.5,
+                        alpha_h: 0.0,
+                        virtual_force_n: [-20.0, 0.0, 0.0],
+                    }],
+                    min_distance_m: 0.15,
+                    tracking_error: 0.01,
+                    aborted: k >= 80,
+                    stale_perception: (20..30).contains(&k),
+                    compute_time_ns: 5000,
+                    dropped: if k >= 70 {
+                        vec![DropCount { topic: "veer/t/arm/left/state".into(), count: 1, last_reason: "NaN".into() }]
+                    } else {
+                        vec![]
+                    },
+                },
+            )
+            .unwrap();
+            b.command(
+                a,
+                &ArmCommand {
+                    version: SCHEMA_VERSION,
+                    seq: k,
+                    stamp_ns: stamp,
+                    mode: CommandMode::Torque,
+                    values: vec![0.5; 7],
+                },
+            )
+            .unwrap();
+        }
+        b.contacts(&Contacts {
+            version: SCHEMA_VERSION,
+            stamp_ns: stamp,
+            contacts: vec![ContactMsg { arm: 0, link: 3, point_m: [0.4, 0.0, 0.6], force_n: [5.0, 0.0, 0.0] }],
+            sensor_force_n: [0.0, 0.0, -3.0],
+        })
+        .unwrap();
+    }
+    // A message for an arm the cell does not have is refused, not logged.
+    assert!(
+        b.state(
+            5,
+            &ArmState {
+                version: SCHEMA_VERSION,
+                seq: 0,
+                stamp_ns: 0,
+                q_rad: vec![0.0; 7],
+                qd_rad_s: vec![0.0; 7],
+                tau_nm: vec![],
+                bumpers: vec![],
+                contact_points_m: vec![],
+                held: false,
+            }
+        )
+        .is_err()
+    );
+    b.flush().unwrap();
+    drop(b);
+    let (rows, _) = rrd(&path);
+    let frames = scenes(steps, 2_000_000);
+    for arm in ["left", "right"] {
+        for part in
+            ["links", "joints", "ee", "ee_trail", "target", "target_path", "critical", "virtual_forces", "bumpers"]
+        {
+            let e = format!("/world/{arm}/{part}");
+            let expected = if part == "ee_trail" || part == "target_path" { frames - 1 } else { frames };
+            assert_eq!(rows.get(&e).copied(), Some(expected), "{e}");
+        }
+        for e in ["q/fraction", "qd/fraction", "tau_nm", "command", "tracking_error", "activation/alpha_f"] {
+            assert_eq!(rows.get(&format!("/plots/{arm}/{e}")).copied(), Some(steps as usize), "{arm}/{e}");
+        }
+        assert_eq!(rows.get(&format!("/plots/{arm}/distance/link_3")).copied(), Some(steps as usize));
+    }
+    for e in ["spheres", "capsules", "boxes", "hulls"] {
+        assert_eq!(rows.get(&format!("/world/obstacles/{e}")).copied(), Some(frames), "{e}");
+    }
+    for e in ["/world/human/joints", "/world/human/bones", "/world/contacts", "/world/sensor"] {
+        assert_eq!(rows.get(e).copied(), Some(frames), "{e}");
+    }
+    assert_eq!(rows.get("/plots/bus/dropped/t_arm_left_state").copied(), Some(2), "one per arm's status");
+    let ev = events(&path);
+    for needle in [
+        "the simulator holds the arm",
+        "commands back, the arm resumes",
+        "perception is stale",
+        "perception fresh again",
+        "parameters changed (revision 1",
+        "bad message on veer/t/arm/left/state",
+        "task aborted (VF)",
+    ] {
+        assert!(ev.contains(needle), "no event `{needle}` in the log");
+    }
+    // Two arms × (hold, resume, stale, fresh, params, drop, abort).
+    assert_eq!(rows.get("/events").copied(), Some(14), "{rows:?}");
+}
