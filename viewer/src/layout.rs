@@ -2,8 +2,10 @@
 //! viewer lays it out (one tab per arm: the 3D scene and the event log beside a grid of
 //! plots).
 
+use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
-    Blueprint, ContainerLike, Grid, Horizontal, Spatial3DView, Tabs, TextLogView, TimeSeriesView, Vertical,
+    Blueprint, BlueprintPanel, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial3DView, Tabs, TextLogView,
+    TimePanel, TimeSeriesView, Vertical,
 };
 
 /// Root of the 3D scene.
@@ -124,7 +126,12 @@ fn sanitize(topic: &str) -> String {
 /// left and a grid of that arm's plots on the right.
 pub fn blueprint(arm_names: &[String]) -> Blueprint {
     let tabs: Vec<ContainerLike> = arm_names.iter().map(|n| arm_tab(n).into()).collect();
-    Blueprint::new(Tabs::new(tabs)).with_auto_views(false).with_auto_layout(false)
+    Blueprint::new(Tabs::new(tabs))
+        .with_auto_views(false)
+        .with_auto_layout(false)
+        .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+        .with_time_panel(TimePanel::new().with_timeline(crate::TIMELINE))
 }
 
 fn arm_tab(name: &str) -> Horizontal {

@@ -34,6 +34,10 @@ enum BenchCommand {
         /// Scenario whose arm and controller are used.
         #[arg(long, default_value = "fig4a-ex")]
         scenario: String,
+        /// Also run the Rerun bridge (`veer view --save FILE.rrd`) on the same bus, to see
+        /// what it costs the loop.
+        #[arg(long, value_name = "FILE.rrd")]
+        view: Option<std::path::PathBuf>,
     },
     /// How late this machine wakes a thread that sleeps to a periodic deadline, as the
     /// real-time simulator does: if this is often more than a period, expect watchdog holds
@@ -57,7 +61,16 @@ enum BenchCommand {
 struct Kill(Child);
 
 impl Drop for Kill {
+    /// Ctrl-C first (the services stop cleanly, a bridge flushes its recording), then kill.
     fn drop(&mut self) {
+        let _ = Command::new("kill").args(["-INT", &self.0.id().to_string()]).status();
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
@@ -127,7 +140,9 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             }
             Ok(())
         }),
-        BenchCommand::Loop { rate_hz, duration_s, scenario } => bench_loop(rate_hz, duration_s, &scenario),
+        BenchCommand::Loop { rate_hz, duration_s, scenario, view } => {
+            bench_loop(rate_hz, duration_s, &scenario, view.as_deref())
+        }
         BenchCommand::Clock { rate_hz, duration_s } => bench_clock(rate_hz, duration_s),
     }?)
 }
@@ -185,7 +200,12 @@ fn bench_clock(rate_hz: f64, duration_s: f64) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn bench_loop(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyhow::Result<()> {
+fn bench_loop(
+    rate_hz: f64,
+    duration_s: f64,
+    scenario_name: &str,
+    view: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
     let s = scenario::catalog::load(scenario_name).map_err(|e| anyhow!("{e}"))?;
     let names = crate::serve::arm_names(&s)?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
@@ -197,6 +217,13 @@ fn bench_loop(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyhow::Res
         let _control = child(&["control", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?;
         let _perceive = child(&["perceive", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?;
         let _echo = child(&["bench", "echo", "--connect", &ep, "--cell", &cell])?;
+        let _view = match view {
+            Some(path) => {
+                let p = path.to_string_lossy();
+                Some(child(&["view", "--scenario", scenario_name, "--save", &p, "--connect", &ep, "--cell", &cell])?)
+            }
+            None => None,
+        };
         let (world, _, _) = scenario::build(&s).map_err(|e| anyhow!("{e}"))?;
         let mut core = simulator::SimCore::new(world, rate_hz, s.substeps);
         let state_pub = hub.publisher(&arm::STATE.topic(&cell, &names[0])).await?;

@@ -112,6 +112,8 @@ fn main() -> ExitCode {
         Command::Perceive(args) => runtime(service(args.common.bus.clone(), |b, s| serve::perceive(args, b, s))),
         Command::Router(args) => runtime(async move { serve::router(args, serve::ctrl_c()).await }),
         Command::View(mut args) => {
+            // Before any thread starts, so that every thread of the bridge inherits it.
+            view::lower_priority(args.nice);
             let urls = args.bus.take_viewer_urls();
             runtime(service(args.bus.clone(), |b, s| view::view(args, b, urls, s)))
         }

@@ -1,7 +1,9 @@
 //! `veer view`: the Rerun bridge as a service, and the same bridge for `veer up` and
-//! `veer scenario run`. The bridge has its own session and bounded FIFO subscriptions
-//! decoded in their callbacks, so a slow viewer only ever drops the bridge's oldest messages
-//! and never holds back the control loop; the logging runs on a thread of its own.
+//! `veer scenario run`. The bridge has its own session; obstacles and human poses come
+//! through latest-value subscriptions (the scene needs only the newest), the streams
+//! plotted at the full rate through bounded FIFO queues, all decoded in their callbacks, so
+//! a slow viewer only ever drops the bridge's oldest messages and never holds back the
+//! control loop; the logging runs on a thread of its own.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -64,8 +66,28 @@ pub struct ViewArgs {
     pub scenario: String,
     #[command(flatten)]
     pub sinks: SinkArgs,
+    /// Scheduling niceness of the bridge process (0 to 19; higher yields the CPU to the
+    /// control loop's processes on the same machine). Default 10.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u8).range(0..=19))]
+    pub nice: u8,
     #[command(flatten)]
     pub bus: bus::BusArgs,
+}
+
+/// Lower this process's scheduling priority by `nice` (Linux `renice`; threads started
+/// afterwards inherit it). Says why when it cannot.
+pub fn lower_priority(nice: u8) {
+    if nice == 0 {
+        return;
+    }
+    let pid = std::process::id().to_string();
+    match std::process::Command::new("renice").args(["-n", &nice.to_string(), "-p", &pid]).output() {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => {
+            eprintln!("veer view: renice failed, running at normal priority: {}", String::from_utf8_lossy(&o.stderr))
+        }
+        Err(e) => eprintln!("veer view: no renice ({e}), running at normal priority"),
+    }
 }
 
 /// The cell of a scenario as the bridge draws it.
@@ -176,8 +198,10 @@ pub async fn run_bridge(s: &Scenario, bus: Bus, mut bridge: Bridge, stop: watch:
             target: bus.queue_subscriber(&arm::TARGET.topic(&c, n), QUEUE).await?,
         });
     }
-    let mut obstacles = bus.queue_subscriber(&cell::OBSTACLES.topic(&c), 64).await?;
-    let mut human = bus.queue_subscriber(&cell::HUMAN.topic(&c), 64).await?;
+    // The scene needs only the newest obstacles and human pose; the streams plotted at the
+    // full rate go through bounded queues.
+    let mut obstacles = bus.subscriber(&cell::OBSTACLES.topic(&c)).await?;
+    let mut human = bus.subscriber(&cell::HUMAN.topic(&c)).await?;
     let mut contacts = bus.queue_subscriber(&cell::CONTACTS.topic(&c), QUEUE).await?;
     let _token = bus.liveliness("view").await?;
     tracing::info!(scenario = %s.name, arms = ?names, "viewer bridge running");
