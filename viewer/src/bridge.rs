@@ -2,6 +2,7 @@
 //! where).
 
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
 
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use protocol::{
@@ -159,8 +160,8 @@ impl RateMeter {
 }
 
 struct ArmTrack {
-    paths: ArmPaths,
-    topic: String,
+    /// Shared, so logging borrows no `String` copies per message.
+    paths: Arc<ArmPaths>,
     model: ArmModel,
     data: ArmData,
     geometry: ArmGeometry,
@@ -224,8 +225,7 @@ impl Bridge {
             .arms
             .iter()
             .map(|a| ArmTrack {
-                paths: ArmPaths::new(&a.name),
-                topic: format!("arm/{}", a.name),
+                paths: Arc::new(ArmPaths::new(&a.name)),
                 data: ArmData::new(&a.model),
                 geometry: ArmGeometry::new(&a.model),
                 model: a.model.clone(),
@@ -283,10 +283,10 @@ impl Bridge {
         for a in &self.arms {
             let n = a.model.dof();
             let joint_names: Vec<String> = a.model.joints.iter().map(|j| j.name.clone()).collect();
-            for path in [format!("{}/fraction", a.paths.q), format!("{}/fraction", a.paths.qd)] {
+            for path in [a.paths.q_fraction.as_str(), a.paths.qd_fraction.as_str()] {
                 rec.log_static(path, &SeriesLines::new().with_names(joint_names.clone()))?;
             }
-            for path in [format!("{}/limits", a.paths.q), format!("{}/limits", a.paths.qd)] {
+            for path in [a.paths.q_limits.as_str(), a.paths.qd_limits.as_str()] {
                 rec.log_static(
                     path,
                     &SeriesLines::new().with_names(["lower limit", "upper limit"]).with_colors([RED, RED]),
@@ -297,14 +297,8 @@ impl Bridge {
                 a.paths.command.as_str(),
                 &SeriesLines::new().with_names((0..n).map(|k| format!("command {k}"))),
             )?;
-            rec.log_static(
-                format!("{}/d_m", a.paths.distance),
-                &SeriesLines::new().with_names(["d_m"]).with_colors([ORANGE]),
-            )?;
-            rec.log_static(
-                format!("{}/d_b", a.paths.distance),
-                &SeriesLines::new().with_names(["d_b"]).with_colors([RED]),
-            )?;
+            rec.log_static(a.paths.d_m.as_str(), &SeriesLines::new().with_names(["d_m"]).with_colors([ORANGE]))?;
+            rec.log_static(a.paths.d_b.as_str(), &SeriesLines::new().with_names(["d_b"]).with_colors([RED]))?;
         }
         Ok(())
     }
@@ -319,7 +313,10 @@ impl Bridge {
     }
 
     fn rate(&mut self, topic: &str, stamp_ns: u64) -> Result<(), ViewerError> {
-        let meter = self.rates.entry(topic.to_string()).or_default();
+        if !self.rates.contains_key(topic) {
+            self.rates.insert(topic.to_string(), RateMeter::default());
+        }
+        let Some(meter) = self.rates.get_mut(topic) else { return Ok(()) };
         if let Some(hz) = meter.tick(stamp_ns) {
             self.rec.log(layout::rate(topic), &Scalars::single(hz))?;
         }
@@ -384,12 +381,11 @@ impl Bridge {
                 a.target_path.pop_front();
             }
         }
-        let paths = a.paths.clone();
-        let topic = format!("{}/state", a.topic);
+        let paths = Arc::clone(&a.paths);
         a.state = Some(msg.clone());
         self.at(msg.stamp_ns);
-        self.rec.log(format!("{}/fraction", paths.q), &Scalars::new(fq))?;
-        self.rec.log(format!("{}/fraction", paths.qd), &Scalars::new(fqd))?;
+        self.rec.log(paths.q_fraction.as_str(), &Scalars::new(fq))?;
+        self.rec.log(paths.qd_fraction.as_str(), &Scalars::new(fqd))?;
         if msg.tau_nm.len() == n {
             self.rec.log(paths.tau.as_str(), &Scalars::new(msg.tau_nm.iter().copied()))?;
         }
@@ -404,7 +400,7 @@ impl Bridge {
             };
             self.event(msg.stamp_ns, level, &text)?;
         }
-        self.rate(&topic, msg.stamp_ns)?;
+        self.rate(&paths.topics[0], msg.stamp_ns)?;
         self.maybe_scene(msg.stamp_ns)
     }
 
@@ -434,7 +430,7 @@ impl Bridge {
         if repeated(&mut a.last_seq[1], msg.seq) {
             return Ok(());
         }
-        let paths = a.paths.clone();
+        let paths = Arc::clone(&a.paths);
         let th = a.thresholds;
         let mut events: Vec<(&str, String)> = Vec::new();
         if msg.aborted && !a.aborted {
@@ -473,7 +469,6 @@ impl Bridge {
         if lines_due {
             a.lines_ns = Some(msg.stamp_ns);
         }
-        let topic = format!("{}/status", a.topic);
         a.status = Some(msg.clone());
         // Per link: the smallest distance of its critical points.
         let mut per_link: BTreeMap<u16, f64> = BTreeMap::new();
@@ -490,10 +485,10 @@ impl Bridge {
             rec.log(format!("{}/link_{link}", paths.distance), &Scalars::single(*d))?;
         }
         if lines_due {
-            rec.log(format!("{}/d_m", paths.distance), &Scalars::single(th.d_m_m))?;
-            rec.log(format!("{}/d_b", paths.distance), &Scalars::single(th.d_b_m))?;
-            rec.log(format!("{}/limits", paths.q), &Scalars::new([-1.0, 1.0]))?;
-            rec.log(format!("{}/limits", paths.qd), &Scalars::new([-1.0, 1.0]))?;
+            rec.log(paths.d_m.as_str(), &Scalars::single(th.d_m_m))?;
+            rec.log(paths.d_b.as_str(), &Scalars::single(th.d_b_m))?;
+            rec.log(paths.q_limits.as_str(), &Scalars::new([-1.0, 1.0]))?;
+            rec.log(paths.qd_limits.as_str(), &Scalars::new([-1.0, 1.0]))?;
         }
         rec.log(paths.tracking_error.as_str(), &Scalars::single(msg.tracking_error))?;
         let gain = match msg.method.as_str() {
@@ -516,7 +511,7 @@ impl Bridge {
         for (level, text) in events {
             self.event(msg.stamp_ns, level, &text)?;
         }
-        self.rate(&topic, msg.stamp_ns)
+        self.rate(&paths.topics[1], msg.stamp_ns)
     }
 
     /// The command answering a state of arm `arm`.
@@ -525,11 +520,10 @@ impl Bridge {
         if repeated(&mut a.last_seq[2], msg.seq) {
             return Ok(());
         }
-        let path = a.paths.command.clone();
-        let topic = format!("{}/command", a.topic);
+        let paths = Arc::clone(&a.paths);
         self.at(msg.stamp_ns);
-        self.rec.log(path, &Scalars::new(msg.values.iter().copied()))?;
-        self.rate(&topic, msg.stamp_ns)
+        self.rec.log(paths.command.as_str(), &Scalars::new(msg.values.iter().copied()))?;
+        self.rate(&paths.topics[2], msg.stamp_ns)
     }
 
     /// The task target of arm `arm` (Cartesian targets are drawn; joint targets plotted by
@@ -540,8 +534,8 @@ impl Bridge {
             TargetKind::Cartesian { x_m, .. } => Some(*x_m),
             _ => None,
         };
-        let topic = format!("{}/target", a.topic);
-        self.rate(&topic, msg.stamp_ns)
+        let paths = Arc::clone(&a.paths);
+        self.rate(&paths.topics[3], msg.stamp_ns)
     }
 
     /// Obstacles (drawn with the next scene).

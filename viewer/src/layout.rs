@@ -57,6 +57,22 @@ pub struct ArmPaths {
     pub command: String,
     /// Controller compute time of each step (µs).
     pub compute_time: String,
+    /// `q/fraction`, `q/limits`, `qd/fraction`, `qd/limits`, `distance/d_m`,
+    /// `distance/d_b`, spelled out once.
+    pub q_fraction: String,
+    /// See [`ArmPaths::q_fraction`].
+    pub q_limits: String,
+    /// See [`ArmPaths::q_fraction`].
+    pub qd_fraction: String,
+    /// See [`ArmPaths::q_fraction`].
+    pub qd_limits: String,
+    /// See [`ArmPaths::q_fraction`].
+    pub d_m: String,
+    /// See [`ArmPaths::q_fraction`].
+    pub d_b: String,
+    /// Topic labels of the message rates: `arm/<name>/state`, `…/status`, `…/command`,
+    /// `…/target`.
+    pub topics: [String; 4],
 }
 
 impl ArmPaths {
@@ -82,6 +98,13 @@ impl ArmPaths {
             tau: format!("{p}/tau_nm"),
             command: format!("{p}/command"),
             compute_time: format!("{p}/compute_time_us"),
+            q_fraction: format!("{p}/q/fraction"),
+            q_limits: format!("{p}/q/limits"),
+            qd_fraction: format!("{p}/qd/fraction"),
+            qd_limits: format!("{p}/qd/limits"),
+            d_m: format!("{p}/distance/d_m"),
+            d_b: format!("{p}/distance/d_b"),
+            topics: ["state", "status", "command", "target"].map(|t| format!("arm/{name}/{t}")),
             plots: p,
         }
     }

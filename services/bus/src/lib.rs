@@ -378,6 +378,12 @@ impl<M: Message> Sub<M> {
     pub fn drops(&self) -> Drops {
         self.shared.drops.lock().map(|d| d.clone()).unwrap_or_else(|p| p.into_inner().clone())
     }
+
+    /// How many bad messages were dropped so far (no copy of the reason: cheap enough for
+    /// every control step).
+    pub fn drop_count(&self) -> u64 {
+        self.shared.drops.lock().map(|d| d.count).unwrap_or_else(|p| p.into_inner().count)
+    }
 }
 
 /// A callback subscription made by [`Bus::on_message`]; dropping it unsubscribes.

@@ -512,6 +512,7 @@ struct ArmLoop {
     requested: ControllerParams,
     stale_logged: bool,
     refused: Throttled,
+    drop_counts: [u64; 3],
     cmd_pub: Pub<ArmCommand>,
     status_pub: Pub<ControllerStatus>,
 }
@@ -545,6 +546,7 @@ impl ArmLoop {
             params,
             stale_logged: false,
             refused: Throttled::new(),
+            drop_counts: [0; 3],
             cmd_pub: bus.publisher(&arm::COMMAND.topic(c, &name)).await?,
             status_pub: bus.publisher(&arm::STATUS.topic(c, &name)).await?,
             name,
@@ -603,14 +605,19 @@ impl ArmLoop {
     /// Step on `state` and publish the command, then the status.
     fn step(&mut self, state: &ArmState, state_drops: &Drops) -> anyhow::Result<()> {
         self.apply_params();
-        self.core.dropped.clear();
-        for d in [state_drops, &self.obstacles.drops(), &self.target.drops()] {
-            if d.count > 0 {
-                self.core.dropped.push(protocol::DropCount {
-                    topic: d.topic.clone(),
-                    count: d.count,
-                    last_reason: d.last_reason.clone(),
-                });
+        // The status's drop list is rebuilt only when a count changed (no copies per step).
+        let counts = [state_drops.count, self.obstacles.drop_count(), self.target.drop_count()];
+        if counts != self.drop_counts {
+            self.drop_counts = counts;
+            self.core.dropped.clear();
+            for d in [state_drops, &self.obstacles.drops(), &self.target.drops()] {
+                if d.count > 0 {
+                    self.core.dropped.push(protocol::DropCount {
+                        topic: d.topic.clone(),
+                        count: d.count,
+                        last_reason: d.last_reason.clone(),
+                    });
+                }
             }
         }
         let started = Instant::now();
