@@ -11,15 +11,19 @@
 
 mod messages;
 mod topic;
+mod vocabulary;
 
 pub use messages::*;
 pub use topic::{ArmTopic, CellTopic, Topic, arm, cell};
+pub use vocabulary::{Avoided, Method};
 
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-/// The schema version every message carries first.
-pub const SCHEMA_VERSION: u16 = 1;
+/// The schema version every message carries first. Version 2: `ControllerStatus::method`
+/// is a [`Method`] and `CriticalPointMsg::avoided` an [`Avoided`] (version 1 carried a
+/// string and an encoded integer).
+pub const SCHEMA_VERSION: u16 = 2;
 
 /// A message type of the protocol.
 pub trait Message: Serialize + DeserializeOwned {

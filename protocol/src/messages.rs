@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Message, SCHEMA_VERSION, ValidationError};
+use crate::{Avoided, Message, Method, SCHEMA_VERSION, ValidationError};
 
 /// Most joints an arm message may carry.
 pub const MAX_JOINTS: usize = 16;
@@ -342,8 +342,8 @@ message!(ArmCommand, "veer.ArmCommand");
 pub struct CriticalPointMsg {
     /// Link index.
     pub link: u16,
-    /// Obstacle id, or other-arm link (as `1_000_000 + link`), or bumper (`2_000_000 + side`).
-    pub other: u32,
+    /// What it avoids.
+    pub avoided: Avoided,
     /// Signed distance (m).
     pub distance_m: f64,
     /// Point on the robot (m).
@@ -379,8 +379,8 @@ pub struct ControllerStatus {
     pub seq: u64,
     /// Stamp of that state (ns).
     pub stamp_ns: u64,
-    /// Method label (EX, AP, PT, CF, TF, VF).
-    pub method: String,
+    /// The method that ran.
+    pub method: Method,
     /// Revision of the parameters in force: 0 as loaded, +1 for every change accepted over
     /// the parameters queryable (applied from this step on).
     pub params_rev: u32,

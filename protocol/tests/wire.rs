@@ -12,8 +12,14 @@ fn f64le(x: f64) -> Vec<u8> {
 
 #[test]
 fn arm_command_golden_bytes() {
-    let cmd = ArmCommand { version: 1, seq: 7, stamp_ns: 1000, mode: CommandMode::Velocity, values: vec![0.5, -1.0] };
-    let mut want = vec![0x01, 0x07, 0xE8, 0x07, 0x00, 0x02];
+    let cmd = ArmCommand {
+        version: SCHEMA_VERSION,
+        seq: 7,
+        stamp_ns: 1000,
+        mode: CommandMode::Velocity,
+        values: vec![0.5, -1.0],
+    };
+    let mut want = vec![0x02, 0x07, 0xE8, 0x07, 0x00, 0x02];
     want.extend(f64le(0.5));
     want.extend(f64le(-1.0));
     assert_eq!(encode(&cmd), want);
@@ -23,7 +29,7 @@ fn arm_command_golden_bytes() {
 #[test]
 fn arm_state_golden_bytes() {
     let s = ArmState {
-        version: 1,
+        version: SCHEMA_VERSION,
         seq: 3,
         stamp_ns: 5,
         q_rad: vec![1.0],
@@ -33,7 +39,7 @@ fn arm_state_golden_bytes() {
         contact_points_m: vec![[0.0, 0.0, 0.0]],
         held: false,
     };
-    let mut want = vec![0x01, 0x03, 0x05, 0x01];
+    let mut want = vec![0x02, 0x03, 0x05, 0x01];
     want.extend(f64le(1.0));
     want.push(0x01);
     want.extend(f64le(0.0));
@@ -59,7 +65,7 @@ fn obstacle_set_golden_bytes() {
             velocity_m_s: [0.0, 0.0, 0.0],
         }],
     );
-    let mut want = vec![0x01, 0x02, 0x02, b's', b'c', 0x01, 0x09, 0x01];
+    let mut want = vec![0x02, 0x02, 0x02, b's', b'c', 0x01, 0x09, 0x01];
     want.extend(f64le(0.25));
     want.extend(f64le(0.5));
     for x in [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0] {
@@ -70,31 +76,89 @@ fn obstacle_set_golden_bytes() {
 }
 
 #[test]
+fn controller_status_golden_bytes() {
+    let point = |avoided| CriticalPointMsg {
+        link: 2,
+        avoided,
+        distance_m: 0.5,
+        point_robot_m: [0.0; 3],
+        point_other_m: [0.0; 3],
+        activation: 1.0,
+        alpha_h: 0.0,
+        virtual_force_n: [0.0; 3],
+    };
+    let st = ControllerStatus {
+        version: SCHEMA_VERSION,
+        seq: 1,
+        stamp_ns: 2,
+        method: Method::Vf,
+        params_rev: 3,
+        critical: vec![
+            point(Avoided::Obstacle { id: 300 }),
+            point(Avoided::ArmLink { arm: 0, link: 4 }),
+            point(Avoided::Bumper { side: 1 }),
+        ],
+        min_distance_m: 0.5,
+        tracking_error: 0.0,
+        aborted: true,
+        stale_perception: false,
+        compute_time_ns: 7,
+        dropped: vec![],
+    };
+    // version 2, seq 1, stamp 2, method VF = variant 5, params_rev 3, three critical points.
+    let mut want = vec![0x02, 0x01, 0x02, 0x05, 0x03, 0x03];
+    // Each point: link 2, the avoided body (variant index, then its fields), then the numbers.
+    for avoided in [vec![0x00, 0xAC, 0x02], vec![0x01, 0x00, 0x04], vec![0x02, 0x01]] {
+        want.push(0x02);
+        want.extend(avoided);
+        want.extend(f64le(0.5));
+        want.extend([0u8; 48]);
+        want.extend(f64le(1.0));
+        want.extend(f64le(0.0));
+        want.extend([0u8; 24]);
+    }
+    want.extend(f64le(0.5));
+    want.extend(f64le(0.0));
+    want.extend([0x01, 0x00, 0x07, 0x00]);
+    assert_eq!(encode(&st), want);
+    assert_eq!(decode::<ControllerStatus>(&want).unwrap(), st);
+}
+
+#[test]
+fn methods_are_named_in_lower_case_and_listed_once() {
+    let names: Vec<String> = Method::ALL.iter().map(|m| serde_json::to_string(m).unwrap()).collect();
+    assert_eq!(names, ["\"ex\"", "\"ap\"", "\"pt\"", "\"cf\"", "\"tf\"", "\"vf\""]);
+    let labels: Vec<&str> = Method::ALL.iter().map(|m| m.label()).collect();
+    assert_eq!(labels, ["EX", "AP", "PT", "CF", "TF", "VF"]);
+    assert_eq!(Method::ALL.iter().filter(|m| m.is_torque_level()).count(), 3);
+}
+
+#[test]
 fn every_message_round_trips() {
     let t = TaskTargetMsg::new(4, TargetKind::Joint { q_rad: vec![0.1, 0.2], qd_rad_s: vec![0.0, 0.0] });
     assert_eq!(decode::<TaskTargetMsg>(&encode(&t)).unwrap(), t);
     let h = HumanPose {
-        version: 1,
+        version: SCHEMA_VERSION,
         stamp_ns: 1,
         joints: vec![HumanJoint { name: "Head".into(), position_m: [0.0, 0.1, 1.7], confidence: 0.9 }],
     };
     assert_eq!(decode::<HumanPose>(&encode(&h)).unwrap(), h);
     let c = Contacts {
-        version: 1,
+        version: SCHEMA_VERSION,
         stamp_ns: 1,
         contacts: vec![ContactMsg { arm: 0, link: 2, point_m: [0.1; 3], force_n: [1.0, 0.0, 0.0] }],
         sensor_force_n: [0.0, -1.0, 0.0],
     };
     assert_eq!(decode::<Contacts>(&encode(&c)).unwrap(), c);
     let st = ControllerStatus {
-        version: 1,
+        version: SCHEMA_VERSION,
         seq: 1,
         stamp_ns: 2,
-        method: "EX".into(),
+        method: Method::Ex,
         params_rev: 2,
         critical: vec![CriticalPointMsg {
             link: 1,
-            other: 7,
+            avoided: Avoided::Obstacle { id: 7 },
             distance_m: 0.12,
             point_robot_m: [0.1, 0.2, 0.0],
             point_other_m: [0.1, 0.3, 0.0],
@@ -114,7 +178,13 @@ fn every_message_round_trips() {
 
 #[test]
 fn bad_payloads_are_rejected_with_the_reason() {
-    let cmd = ArmCommand { version: 1, seq: 7, stamp_ns: 1000, mode: CommandMode::Torque, values: vec![0.5, -1.0] };
+    let cmd = ArmCommand {
+        version: SCHEMA_VERSION,
+        seq: 7,
+        stamp_ns: 1000,
+        mode: CommandMode::Torque,
+        values: vec![0.5, -1.0],
+    };
     let good = encode(&cmd);
     // Trailing bytes.
     let mut long = good.clone();
@@ -125,16 +195,21 @@ fn bad_payloads_are_rejected_with_the_reason() {
     // Garbage.
     assert!(decode::<ArmCommand>(&[0xff; 3]).is_err());
     assert!(decode::<ArmCommand>(&[]).is_err());
-    // Another version.
-    let v2 = ArmCommand { version: 2, ..cmd.clone() };
-    assert!(matches!(decode::<ArmCommand>(&encode(&v2)), Err(DecodeError::Version { got: 2, expected: 1, .. })));
+    // Another version (the one before, and the one after).
+    for other in [SCHEMA_VERSION - 1, SCHEMA_VERSION + 1] {
+        let v = ArmCommand { version: other, ..cmd.clone() };
+        assert!(matches!(
+            decode::<ArmCommand>(&encode(&v)),
+            Err(DecodeError::Version { got, expected: SCHEMA_VERSION, .. }) if got == other
+        ));
+    }
     // NaN.
     let nan = ArmCommand { values: vec![0.5, f64::NAN], ..cmd.clone() };
     let e = decode::<ArmCommand>(&encode(&nan)).unwrap_err().to_string();
     assert!(e.contains("values[1]") && e.contains("NaN"), "{e}");
     // Wrong lengths within one message.
     let s = ArmState {
-        version: 1,
+        version: SCHEMA_VERSION,
         seq: 0,
         stamp_ns: 0,
         q_rad: vec![0.0; 4],

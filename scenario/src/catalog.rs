@@ -42,7 +42,7 @@ pub fn load(name_or_path: &str) -> Result<Scenario, ScenarioError> {
     if path.extension().is_some_and(|e| e == "toml") || path.exists() {
         let text = std::fs::read_to_string(path)
             .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
-        return Scenario::from_toml(&text, &path.display().to_string());
+        return Scenario::from_toml_in(&text, &path.display().to_string(), path.parent());
     }
     Err(ScenarioError::Unknown(name_or_path.into()))
 }

@@ -4,9 +4,10 @@
 
 use std::collections::BTreeMap;
 
-use controller::{MethodKind, MultiObstacle};
+use avoidance::{Method, MultiObstacle};
 
-use crate::run::{RunError, RunResult, run};
+use crate::metrics::RunResult;
+use crate::{RunError, ScenarioError};
 
 /// One finding and whether this run reproduces it.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,14 +21,17 @@ pub struct Finding {
 }
 
 fn get<'a>(runs: &'a BTreeMap<String, RunResult>, name: &str) -> Result<&'a RunResult, RunError> {
-    runs.get(name).ok_or_else(|| {
-        RunError::Scenario(crate::spec::ScenarioError::Unknown(format!("{name} (needed by the findings)")))
-    })
+    runs.get(name)
+        .ok_or_else(|| RunError::Setup(ScenarioError::Unknown(format!("{name} (needed by the findings)")).into()))
 }
 
 /// Check every finding on `runs` (keyed by scenario name; every scenario a finding uses
-/// must be there, else an error names it).
-pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunError> {
+/// must be there, else an error names it). `run` runs the variants some findings compare
+/// with (in process: `veer scenario run` passes its runner).
+pub fn evaluate(
+    runs: &BTreeMap<String, RunResult>,
+    run: &mut dyn FnMut(&crate::Scenario) -> Result<RunResult, RunError>,
+) -> Result<Vec<Finding>, RunError> {
     let mut out = Vec::new();
     let mm = |v: Option<f64>| v.map(|x| x * 1e3).unwrap_or(f64::NAN);
 
@@ -84,7 +88,7 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     let vf = get(runs, "fig12-vf")?;
     let mut free = vf.scenario.clone();
     free.obstacles.clear();
-    let free = run(&free, |_| {})?;
+    let free = run(&free)?;
     out.push(Finding {
         figure: "Fig. 12",
         statement: format!(
@@ -112,7 +116,7 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     let ws = get(runs, "fig15-velocity")?;
     let mut nearest = ws.scenario.clone();
     nearest.controller.multi = MultiObstacle::Nearest;
-    let nearest = run(&nearest, |_| {})?;
+    let nearest = run(&nearest)?;
     let (jw, jn) = (
         ws.metrics.max_command_jump_rad_s.unwrap_or(f64::NAN),
         nearest.metrics.max_command_jump_rad_s.unwrap_or(f64::NAN),
@@ -172,7 +176,7 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     bare.controller.d_m_m = 1e-3;
     bare.controller.d_i_m = 1.1e-3;
     bare.controller.d_b_m = 1e-4;
-    let bare = run(&bare, |_| {})?;
+    let bare = run(&bare)?;
     out.push(Finding {
         figure: "Sec. 6.2",
         statement: format!(
@@ -188,7 +192,7 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     // No proximity-based scenario (EX, AP, PT, VF) collides.
     let mut collided = Vec::new();
     for r in runs.values() {
-        if matches!(r.scenario.controller.method, MethodKind::Ex | MethodKind::Ap | MethodKind::Pt | MethodKind::Vf) {
+        if matches!(r.scenario.controller.method, Method::Ex | Method::Ap | Method::Pt | Method::Vf) {
             let d = r
                 .metrics
                 .min_distance_m
@@ -201,7 +205,7 @@ pub fn evaluate(runs: &BTreeMap<String, RunResult>) -> Result<Vec<Finding>, RunE
     }
     let count = runs
         .values()
-        .filter(|r| !r.scenario.controller.method.is_torque_level() || r.scenario.controller.method == MethodKind::Vf)
+        .filter(|r| !r.scenario.controller.method.is_torque_level() || r.scenario.controller.method == Method::Vf)
         .count();
     out.push(Finding {
         figure: "all",

@@ -1,16 +1,42 @@
-//! # scenario — the paper's figures and experiments as runnable scenario files
+//! # scenario — the experiment layer: the paper's figures as runnable scenario files
 //!
 //! [`spec`] defines the TOML format, [`catalog`] the built-in scenarios (the files of
-//! `scenarios/`, compiled in), [`run`] runs one headless in simulated time and returns
-//! [`run::Metrics`] and time series, and [`plot`] draws PNG figures like the paper's.
+//! `scenarios/`, compiled in), [`path`] the task paths, [`cell`] turns a scenario into the
+//! world, models, obstacles and tasks the services step, [`stepper`] is the one schedule of
+//! a deterministic run (used in process and by the lockstep simulator service), [`record`]
+//! and [`metrics`] what a run measures, [`findings`] the paper's findings checked on the
+//! runs, and [`plot`] (feature `plots`, for the command line only) the PNG figures.
+//!
+//! This layer knows the simulator and the methods, not the services: the plant and the
+//! answering side of a run are the traits [`stepper::Plant`] and [`stepper::Exchange`],
+//! which the services implement.
 
 pub mod catalog;
+pub mod cell;
 pub mod findings;
+pub mod metrics;
+pub mod observer;
+pub mod path;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod record;
-pub mod run;
 pub mod spec;
+pub mod stepper;
 
-pub use perception::path;
-pub use run::{Metrics, Observer, RunResult, build, run, run_observed};
+pub use cell::{Setup, SetupError, build};
+pub use metrics::{Metrics, RunResult, Series};
+pub use observer::Observer;
+pub use path::{Reference, TaskPath};
 pub use spec::{Scenario, ScenarioError};
+pub use stepper::{Answer, BoxError, Exchange, Plant, StepError, Stepper};
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The scenario could not be set up.
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    /// The run stopped early.
+    #[error(transparent)]
+    Step(#[from] StepError),
+}

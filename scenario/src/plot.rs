@@ -10,7 +10,7 @@ use nalgebra::Vector3;
 use plotters::prelude::*;
 use sim::distance::Shape;
 
-use crate::run::RunResult;
+use crate::metrics::RunResult;
 use crate::spec::Plane;
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");

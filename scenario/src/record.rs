@@ -9,7 +9,7 @@ use sim::ArmModel;
 use sim::distance::{ArmGeometry, Obstacle, Other, Proximity, arm_arm_proximities, arm_obstacle_proximities};
 use sim::world::{World, WorldArm};
 
-use crate::run::{Metrics, Series, Snapshot, StepTime};
+use crate::metrics::{Metrics, Series, Snapshot, StepTime};
 use crate::spec::Scenario;
 
 /// What one arm's controller did in one control step.

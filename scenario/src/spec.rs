@@ -9,7 +9,7 @@
 //! control_rate_hz = 400.0
 //! substeps = 4                 # physics steps per control period
 //!
-//! [controller]                 # controller::ControllerParams, for every arm
+//! [controller]                 # avoidance::ControllerParams, for every arm
 //! method = "ex"
 //! d_m_m = 0.2
 //!
@@ -24,10 +24,12 @@
 //! force_sensor = false
 //! ```
 
+use std::path::{Path, PathBuf};
+
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use perception::TaskPath;
+use crate::path::TaskPath;
 
 /// A whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,7 +40,9 @@ pub struct Scenario {
     /// One line on what it shows.
     #[serde(default)]
     pub description: String,
-    /// Built-in robot: `lab-arm`, `lwr`, `dual-lwr`.
+    /// The robot: a built-in name (`lab-arm`, `lwr`, `dual-lwr`) or a URDF file
+    /// (`robot = "arms/my_arm.urdf"`, relative to the scenario file's folder), one or more
+    /// serial chains of revolute joints as `veer model urdf` writes and `sim::urdf` reads.
     pub robot: String,
     /// Simulated duration (s).
     pub duration_s: f64,
@@ -49,7 +53,7 @@ pub struct Scenario {
     pub substeps: u32,
     /// Controller parameters, the same for every arm.
     #[serde(default)]
-    pub controller: controller::ControllerParams,
+    pub controller: avoidance::ControllerParams,
     /// Contact model.
     #[serde(default)]
     pub contact: ContactSpec,
@@ -64,6 +68,10 @@ pub struct Scenario {
     /// Plot settings.
     #[serde(default)]
     pub plot: PlotSpec,
+    /// The folder of the scenario file (a URDF `robot` is relative to it); none for the
+    /// built-ins and for text parsed without a file.
+    #[serde(skip)]
+    pub dir: Option<PathBuf>,
 }
 
 fn default_substeps() -> u32 {
@@ -285,17 +293,71 @@ pub enum ScenarioError {
         /// Path.
         path: String,
         /// Cause.
+        #[source]
         source: std::io::Error,
+    },
+    /// The robot's URDF could not be read.
+    #[error("{scenario}: robot {path}: {source}")]
+    Robot {
+        /// Scenario name.
+        scenario: String,
+        /// The URDF file.
+        path: String,
+        /// Cause.
+        #[source]
+        source: sim::urdf::UrdfError,
     },
 }
 
 impl Scenario {
-    /// Parse TOML text; `source_name` labels errors.
+    /// Parse TOML text; `source_name` labels errors. A URDF robot is relative to the
+    /// current folder.
     pub fn from_toml(text: &str, source_name: &str) -> Result<Self, ScenarioError> {
-        let s: Scenario = toml::from_str(text)
+        Self::from_toml_in(text, source_name, None)
+    }
+
+    /// Parse the TOML text of a file in folder `dir` (a URDF robot is relative to it).
+    pub fn from_toml_in(text: &str, source_name: &str, dir: Option<&Path>) -> Result<Self, ScenarioError> {
+        let mut s: Scenario = toml::from_str(text)
             .map_err(|e| ScenarioError::Parse { source_name: source_name.into(), message: e.to_string() })?;
+        s.dir = dir.map(Path::to_path_buf);
         s.validate()?;
         Ok(s)
+    }
+
+    /// The robot cell (with its base poses): a built-in, or the URDF file `robot` names.
+    pub fn cell(&self) -> Result<sim::Cell, ScenarioError> {
+        let s = self;
+        if let Some(path) = s.robot_urdf() {
+            let import = sim::urdf::from_urdf_file(&path).map_err(|source| ScenarioError::Robot {
+                scenario: s.name.clone(),
+                path: path.display().to_string(),
+                source,
+            })?;
+            return Ok(import.cell);
+        }
+        let cell = if s.robot == "dual-lwr" {
+            let bases = match &s.bases {
+                Some([l, r]) => sim::robots::DualLwrBases { left: l.pose(), right: r.pose() },
+                None => sim::robots::DualLwrBases::default(),
+            };
+            sim::robots::dual_lwr(&bases)
+        } else {
+            sim::robots::builtin(&s.robot).ok_or_else(|| ScenarioError::Unknown(s.robot.clone()))?
+        };
+        Ok(cell)
+    }
+
+    /// The robot's URDF file, when `robot` names one (ends in `.urdf`).
+    pub fn robot_urdf(&self) -> Option<PathBuf> {
+        let r = Path::new(&self.robot);
+        if !r.extension().is_some_and(|e| e.eq_ignore_ascii_case("urdf")) {
+            return None;
+        }
+        Some(match &self.dir {
+            Some(d) if r.is_relative() => d.join(r),
+            _ => r.to_path_buf(),
+        })
     }
 
     /// Range checks beyond the schema.
@@ -313,9 +375,14 @@ impl Scenario {
         if let Err(e) = self.controller.validate() {
             return bad(format!("[controller] {e}"));
         }
-        let Some(cell) = sim::robots::builtin(&self.robot) else {
-            return bad(format!("robot = \"{}\" is not one of {}", self.robot, sim::robots::BUILTIN_NAMES.join(", ")));
-        };
+        if self.robot_urdf().is_none() && sim::robots::builtin(&self.robot).is_none() {
+            return bad(format!(
+                "robot = \"{}\" is not one of {} nor a .urdf file",
+                self.robot,
+                sim::robots::BUILTIN_NAMES.join(", ")
+            ));
+        }
+        let cell = self.cell()?;
         if self.arms.len() != cell.arms.len() {
             return bad(format!(
                 "robot {} has {} arm(s) but {} [[arms]] are given",

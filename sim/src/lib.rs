@@ -10,11 +10,13 @@
 //!   eq. (36), `N̄` and `N̄̇` of eq. (37).
 //! * [`distance`]: distance vectors `d_o` between links and obstacles or other arms.
 //! * [`integrator`]: fixed-step integration of the arm dynamics.
+//! * [`ik`]: damped least-squares inverse kinematics of the end-effector position.
 //!
 //! Units are SI and radians throughout.
 
 pub mod distance;
 pub mod dynamics;
+pub mod ik;
 pub mod integrator;
 pub mod kinematics;
 pub mod linalg;

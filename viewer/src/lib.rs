@@ -22,11 +22,13 @@
 //! decimated to [`BridgeParams::scene_rate_hz`] (default 50 Hz of simulated time), the
 //! scalars are logged at the full rate. [`blueprint`] lays the views out, one tab per arm.
 //!
-//! No I/O of its own besides the Rerun stream ([`sink`] opens it): `veer view` feeds the
-//! bridge from the bus, `veer scenario run` from the in-process loop.
+//! The bridge itself does no I/O besides the Rerun stream ([`sink`] opens it): [`run`] feeds
+//! it from the bus (`veer view`, `veer up --viewer`), [`run::RunObserver`] from an
+//! in-process scenario run.
 
 mod bridge;
 pub mod layout;
+pub mod run;
 pub mod sink;
 
 pub use bridge::{ArmView, Bridge, BridgeParams, CellView, Thresholds};

@@ -1,4 +1,4 @@
-//! Where the bridge's Rerun stream goes: a running viewer (`--connect [URL]`), a file
+//! Where the bridge's Rerun stream goes: a running viewer (`--viewer [URL]`), a file
 //! (`--save FILE.rrd`), a viewer started here (`--spawn`), or several at once.
 
 use std::path::PathBuf;
@@ -35,7 +35,7 @@ pub fn open(app: &'static str, recording_id: Option<&str>, sinks: &Sinks) -> Res
     if !sinks.any() {
         return Err(ViewerError::Sink {
             what: "viewer".into(),
-            reason: "no sink: give --connect [URL], --save FILE.rrd or --spawn".into(),
+            reason: "no sink: give --viewer [URL], --save FILE.rrd or --spawn".into(),
         });
     }
     let mut out: Vec<Box<dyn LogSink>> = Vec::new();
@@ -56,7 +56,7 @@ pub fn open(app: &'static str, recording_id: Option<&str>, sinks: &Sinks) -> Res
     }
     if let Some(u) = &url {
         let uri: rerun::external::re_uri::ProxyUri = u.parse().map_err(|e| ViewerError::Sink {
-            what: format!("--connect {u}"),
+            what: format!("--viewer {u}"),
             reason: format!("not a Rerun proxy URL (e.g. {DEFAULT_URL}): {e}"),
         })?;
         out.push(Box::new(GrpcSink::new(uri)));
@@ -92,6 +92,6 @@ mod tests {
         assert!(e.contains("no sink"), "{e}");
         let e =
             open("t", None, &Sinks { connect: Some("not a url".into()), ..Sinks::default() }).unwrap_err().to_string();
-        assert!(e.contains("--connect not a url") && e.contains(DEFAULT_URL), "{e}");
+        assert!(e.contains("--viewer not a url") && e.contains(DEFAULT_URL), "{e}");
     }
 }

@@ -1,18 +1,12 @@
-//! # controller — the obstacle-avoidance methods of Žlajpah & Petrič
+//! # controller — the controller service
 //!
-//! A pure library: no I/O, no wall clock. [`Controller`] runs one of six methods
-//! ([`MethodKind`]) behind the [`AvoidanceController`] trait: robot state + obstacles or
-//! contacts + task target + time → command + [`Status`]. See [`controller`] for the
-//! equations each method implements, [`gains`] for α_v, α_h, λ, α_f, α_t, and [`params`]
-//! for every tunable and its default.
+//! [`ControlCore`] (in [`core`]) runs one [`avoidance::Controller`] behind `protocol`
+//! messages: obstacles, targets and the other arms' states in; command and status out; the
+//! stale-perception rule. Pure: no I/O and no clock. [`run`] is the bus node
+//! (`veer control`).
 
-pub mod controller;
-pub mod gains;
-pub mod io;
-pub mod params;
-pub mod service;
+pub mod core;
+pub mod run;
 
-pub use controller::{AvoidanceController, ControlError, Controller, MAX_CRITICAL};
-pub use io::{Avoided, CommandMode, CriticalPoint, Status, StepInput, StepOutput, TaskTarget};
-pub use params::{ContactPointModel, ControllerParams, MethodKind, MultiObstacle, TaskSpaceKind};
-pub use service::{ControlCore, CoreError};
+pub use crate::core::{ControlCore, CoreError, cores};
+pub use run::{ControlArgs, run};

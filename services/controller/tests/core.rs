@@ -2,7 +2,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
 
-use controller::{ControlCore, ControllerParams, MethodKind};
+use avoidance::{ControllerParams, Method};
+use controller::ControlCore;
 use protocol::{ArmState, ObstacleMsg, ObstacleSet, SCHEMA_VERSION, ShapeMsg, TargetKind, TaskTargetMsg};
 
 fn state(stamp_ns: u64) -> ArmState {
@@ -23,7 +24,7 @@ fn state(stamp_ns: u64) -> ArmState {
 fn stale_perception_stops_the_task_but_not_avoidance() {
     let mut c = ControlCore::new(
         sim::robots::lab_arm(),
-        ControllerParams { method: MethodKind::Ex, ..ControllerParams::default() },
+        ControllerParams { method: Method::Ex, ..ControllerParams::default() },
         vec![],
     )
     .unwrap();
@@ -50,7 +51,10 @@ fn stale_perception_stops_the_task_but_not_avoidance() {
     // 200 ms later with no new perception: stale; the task stops, avoidance still acts.
     let (stale_cmd, stale) = c.step(&state(250_000_000)).unwrap();
     assert!(stale.stale_perception);
-    assert!(!stale.critical.is_empty() && stale.critical[0].other == 4, "still avoiding obstacle 4");
+    assert!(
+        !stale.critical.is_empty() && stale.critical[0].avoided == protocol::Avoided::Obstacle { id: 4 },
+        "still avoiding obstacle 4"
+    );
     assert_ne!(fresh_cmd.values, stale_cmd.values);
     // Without the task and the obstacle's push, the command is the pure avoidance term:
     // a fresh target restores the task.
@@ -75,14 +79,14 @@ fn stale_perception_stops_the_task_but_not_avoidance() {
 fn accepted_parameter_changes_show_in_the_status_refused_ones_do_not() {
     let mut c = ControlCore::new(sim::robots::lab_arm(), ControllerParams::default(), vec![]).unwrap();
     let (_, s0) = c.step(&state(0)).unwrap();
-    assert_eq!((s0.params_rev, s0.method.as_str()), (0, "EX"));
-    let ap = ControllerParams { method: MethodKind::Ap, ..ControllerParams::default() };
+    assert_eq!((s0.params_rev, s0.method), (0, Method::Ex));
+    let ap = ControllerParams { method: Method::Ap, ..ControllerParams::default() };
     assert_eq!(c.set_params(ap.clone()).unwrap(), 1);
     let (_, s1) = c.step(&state(1_000_000)).unwrap();
-    assert_eq!((s1.params_rev, s1.method.as_str()), (1, "AP"));
+    assert_eq!((s1.params_rev, s1.method), (1, protocol::Method::Ap));
     let bad = ControllerParams { d_m_m: f64::NAN, ..ap };
     let err = c.set_params(bad).unwrap_err().to_string();
     assert!(err.contains("`d_m_m` = NaN"), "the error names the parameter and value: {err}");
     let (_, s2) = c.step(&state(2_000_000)).unwrap();
-    assert_eq!((s2.params_rev, s2.method.as_str()), (1, "AP"), "a refused change leaves the revision");
+    assert_eq!((s2.params_rev, s2.method), (1, protocol::Method::Ap), "a refused change leaves the revision");
 }

@@ -1,91 +1,13 @@
 //! # perception — where obstacles and task targets come from
 //!
-//! A pure library: sources turn time into `protocol` messages. [`ScenarioSource`] replays
-//! a scenario's obstacles (static or on scripted paths) and its task paths ([`path`]).
+//! Sources turn time into `protocol` messages: [`ScenarioSource`] replays a scenario's
+//! obstacles and task paths. [`run`] is the bus node (`veer perceive`); [`PerceiveParams`]
+//! its tunables. A new source is a module beside [`scenario_source`], published by [`run`].
 
-pub mod path;
+pub mod params;
+pub mod run;
+pub mod scenario_source;
 
-use nalgebra::{Matrix3, UnitQuaternion};
-use protocol::{ObstacleMsg, ObstacleSet, ShapeMsg, TargetKind, TaskTargetMsg};
-use sim::distance::Shape;
-use sim::world::WorldObstacle;
-
-pub use path::{Reference, TaskPath};
-
-/// Nanoseconds in a second.
-pub const NS_PER_S: f64 = 1e9;
-
-/// Time in nanoseconds for `t_s` seconds (rounded).
-pub fn ns(t_s: f64) -> u64 {
-    (t_s * NS_PER_S).round().max(0.0) as u64
-}
-
-/// The obstacles and task paths of a scenario, as perception would report them.
-#[derive(Debug, Clone)]
-pub struct ScenarioSource {
-    obstacles: Vec<WorldObstacle>,
-    tasks: Vec<TaskPath>,
-}
-
-/// An obstacle's shape on the wire.
-pub fn shape_msg(s: &Shape) -> ShapeMsg {
-    match s {
-        Shape::Sphere { radius_m } => ShapeMsg::Sphere { radius_m: *radius_m },
-        Shape::Capsule { half_length_m, radius_m } => {
-            ShapeMsg::Capsule { half_length_m: *half_length_m, radius_m: *radius_m }
-        }
-        Shape::Box { half_extents_m } => ShapeMsg::Box { half_extents_m: (*half_extents_m).into() },
-        Shape::ConvexHull { points_m } => ShapeMsg::Hull { points_m: points_m.iter().map(|p| (*p).into()).collect() },
-    }
-}
-
-/// Quaternion (x, y, z, w) of a rotation matrix.
-pub fn quaternion_xyzw(r: &Matrix3<f64>) -> [f64; 4] {
-    let q = UnitQuaternion::from_matrix(r);
-    [q.i, q.j, q.k, q.w]
-}
-
-impl ScenarioSource {
-    /// A source of `obstacles` and one task path per arm.
-    pub fn new(obstacles: Vec<WorldObstacle>, tasks: Vec<TaskPath>) -> Self {
-        Self { obstacles, tasks }
-    }
-
-    /// The obstacles at `t_s`.
-    pub fn obstacles(&self, t_s: f64) -> ObstacleSet {
-        let list = self
-            .obstacles
-            .iter()
-            .map(|o| {
-                let (off, vel) = o.path.offset(t_s);
-                ObstacleMsg {
-                    id: o.obstacle.id,
-                    shape: shape_msg(&o.obstacle.shape),
-                    position_m: (o.obstacle.pose.p + off).into(),
-                    orientation_xyzw: quaternion_xyzw(&o.obstacle.pose.r),
-                    velocity_m_s: vel.into(),
-                }
-            })
-            .collect();
-        ObstacleSet::new(ns(t_s), "scenario", list)
-    }
-
-    /// The task target of arm `arm` at `t_s`.
-    pub fn target(&self, arm: usize, t_s: f64) -> TaskTargetMsg {
-        let target = match self.tasks.get(arm).map(|p| p.sample(t_s)) {
-            Some(Reference::Cartesian(x, v, a)) => {
-                TargetKind::Cartesian { x_m: x.into(), xd_m_s: v.into(), xdd_m_s2: a.into() }
-            }
-            Some(Reference::Joint(q, qd, n)) => {
-                TargetKind::Joint { q_rad: q[..n].to_vec(), qd_rad_s: qd[..n].to_vec() }
-            }
-            Some(Reference::None) | None => TargetKind::None,
-        };
-        TaskTargetMsg::new(ns(t_s), target)
-    }
-
-    /// Number of arms with a task.
-    pub fn arms(&self) -> usize {
-        self.tasks.len()
-    }
-}
+pub use params::PerceiveParams;
+pub use run::{PerceiveArgs, run};
+pub use scenario_source::{NS_PER_S, ScenarioSource, ns, quaternion_xyzw, shape_msg};

@@ -1,0 +1,183 @@
+//! Controller parameters: typed, with documented defaults, loadable from TOML.
+
+pub use protocol::Method;
+use serde::{Deserialize, Serialize};
+
+/// How several active obstacles combine in EX and AP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum MultiObstacle {
+    /// The weighted sum of eqs. (21)/(22) (EX) or the sum of eq. (25) (AP).
+    #[default]
+    WeightedSum,
+    /// Only the nearest obstacle (the worst-case switching the paper improves on).
+    Nearest,
+}
+
+/// Where TF applies its virtual force.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ContactPointModel {
+    /// The middle of the link, pushed perpendicular to the link (section 6.4: the bumper
+    /// only tells the link and the side).
+    #[default]
+    MidLink,
+    /// The measured contact point (an ideal tactile skin).
+    Measured,
+}
+
+/// Task-space rows of the end-effector Jacobian the task uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskSpaceKind {
+    /// `x, y` when every joint axis is along world z (the planar arm), else `x, y, z`.
+    #[default]
+    Auto,
+    /// End-effector `x, y`.
+    Planar,
+    /// End-effector `x, y, z`.
+    Position,
+}
+
+/// Every tunable of the controller. Distances in metres, gains in SI.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllerParams {
+    /// The method. Default EX.
+    pub method: Method,
+    /// Critical distance `d_m` (m): avoidance acts inside it. Default 0.2.
+    pub d_m_m: f64,
+    /// Influence distance `d_i` (m) of eq. (20); obstacles beyond it are ignored.
+    /// Default 0.3.
+    pub d_i_m: f64,
+    /// Abort distance `d_b` (m): below it the task is aborted and only avoidance acts.
+    /// Default 0.02.
+    pub d_b_m: f64,
+    /// Nominal avoiding velocity `v_o` (m/s) of eqs. (17), (32). Default 0.1.
+    pub v0_m_s: f64,
+    /// Exponent of α_v (18) (2 in the paper; higher gives larger clearance) and order `n` of
+    /// λ (33). Default 2.
+    pub order: i32,
+    /// Task gain `K` of eq. (13) (1/s), velocity level. Default 20.
+    pub task_gain_1_s: f64,
+    /// Joint gain of a joint-space secondary task `q̇_n` (1/s), PT. Default 5.
+    pub joint_gain_1_s: f64,
+    /// Multi-obstacle rule of EX and AP. Default weighted sum.
+    pub multi: MultiObstacle,
+    /// `K_p` of eq. (8) (1/s²). Default 1000 (sections 5.1–5.3).
+    pub kp_1_s2: f64,
+    /// `K_v` of eq. (8) (1/s). Default 80.
+    pub kv_1_s: f64,
+    /// Null-space gain `K_n` of eq. (9) (1/s). Default 20 (medium).
+    pub kn_1_s: f64,
+    /// Nominal virtual force `f_0` (N) of eqs. (49), (60). Default 100.
+    pub f0_n: f64,
+    /// `T_i` of eq. (50) (1/s). Default 6.
+    pub t_i_1_s: f64,
+    /// `T_d` of eq. (50) (1/s). Default 8.
+    pub t_d_1_s: f64,
+    /// Upper bound on α_t (eq. (50) grows without bound during a long contact). Default 20.
+    pub alpha_t_max: f64,
+    /// Where TF applies its virtual force. Default mid-link.
+    pub contact_point: ContactPointModel,
+    /// Gain `k_p` of the null-space optimisation (65) (VF), optimising distance from the
+    /// joint-limit centres. Default 0 (off).
+    pub null_space_kp: f64,
+    /// CF has no distance sensing: it aborts the task when the tracking error exceeds this
+    /// (m). Default none (never).
+    pub abort_tracking_error_m: Option<f64>,
+    /// Damping of the task pseudo-inverse `J#` near singularities. Default 1e-3.
+    pub damping: f64,
+    /// Damping of the 1-D pseudo-inverses `(J_do N)#`, `J_do#` (m): keeps the avoiding
+    /// velocity bounded at the algorithmic singularities of section 4.6. Default 0.02.
+    pub damping_1d_m: f64,
+    /// Task space. Default auto.
+    pub task_space: TaskSpaceKind,
+    /// Safety across the network: obstacle or target data older than this (s, message time)
+    /// stops the task; avoidance goes on with the last obstacles. Default 0.1.
+    pub max_perception_age_s: f64,
+}
+
+impl Default for ControllerParams {
+    fn default() -> Self {
+        Self {
+            method: Method::Ex,
+            d_m_m: 0.2,
+            d_i_m: 0.3,
+            d_b_m: 0.02,
+            v0_m_s: 0.1,
+            order: 2,
+            task_gain_1_s: 20.0,
+            joint_gain_1_s: 5.0,
+            multi: MultiObstacle::WeightedSum,
+            kp_1_s2: 1000.0,
+            kv_1_s: 80.0,
+            kn_1_s: 20.0,
+            f0_n: 100.0,
+            t_i_1_s: 6.0,
+            t_d_1_s: 8.0,
+            alpha_t_max: 20.0,
+            contact_point: ContactPointModel::MidLink,
+            null_space_kp: 0.0,
+            abort_tracking_error_m: None,
+            damping: 1e-3,
+            damping_1d_m: 0.02,
+            task_space: TaskSpaceKind::Auto,
+            max_perception_age_s: 0.1,
+        }
+    }
+}
+
+/// A parameter out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("controller parameter `{name}` = {value} is invalid: {expected}")]
+pub struct ParamError {
+    /// Parameter name.
+    pub name: &'static str,
+    /// Offending value.
+    pub value: f64,
+    /// What is valid.
+    pub expected: &'static str,
+}
+
+impl ControllerParams {
+    /// Check ranges: `0 ≤ d_b < d_m < d_i`, gains finite and non-negative, order ≥ 1.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let check = |name: &'static str, value: f64, ok: bool, expected: &'static str| {
+            if ok && !value.is_nan() { Ok(()) } else { Err(ParamError { name, value, expected }) }
+        };
+        let fin = |v: f64| v.is_finite() && v >= 0.0;
+        // d_m first: the other two are checked against it, so a bad d_m must be named itself.
+        check("d_m_m", self.d_m_m, fin(self.d_m_m) && self.d_m_m > 0.0, "finite and > 0")?;
+        check("d_b_m", self.d_b_m, fin(self.d_b_m) && self.d_b_m < self.d_m_m, "finite, >= 0 and below d_m_m")?;
+        check("d_i_m", self.d_i_m, fin(self.d_i_m) && self.d_i_m > self.d_m_m, "finite and above d_m_m")?;
+        check("order", self.order as f64, (1..=8).contains(&self.order), "an integer from 1 to 8")?;
+        for (name, v) in [
+            ("v0_m_s", self.v0_m_s),
+            ("task_gain_1_s", self.task_gain_1_s),
+            ("joint_gain_1_s", self.joint_gain_1_s),
+            ("kp_1_s2", self.kp_1_s2),
+            ("kv_1_s", self.kv_1_s),
+            ("kn_1_s", self.kn_1_s),
+            ("f0_n", self.f0_n),
+            ("t_i_1_s", self.t_i_1_s),
+            ("t_d_1_s", self.t_d_1_s),
+            ("null_space_kp", self.null_space_kp),
+            ("damping", self.damping),
+            ("damping_1d_m", self.damping_1d_m),
+        ] {
+            check(name, v, fin(v), "finite and >= 0")?;
+        }
+        check("alpha_t_max", self.alpha_t_max, self.alpha_t_max >= 1.0, ">= 1")?;
+        check(
+            "max_perception_age_s",
+            self.max_perception_age_s,
+            self.max_perception_age_s.is_finite() && self.max_perception_age_s > 0.0,
+            "finite and > 0",
+        )?;
+        if let Some(e) = self.abort_tracking_error_m {
+            check("abort_tracking_error_m", e, e.is_finite() && e > 0.0, "finite and > 0 (or absent)")?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,138 @@
+//! From a scenario to what the services step: the robot cell, the simulated world (arms at
+//! their start configurations, obstacles on their paths, contact model), the arm models the
+//! controllers use (with the scenario's mass and torque-limit scaling), the obstacles
+//! perception reports and the task paths.
+
+use nalgebra::Vector3;
+use sim::ArmModel;
+use sim::distance::{Obstacle, Shape};
+use sim::ik::{IkParams, solve_ik};
+use sim::world::{ContactParams, ControlMode, ObstaclePath, World, WorldArm, WorldError, WorldObstacle};
+
+use crate::path::{Reference, TaskPath};
+use crate::spec::{PathSpec, Scenario, ScenarioError, ShapeSpec};
+
+/// The pieces of a scenario, ready to be stepped.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// The simulated world at t = 0.
+    pub world: World,
+    /// Per arm, the model as simulated and controlled (scaled masses and torque limits).
+    pub models: Vec<ArmModel>,
+    /// The obstacles with their scripted paths (what scenario perception reports).
+    pub obstacles: Vec<WorldObstacle>,
+    /// Per arm, the task path.
+    pub tasks: Vec<TaskPath>,
+}
+
+impl Setup {
+    /// Arm names (key chunks of the topics).
+    pub fn arm_names(&self) -> Vec<String> {
+        self.models.iter().map(|m| m.name.clone()).collect()
+    }
+}
+
+/// Why a scenario cannot be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// Bad scenario.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The world refused the scenario (e.g. a bad obstacle).
+    #[error("{scenario}: {source}")]
+    World {
+        /// Scenario.
+        scenario: String,
+        /// Cause.
+        #[source]
+        source: WorldError,
+    },
+}
+
+fn shape_of(s: &ShapeSpec) -> Shape {
+    match s {
+        ShapeSpec::Sphere { radius_m } => Shape::Sphere { radius_m: *radius_m },
+        ShapeSpec::Capsule { half_length_m, radius_m } => {
+            Shape::Capsule { half_length_m: *half_length_m, radius_m: *radius_m }
+        }
+        ShapeSpec::Box { half_extents_m } => Shape::Box { half_extents_m: Vector3::from(*half_extents_m) },
+        ShapeSpec::Hull { points_m } => {
+            Shape::ConvexHull { points_m: points_m.iter().map(|p| Vector3::from(*p)).collect() }
+        }
+    }
+}
+
+fn path_of(p: &PathSpec) -> ObstaclePath {
+    match *p {
+        PathSpec::Static => ObstaclePath::Static,
+        PathSpec::Linear { velocity_m_s } => ObstaclePath::Linear { velocity_m_s: Vector3::from(velocity_m_s) },
+        PathSpec::Oscillate { amplitude_m, period_s } => {
+            ObstaclePath::Oscillate { amplitude_m: Vector3::from(amplitude_m), period_s }
+        }
+        PathSpec::Circle { radius_m, period_s } => ObstaclePath::Circle { radius_m, period_s },
+    }
+}
+
+/// Set `scenario` up: validate it, scale the models, put every arm on the start of its
+/// path (IK for Cartesian tasks with `solve_ik`), place the obstacles.
+pub fn build(scenario: &Scenario) -> Result<Setup, SetupError> {
+    scenario.validate()?;
+    let cell = scenario.cell()?;
+    let params = &scenario.controller;
+    let invalid = |message: String| ScenarioError::Invalid { scenario: scenario.name.clone(), message };
+    let mode = if params.method.is_torque_level() { ControlMode::Torque } else { ControlMode::Velocity };
+    let mut models = Vec::new();
+    let mut world_arms = Vec::new();
+    for (spec, model) in scenario.arms.iter().zip(&cell.arms) {
+        let mut model = model.clone();
+        for j in &mut model.joints {
+            j.limits.tau_max_nm *= spec.torque_limit_scale;
+        }
+        for l in &mut model.links {
+            l.inertial.mass_kg *= spec.mass_scale;
+            l.inertial.inertia_kgm2 *= spec.mass_scale;
+        }
+        let task_dim = avoidance::Controller::new(model.clone(), params.clone())
+            .map_err(|e| invalid(format!("[controller] {e}")))?
+            .task_dim();
+        let mut q0 = spec.q0_rad.clone();
+        if spec.solve_ik
+            && let Reference::Cartesian(x, _, _) = spec.task.sample(0.0)
+        {
+            let err = solve_ik(&model, &mut q0, &x, task_dim, &IkParams::default());
+            if err > 1e-6 {
+                return Err(invalid(format!("the path start {x:?} is out of reach (IK error {err:.3e} m)")).into());
+            }
+        }
+        world_arms.push(WorldArm::new(model.clone(), &q0, mode));
+        models.push(model);
+    }
+    let obstacles: Vec<WorldObstacle> = scenario
+        .obstacles
+        .iter()
+        .enumerate()
+        .map(|(i, o)| WorldObstacle {
+            obstacle: Obstacle {
+                id: o.id.unwrap_or(i as u32),
+                shape: shape_of(&o.shape),
+                pose: sim::Pose {
+                    r: sim::Pose::rotation_rpy(o.rpy_rad[0], o.rpy_rad[1], o.rpy_rad[2]),
+                    p: Vector3::from(o.position_m),
+                },
+            },
+            path: path_of(&o.path),
+            force_sensor: o.force_sensor,
+        })
+        .collect();
+    let c = &scenario.contact;
+    let contact = ContactParams {
+        stiffness_n_m: c.stiffness_n_m,
+        damping_n_s_m: c.damping_n_s_m,
+        bumper_threshold_n: c.bumper_threshold_n,
+        velocity_gain_1_s: c.velocity_gain_1_s,
+    };
+    let world = World::new(world_arms, obstacles.clone(), contact)
+        .map_err(|source| SetupError::World { scenario: scenario.name.clone(), source })?;
+    let tasks = scenario.arms.iter().map(|a| a.task.clone()).collect();
+    Ok(Setup { world, models, obstacles, tasks })
+}

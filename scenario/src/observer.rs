@@ -1,0 +1,22 @@
+//! What an in-process run shows an observer (the viewer bridge): the messages the services
+//! would exchange on the bus, in the order they would: obstacles, every arm's target and
+//! state, then per arm the controller's status and command, then the contacts.
+
+/// Sees every message of an in-process run.
+pub trait Observer {
+    /// Perception's obstacles.
+    fn obstacles(&mut self, _msg: &protocol::ObstacleSet) {}
+    /// An arm's task target.
+    fn target(&mut self, _arm: usize, _msg: &protocol::TaskTargetMsg) {}
+    /// An arm's state.
+    fn state(&mut self, _arm: usize, _msg: &protocol::ArmState) {}
+    /// A controller's status (with its compute time).
+    fn status(&mut self, _arm: usize, _msg: &protocol::ControllerStatus) {}
+    /// A controller's command.
+    fn command(&mut self, _arm: usize, _msg: &protocol::ArmCommand) {}
+    /// The simulator's contacts and force-sensor reading.
+    fn contacts(&mut self, _msg: &protocol::Contacts) {}
+}
+
+/// Observes nothing.
+impl Observer for () {}

@@ -1,0 +1,130 @@
+//! The bus flags every service takes ([`BusArgs`]) and the Zenoh configuration they make.
+
+use std::path::PathBuf;
+
+use crate::BusError;
+
+/// Zenoh session mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Peer-to-peer (default).
+    Peer,
+    /// Client of a router.
+    Client,
+    /// Router.
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
+/// The bus flags every service takes.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct BusArgs {
+    /// Zenoh JSON5 configuration file; the flags below override what it sets.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Zenoh mode: peer, client or router. Default: the file's, else peer.
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// Zenoh endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable). (A Rerun
+    /// viewer is given with `--viewer`, not here.)
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Cell name: every key is `veer/<cell>/…`.
+    #[arg(long, default_value = "lab")]
+    pub cell: String,
+    /// Find peers by UDP multicast scouting (off by default: a lab network is not a
+    /// laptop's loopback; give --connect/--listen instead).
+    #[arg(long)]
+    pub scouting: bool,
+}
+
+impl BusArgs {
+    /// Loopback peer defaults for in-process services: no scouting, no listeners.
+    pub fn loopback(cell: &str) -> Self {
+        Self { cell: cell.into(), ..Self::default() }
+    }
+
+    /// The Zenoh configuration these flags describe.
+    pub fn config(&self) -> Result<zenoh::Config, BusError> {
+        if let Some(u) = self.connect.iter().chain(&self.listen).find(|c| is_viewer_url(c)) {
+            return Err(BusError::Config(format!(
+                "{u} is a Rerun viewer URL, not a Zenoh endpoint: give it with --viewer; --connect and --listen \
+                 take Zenoh endpoints such as tcp/127.0.0.1:7447"
+            )));
+        }
+        let mut c = match &self.zenoh_config {
+            Some(p) => zenoh::Config::from_file(p).map_err(|e| BusError::Config(format!("{}: {e}", p.display())))?,
+            None => zenoh::Config::default(),
+        };
+        let set = |c: &mut zenoh::Config, key: &str, v: String| {
+            c.insert_json5(key, &v).map_err(|e| BusError::Config(format!("{key} = {v}: {e}")))
+        };
+        if let Some(m) = self.mode {
+            set(&mut c, "mode", format!("\"{}\"", m.as_str()))?;
+        }
+        if !self.connect.is_empty() {
+            set(
+                &mut c,
+                "connect/endpoints",
+                serde_json::to_string(&self.connect).map_err(|e| BusError::Config(e.to_string()))?,
+            )?;
+        }
+        if !self.listen.is_empty() {
+            set(
+                &mut c,
+                "listen/endpoints",
+                serde_json::to_string(&self.listen).map_err(|e| BusError::Config(e.to_string()))?,
+            )?;
+        }
+        if self.zenoh_config.is_none() || self.scouting {
+            set(&mut c, "scouting/multicast/enabled", self.scouting.to_string())?;
+        }
+        Ok(c)
+    }
+}
+
+fn is_viewer_url(s: &str) -> bool {
+    s.starts_with("rerun")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rerun_url_is_not_a_zenoh_endpoint() {
+        let a = BusArgs { connect: vec!["rerun+http://127.0.0.1:9876/proxy".into()], ..BusArgs::default() };
+        let e = a.config().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("is a Rerun viewer URL") && e.contains("--viewer"), "{e}");
+        let a = BusArgs { connect: vec!["tcp/10.0.0.2:7447".into()], ..BusArgs::default() };
+        assert!(a.config().is_ok());
+    }
+}
+
+/// The flags of every service that a scenario drives (`veer sim`, `veer control`,
+/// `veer perceive`, `veer view`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServiceArgs {
+    /// Scenario (built-in name or .toml file) that defines the cell, the obstacles, the
+    /// tasks and the controller parameters.
+    #[arg(long, default_value = "demo-dual-lwr")]
+    pub scenario: String,
+    /// Lockstep: the simulator waits for the command answering each state (deterministic).
+    #[arg(long)]
+    pub lockstep: bool,
+    /// The bus flags.
+    #[command(flatten)]
+    pub bus: BusArgs,
+}

@@ -1,0 +1,198 @@
+//! An open Zenoh session in a cell: typed publishers and subscribers, liveliness.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use protocol::{Message, Topic};
+use tokio::sync::Notify;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
+use zenoh::{Session, Wait};
+
+use crate::pubsub::{Drops, Handler, Pub, Shared, Sub};
+use crate::{BusArgs, BusError, zerr};
+
+/// An open session in a cell.
+#[derive(Clone)]
+pub struct Bus {
+    session: Session,
+    cell: String,
+}
+
+impl std::fmt::Debug for Bus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bus").field("cell", &self.cell).field("zid", &self.session.zid().to_string()).finish()
+    }
+}
+
+/// Open a session as `args` say.
+pub async fn open(args: &BusArgs) -> Result<Bus, BusError> {
+    let cell = args.cell.clone();
+    if cell.is_empty() || cell.contains(['/', '*', '$', '?', '#']) {
+        return Err(BusError::Cell(cell));
+    }
+    let session = zenoh::open(args.config()?).await.map_err(zerr)?;
+    Ok(Bus { session, cell })
+}
+
+impl Bus {
+    /// The cell name.
+    pub fn cell(&self) -> &str {
+        &self.cell
+    }
+
+    /// The underlying Zenoh session (for what this crate does not wrap).
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// A typed publisher. Control-path data is never blocked on (congestion drops) and never
+    /// waits in a batch: every message is sent at once (Zenoh `express`), the lowest latency
+    /// for veer's small, periodic messages.
+    pub async fn publisher<M: Message>(&self, topic: &Topic<M>) -> Result<Pub<M>, BusError> {
+        let publisher = self
+            .session
+            .declare_publisher(topic.key().to_string())
+            .congestion_control(CongestionControl::Drop)
+            .express(true)
+            .await
+            .map_err(zerr)?;
+        Ok(Pub::new(publisher))
+    }
+
+    /// A latest-value subscriber: a slow reader only ever sees the newest message, and never
+    /// holds the bus back. Every message is decoded and validated as it arrives, so bad
+    /// messages are counted even when a newer one replaces them before anyone reads.
+    pub async fn subscriber<M: Message + Send + 'static>(&self, topic: &Topic<M>) -> Result<Sub<M>, BusError> {
+        self.subscribe(topic, 1).await
+    }
+
+    /// A FIFO subscriber keeping up to `capacity` messages (for streams where every message
+    /// counts, e.g. lockstep commands or a recorder); the oldest go first when it is full.
+    pub async fn queue_subscriber<M: Message + Send + 'static>(
+        &self,
+        topic: &Topic<M>,
+        capacity: usize,
+    ) -> Result<Sub<M>, BusError> {
+        self.subscribe(topic, capacity.max(1)).await
+    }
+
+    async fn subscribe<M: Message + Send + 'static>(
+        &self,
+        topic: &Topic<M>,
+        capacity: usize,
+    ) -> Result<Sub<M>, BusError> {
+        let shared = Arc::new(Shared {
+            queue: Mutex::new(VecDeque::with_capacity(capacity)),
+            capacity,
+            drops: Mutex::new(Drops::new(topic.key())),
+            notify: Notify::new(),
+        });
+        let inbox = shared.clone();
+        let sub = self
+            .session
+            .declare_subscriber(topic.key().to_string())
+            .callback(move |sample: Sample| {
+                let bytes = sample.payload().to_bytes();
+                match protocol::decode::<M>(&bytes) {
+                    Ok(m) => {
+                        if let Ok(mut q) = inbox.queue.lock() {
+                            if q.len() >= inbox.capacity {
+                                q.pop_front();
+                            }
+                            q.push_back(m);
+                        }
+                        inbox.notify.notify_one();
+                    }
+                    Err(e) => {
+                        if let Ok(mut d) = inbox.drops.lock() {
+                            d.record(&e.to_string());
+                        }
+                    }
+                }
+            })
+            .await
+            .map_err(zerr)?;
+        Ok(Sub::new(sub, shared))
+    }
+
+    /// Hand every valid message to `handler` on the session's receiving thread, together with
+    /// the topic's drop counts so far. No queue and no task wake-up between the network and the
+    /// handler: the lowest-latency path, for real-time control loops. The handler runs on a
+    /// Zenoh thread, so it must not block (publishing with [`Pub::put_blocking`] does not
+    /// block: control-path publishers drop on congestion). Bad messages are dropped and
+    /// counted as for [`Bus::subscriber`].
+    pub async fn on_message<M, F>(&self, topic: &Topic<M>, handler: F) -> Result<Handler, BusError>
+    where
+        M: Message + Send + 'static,
+        F: FnMut(M, &Drops) + Send + 'static,
+    {
+        let drops = Arc::new(Mutex::new(Drops::new(topic.key())));
+        let counts = drops.clone();
+        let handler = Mutex::new(handler);
+        let sub = self
+            .session
+            .declare_subscriber(topic.key().to_string())
+            .callback(move |sample: Sample| {
+                let bytes = sample.payload().to_bytes();
+                let decoded = protocol::decode::<M>(&bytes);
+                let Ok(mut d) = counts.lock() else { return };
+                match decoded {
+                    Ok(m) => {
+                        if let Ok(mut h) = handler.lock() {
+                            (*h)(m, &d);
+                        }
+                    }
+                    Err(e) => d.record(&e.to_string()),
+                }
+            })
+            .await
+            .map_err(zerr)?;
+        Ok(Handler::new(sub, drops))
+    }
+
+    /// Declare this service alive at `veer/<cell>/health/<service>` until the token drops.
+    pub async fn liveliness(&self, service: &str) -> Result<LivelinessToken, BusError> {
+        self.session.liveliness().declare_token(protocol::cell::health(&self.cell, service)).await.map_err(zerr)
+    }
+
+    /// Services alive now (names after `health/`).
+    pub async fn alive(&self) -> Result<Vec<String>, BusError> {
+        let prefix = format!("veer/{}/health/", self.cell);
+        let replies = self
+            .session
+            .liveliness()
+            .get(format!("{prefix}**"))
+            .timeout(Duration::from_millis(500))
+            .await
+            .map_err(zerr)?;
+        let mut out = Vec::new();
+        while let Ok(r) = replies.recv_async().await {
+            if let Ok(s) = r.result() {
+                out.push(s.key_expr().as_str().trim_start_matches(&prefix).to_string());
+            }
+        }
+        out.sort();
+        Ok(out)
+    }
+
+    /// Read the parameters of `service` (its queryable at `veer/<cell>/params/<service>`)
+    /// as JSON, waiting up to `timeout`; blocks the calling thread.
+    pub fn params_blocking(&self, service: &str, timeout: Duration) -> Result<serde_json::Value, BusError> {
+        let key = protocol::cell::params(&self.cell, service);
+        let replies = self.session.get(key.as_str()).timeout(timeout).wait().map_err(zerr)?;
+        let reply = replies.recv().map_err(|e| BusError::Zenoh(format!("no reply from {key}: {e}")))?;
+        let sample = reply.result().map_err(|e| {
+            BusError::Zenoh(format!("{key} refused: {}", e.payload().try_to_string().unwrap_or_default()))
+        })?;
+        serde_json::from_slice(&sample.payload().to_bytes())
+            .map_err(|e| BusError::Zenoh(format!("{key} answered with something that is not JSON: {e}")))
+    }
+
+    /// Close the session.
+    pub async fn close(self) -> Result<(), BusError> {
+        self.session.close().await.map_err(zerr)
+    }
+}

@@ -1,0 +1,298 @@
+//! The simulator on the bus (`veer sim`).
+//!
+//! Real time: the simulator steps on its own thread against the wall clock (absolute
+//! deadlines, so periods do not drift), applies the latest command (zero-order hold; held
+//! after 3 periods without one), and publishes state every period. After a stall of the
+//! machine it slips its schedule instead of stepping in a burst.
+//!
+//! Lockstep (`--lockstep`): [`scenario::Stepper`] runs the schedule; each state `seq` N is
+//! published and the simulator waits for every arm's command and status answering N
+//! (republishing every 200 ms so that a controller started late still gets it). Such a run
+//! writes the same metrics as `veer scenario run`.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow};
+use bus::{Bus, Pub, ServiceArgs, Stop, Sub, Throttled, latest, stopped};
+use clap::Args;
+use protocol::{ArmCommand, ArmState, ControllerStatus, arm, cell};
+use scenario::{Answer, BoxError, Exchange, Stepper};
+
+use crate::{SimCore, SimParams};
+
+/// `veer sim`.
+#[derive(Debug, Clone, Args)]
+pub struct SimArgs {
+    /// The flags every scenario-driven service takes.
+    #[command(flatten)]
+    pub common: ServiceArgs,
+    /// Stop after this much simulated time (s). Default: the scenario's duration in
+    /// lockstep, forever in real time.
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Write metrics.json here when the run ends (lockstep).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// Logs watchdog holds and resumes as they change.
+struct HoldLog {
+    names: Vec<String>,
+    held: Vec<bool>,
+    holds: u64,
+}
+
+impl HoldLog {
+    fn new(names: &[String]) -> Self {
+        Self { names: names.to_vec(), held: vec![false; names.len()], holds: 0 }
+    }
+
+    fn update(&mut self, core: &SimCore) {
+        for (a, logged) in self.held.iter_mut().enumerate() {
+            let held = core.held(a);
+            if held != *logged {
+                if held {
+                    self.holds += 1;
+                    tracing::warn!(arm = %self.names[a], t_s = core.t_s(), "no command for 3 periods: holding the arm");
+                } else {
+                    tracing::info!(arm = %self.names[a], t_s = core.t_s(), "commands back: resuming");
+                }
+                *logged = held;
+            }
+        }
+    }
+}
+
+/// The state and contact publishers.
+struct SimIo {
+    names: Vec<String>,
+    state_pubs: Vec<Pub<ArmState>>,
+    contacts_pub: Pub<protocol::Contacts>,
+}
+
+impl SimIo {
+    fn publish(&self, core: &SimCore) -> Result<(), bus::BusError> {
+        for (a, p) in self.state_pubs.iter().enumerate() {
+            p.put_blocking(&core.state(a))?;
+        }
+        self.contacts_pub.put_blocking(&core.contacts())
+    }
+}
+
+/// The simulator service: the scenario's world on the bus until `stop` (or the duration).
+pub async fn run(args: SimArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
+    let s = scenario::catalog::load(&args.common.scenario)?;
+    let setup = scenario::build(&s)?;
+    let names = setup.arm_names();
+    let c = bus.cell().to_string();
+    let mut state_pubs = Vec::new();
+    for n in &names {
+        state_pubs.push(bus.publisher(&arm::STATE.topic(&c, n)).await?);
+    }
+    let contacts_pub = bus.publisher(&cell::CONTACTS.topic(&c)).await?;
+    let _token = bus.liveliness("sim").await?;
+    let params = Arc::new(Mutex::new(SimParams { control_rate_hz: s.control_rate_hz }));
+    let _params_task = bus::serve_params(&bus, "sim", params.clone(), SimParams::validate).await?;
+    let duration = args.duration_s.or(if args.common.lockstep { Some(s.duration_s) } else { None });
+    let steps = duration.map(|d| (d * s.control_rate_hz).round() as u64);
+    tracing::info!(scenario = %s.name, arms = ?names, lockstep = args.common.lockstep, rate_hz = s.control_rate_hz, "simulator running");
+    let core = SimCore::new(setup.world, s.control_rate_hz, s.substeps);
+    let io = SimIo { names, state_pubs, contacts_pub };
+    if !args.common.lockstep {
+        let mut cmd_subs = Vec::new();
+        for n in &io.names {
+            cmd_subs.push(bus.subscriber(&arm::COMMAND.topic(&c, n)).await?);
+        }
+        tokio::task::spawn_blocking(move || realtime(core, &io, cmd_subs, &stop, steps, &params))
+            .await
+            .context("simulator thread")??;
+        return Ok(());
+    }
+    let mut cmd_subs = Vec::new();
+    let mut status_subs = Vec::new();
+    for n in &io.names {
+        cmd_subs.push(bus.queue_subscriber(&arm::COMMAND.topic(&c, n), 256).await?);
+        status_subs.push(bus.queue_subscriber(&arm::STATUS.topic(&c, n), 256).await?);
+    }
+    let rt = tokio::runtime::Handle::current();
+    let steps = steps.unwrap_or(u64::MAX);
+    let (core, metrics) = tokio::task::spawn_blocking(move || -> anyhow::Result<_> {
+        let holds = HoldLog::new(&io.names);
+        let mut ex = Lockstep { io: &io, cmd_subs, status_subs, stop: &stop, holds, rt };
+        let mut stepper = Stepper::new(&s, setup.tasks, core);
+        stepper.run(steps, &mut ex, |_| {})?;
+        let (core, metrics, _) = stepper.finish();
+        Ok((core, metrics))
+    })
+    .await
+    .context("simulator thread")??;
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let path = dir.join("metrics.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&metrics)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+        tracing::info!("wrote {}", path.display());
+    }
+    tracing::info!(steps = core.seq(), "simulator stopped");
+    Ok(())
+}
+
+/// Real time, on a thread of its own: publish the state, sleep to the next absolute
+/// deadline, apply the newest command of each arm, step. A wake-up more than a period late
+/// slips the schedule (no burst of catch-up steps); such periods and the time slipped are
+/// reported at the end.
+fn realtime(
+    mut core: SimCore,
+    io: &SimIo,
+    mut cmd_subs: Vec<Sub<ArmCommand>>,
+    stop: &Stop,
+    steps: Option<u64>,
+    params: &Mutex<SimParams>,
+) -> anyhow::Result<()> {
+    let mut holds = HoldLog::new(&io.names);
+    let mut refused: Vec<Throttled> = io.names.iter().map(|_| Throttled::new()).collect();
+    let mut behind = Throttled::new();
+    let mut late_periods = 0u64;
+    let mut slipped = Duration::ZERO;
+    let mut rate_hz = 1.0 / core.dt_s();
+    let started = Instant::now();
+    let mut next = started;
+    loop {
+        if stopped(stop) || steps.is_some_and(|n| core.seq() >= n) {
+            break;
+        }
+        let wanted = latest(params).control_rate_hz;
+        if wanted != rate_hz {
+            match core.set_rate_hz(wanted) {
+                Ok(()) => tracing::info!(from_hz = rate_hz, to_hz = wanted, "control rate changed"),
+                Err(e) => tracing::warn!("control rate refused: {e}"),
+            }
+            rate_hz = wanted;
+        }
+        io.publish(&core)?;
+        let dt = Duration::from_secs_f64(core.dt_s());
+        next += dt;
+        if let Some(wait) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        // Woken more than a period late (the machine stalled): slip the schedule instead of
+        // stepping in a burst to catch up, which would leave the controller no time to answer
+        // and trip the watchdog. Simulated time then lags the wall clock by the stall.
+        let late = Instant::now().saturating_duration_since(next);
+        if late > dt {
+            late_periods += 1;
+            slipped += late;
+            if late > dt * 5 {
+                behind.warn(|n| {
+                    tracing::warn!(
+                        late_ms = late.as_secs_f64() * 1e3,
+                        suppressed = n,
+                        "simulator woke late (machine stalled): simulated time slips"
+                    )
+                });
+            }
+            next = Instant::now();
+        }
+        for (a, sub) in cmd_subs.iter_mut().enumerate() {
+            if let Some(cmd) = sub.try_next()
+                && let Err(e) = core.command(a, &cmd)
+            {
+                refused[a].warn(|n| tracing::warn!(arm = %io.names[a], suppressed = n, "command refused: {e}"));
+            }
+        }
+        let t = core.t_s();
+        core.step().map_err(|e| anyhow!(e).context(format!("simulation failed at t = {t:.4} s")))?;
+        holds.update(&core);
+    }
+    tracing::info!(
+        steps = core.seq(),
+        wall_s = started.elapsed().as_secs_f64(),
+        late_periods,
+        slipped_s = slipped.as_secs_f64(),
+        watchdog_holds = holds.holds,
+        "simulator stopped"
+    );
+    Ok(())
+}
+
+/// Lockstep over the bus: the states are answered by the controller service.
+struct Lockstep<'a> {
+    io: &'a SimIo,
+    cmd_subs: Vec<Sub<ArmCommand>>,
+    status_subs: Vec<Sub<ControllerStatus>>,
+    stop: &'a Stop,
+    holds: HoldLog,
+    rt: tokio::runtime::Handle,
+}
+
+impl Exchange<SimCore> for Lockstep<'_> {
+    fn answer(&mut self, core: &SimCore, answers: &mut Vec<Answer>) -> Result<bool, BoxError> {
+        if stopped(self.stop) {
+            return Ok(false);
+        }
+        self.io.publish(core)?;
+        let seq = core.seq();
+        for a in 0..self.io.names.len() {
+            let name = &self.io.names[a];
+            let (io, stop) = (self.io, self.stop);
+            let Some(cmd) =
+                self.rt.block_on(wait_seq(&mut self.cmd_subs[a], seq, stop, name, "command", |m| m.seq, io, core))
+            else {
+                return Ok(false);
+            };
+            let Some(status) =
+                self.rt.block_on(wait_seq(&mut self.status_subs[a], seq, stop, name, "status", |m| m.seq, io, core))
+            else {
+                return Ok(false);
+            };
+            answers.push(Answer { cmd, status });
+        }
+        Ok(true)
+    }
+
+    fn refused(&mut self, arm: usize, error: BoxError) -> Result<(), BoxError> {
+        tracing::warn!(arm = %self.io.names[arm], "command refused: {error}");
+        Ok(())
+    }
+
+    fn stepped(&mut self, core: &SimCore) {
+        self.holds.update(core);
+    }
+}
+
+/// Wait for the message answering state `seq`. While waiting, the states are published
+/// again every 200 ms, so a controller that starts (or restarts) late still gets them.
+#[allow(clippy::too_many_arguments)]
+async fn wait_seq<M: protocol::Message>(
+    sub: &mut Sub<M>,
+    seq: u64,
+    stop: &Stop,
+    arm: &str,
+    what: &str,
+    seq_of: impl Fn(&M) -> u64,
+    io: &SimIo,
+    core: &SimCore,
+) -> Option<M> {
+    let started = Instant::now();
+    let mut warned = false;
+    loop {
+        if stopped(stop) {
+            return None;
+        }
+        match sub.next_timeout(Duration::from_millis(200)).await {
+            Some(m) if seq_of(&m) == seq => return Some(m),
+            Some(_) => {}
+            None => {
+                if let Err(e) = io.publish(core) {
+                    tracing::warn!("cannot publish state: {e}");
+                }
+                if !warned && started.elapsed() > Duration::from_secs(2) {
+                    tracing::warn!(%arm, seq, "lockstep: waiting for the {what} answering this state");
+                    warned = true;
+                }
+            }
+        }
+    }
+}

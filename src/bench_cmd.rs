@@ -1,0 +1,353 @@
+//! `veer bench loop`: the control loop's latency across processes, beside a raw Zenoh
+//! ping-pong of the same payload size measured in the same run, interleaved period by
+//! period so both see the same load. Both replies are stamped in their subscription
+//! callback (the moment the session hands them over), with the same QoS (drop on
+//! congestion, express).
+
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow};
+use clap::{Args, Subcommand};
+use protocol::arm;
+use zenoh::Wait;
+
+/// `veer bench …`
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    command: BenchCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// Simulator here, controller and perception as separate processes on loopback: time
+    /// from state published to command received, and a raw Zenoh round trip for scale.
+    Loop {
+        /// Control rate (Hz).
+        #[arg(long, default_value_t = 1000.0)]
+        rate_hz: f64,
+        /// Duration (s).
+        #[arg(long, default_value_t = 10.0)]
+        duration_s: f64,
+        /// Scenario whose arm and controller are used.
+        #[arg(long, default_value = "fig4a-ex")]
+        scenario: String,
+        /// Also run the Rerun bridge (`veer view --save FILE.rrd`) on the same bus, to see
+        /// what it costs the loop.
+        #[arg(long, value_name = "FILE.rrd")]
+        view: Option<std::path::PathBuf>,
+    },
+    /// How late this machine wakes a thread that sleeps to a periodic deadline, as the
+    /// real-time simulator does: if this is often more than a period, expect watchdog holds
+    /// in real time (use --lockstep, or a lower rate).
+    Clock {
+        /// Rate (Hz).
+        #[arg(long, default_value_t = 500.0)]
+        rate_hz: f64,
+        /// Duration (s).
+        #[arg(long, default_value_t = 10.0)]
+        duration_s: f64,
+    },
+    /// (internal) Echo `veer/<cell>/bench/ping` to `veer/<cell>/bench/pong`.
+    #[command(hide = true)]
+    Echo {
+        #[command(flatten)]
+        bus: bus::BusArgs,
+    },
+}
+
+struct Kill(Child);
+
+impl Drop for Kill {
+    /// Ctrl-C first (the services stop cleanly, a bridge flushes its recording), then kill.
+    fn drop(&mut self) {
+        let _ = Command::new("kill").args(["-INT", &self.0.id().to_string()]).status();
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn child(args: &[&str]) -> anyhow::Result<Kill> {
+    let exe = std::env::current_exe().context("locating the veer binary")?;
+    Ok(Kill(
+        Command::new(exe)
+            .args(args)
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("starting a child service")?,
+    ))
+}
+
+fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    let p = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (p(0.5), p(0.99), v[v.len() - 1])
+}
+
+/// QoS of the raw round trip: the same as the typed control-path publishers
+/// (`bus::Bus::publisher`: drop on congestion, express).
+async fn raw_publisher(bus: &bus::Bus, key: String) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    bus.session()
+        .declare_publisher(key)
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .express(true)
+        .await
+        .map_err(anyhow::Error::from_boxed)
+}
+
+/// Run `veer bench`.
+pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
+    match &args.command {
+        BenchCommand::Loop { rate_hz, duration_s, .. } | BenchCommand::Clock { rate_hz, duration_s } => {
+            check_run(*rate_hz, *duration_s).map_err(crate::CliError::input)?
+        }
+        BenchCommand::Echo { .. } => {}
+    }
+    Ok(match args.command {
+        BenchCommand::Echo { bus } => crate::runtime_anyhow(async move {
+            let b = bus::open(&bus).await?;
+            let pong = raw_publisher(&b, format!("veer/{}/bench/pong", b.cell())).await?;
+            // Echo inside the callback, as the controller answers states inside its own.
+            let _sub = b
+                .session()
+                .declare_subscriber(format!("veer/{}/bench/ping", b.cell()))
+                .callback(move |s| {
+                    let _ = pong.put(s.payload().clone()).wait();
+                })
+                .await
+                .map_err(anyhow::Error::from_boxed)?;
+            let stop = bus::ctrl_c();
+            let mut stop = stop;
+            while !*stop.borrow() {
+                if stop.changed().await.is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        }),
+        BenchCommand::Loop { rate_hz, duration_s, scenario, view } => {
+            bench_loop(rate_hz, duration_s, &scenario, view.as_deref())
+        }
+        BenchCommand::Clock { rate_hz, duration_s } => bench_clock(rate_hz, duration_s),
+    }?)
+}
+
+/// Wait for the reply tagged `id` (older replies are skipped), up to `timeout`; the time it
+/// was received, stamped in the subscription callback.
+fn wait_reply(rx: &mpsc::Receiver<(u64, Instant)>, id: u64, timeout: Duration) -> Option<Instant> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let left = deadline.checked_duration_since(Instant::now())?;
+        match rx.recv_timeout(left) {
+            Ok((got, at)) if got == id => return Some(at),
+            Ok(_) => {}
+            Err(_) => return None,
+        }
+    }
+}
+
+fn sleep_until(t: Instant) {
+    if let Some(d) = t.checked_duration_since(Instant::now()) {
+        std::thread::sleep(d);
+    }
+}
+
+fn check_run(rate_hz: f64, duration_s: f64) -> anyhow::Result<()> {
+    if !(rate_hz.is_finite() && (1.0..=10_000.0).contains(&rate_hz)) {
+        return Err(anyhow!("--rate-hz {rate_hz} is invalid: finite, from 1 to 10000"));
+    }
+    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 3600.0) {
+        return Err(anyhow!("--duration-s {duration_s} is invalid: finite, above 0 and at most 3600"));
+    }
+    Ok(())
+}
+
+fn bench_clock(rate_hz: f64, duration_s: f64) -> anyhow::Result<()> {
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let steps = (duration_s * rate_hz).round() as u64;
+    eprintln!("sleeping to {steps} deadlines at {rate_hz} Hz …");
+    let mut late_us = Vec::with_capacity(steps as usize);
+    let mut next = Instant::now();
+    for _ in 0..steps {
+        next += period;
+        sleep_until(next);
+        let late = Instant::now().saturating_duration_since(next);
+        late_us.push(late.as_secs_f64() * 1e6);
+        if late > period {
+            next = Instant::now();
+        }
+    }
+    let over = late_us.iter().filter(|&&l| l > period.as_secs_f64() * 1e6).count();
+    let over3 = late_us.iter().filter(|&&l| l > 3.0 * period.as_secs_f64() * 1e6).count();
+    let (p50, p99, max) = stats(late_us);
+    println!("wake-up lateness at {rate_hz} Hz: p50 {p50:.1} µs, p99 {p99:.1} µs, max {max:.1} µs");
+    println!("late by more than 1 period: {over} of {steps}; by more than 3 periods (a watchdog hold): {over3}");
+    Ok(())
+}
+
+fn bench_loop(
+    rate_hz: f64,
+    duration_s: f64,
+    scenario_name: &str,
+    view: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    let s = scenario::catalog::load(scenario_name)?;
+    let setup = scenario::build(&s)?;
+    let names = setup.arm_names();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let cell = format!("bench{port}");
+    crate::runtime_anyhow(async move {
+        let hub = bus::open(&bus::BusArgs { listen: vec![ep.clone()], cell: cell.clone(), ..bus::BusArgs::default() })
+            .await?;
+        let _control = child(&["control", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?;
+        let _perceive = child(&["perceive", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?;
+        let _echo = child(&["bench", "echo", "--connect", &ep, "--cell", &cell])?;
+        let _view = match view {
+            Some(path) => {
+                let p = path.to_string_lossy();
+                Some(child(&["view", "--scenario", scenario_name, "--save", &p, "--connect", &ep, "--cell", &cell])?)
+            }
+            None => None,
+        };
+        let mut core = simulator::SimCore::new(setup.world, rate_hz, s.substeps);
+        let state_pub = hub.publisher(&arm::STATE.topic(&cell, &names[0])).await?;
+        let (cmd_tx, cmd_rx) = mpsc::channel();
+        let cmds: Arc<Mutex<Option<protocol::ArmCommand>>> = Arc::default();
+        let latest = cmds.clone();
+        let _cmd_sub = hub
+            .on_message(&arm::COMMAND.topic(&cell, &names[0]), move |c: protocol::ArmCommand, _: &bus::Drops| {
+                let at = Instant::now();
+                let seq = c.seq;
+                if let Ok(mut l) = latest.lock() {
+                    *l = Some(c);
+                }
+                let _ = cmd_tx.send((seq, at));
+            })
+            .await?;
+        let ping = raw_publisher(&hub, format!("veer/{cell}/bench/ping")).await?;
+        let (pong_tx, pong_rx) = mpsc::channel();
+        let _pong = hub
+            .session()
+            .declare_subscriber(format!("veer/{cell}/bench/pong"))
+            .callback(move |s| {
+                let at = Instant::now();
+                let b = s.payload().to_bytes();
+                if b.len() >= 8 {
+                    let mut id = [0u8; 8];
+                    id.copy_from_slice(&b[..8]);
+                    let _ = pong_tx.send((u64::from_le_bytes(id), at));
+                }
+            })
+            .await
+            .map_err(anyhow::Error::from_boxed)?;
+        let payload_len = protocol::encode(&core.state(0)).len();
+        let steps = (duration_s * rate_hz).round() as u64;
+        tokio::task::spawn_blocking(move || -> anyhow::Result<()> {
+            eprintln!("waiting for the controller and echo processes …");
+            let warm = Instant::now();
+            let mut id = u64::MAX / 2;
+            loop {
+                state_pub.put_blocking(&core.state(0))?;
+                let mut p = vec![0u8; payload_len];
+                id += 1;
+                p[..8].copy_from_slice(&id.to_le_bytes());
+                ping.put(p).wait().map_err(anyhow::Error::from_boxed)?;
+                let cmd = wait_reply(&cmd_rx, 0, Duration::from_millis(100));
+                let pong = wait_reply(&pong_rx, id, Duration::from_millis(100));
+                if cmd.is_some() && pong.is_some() {
+                    break;
+                }
+                if warm.elapsed() > Duration::from_secs(20) {
+                    return Err(anyhow!("the controller or echo process did not answer within 20 s"));
+                }
+            }
+            while cmd_rx.try_recv().is_ok() {}
+            let period = Duration::from_secs_f64(1.0 / rate_hz);
+            let timeout = Duration::from_millis(50);
+            let (mut loop_us, mut raw_us) = (Vec::with_capacity(steps as usize), Vec::with_capacity(steps as usize));
+            let (mut missed, mut raw_missed) = (0u64, 0u64);
+            eprintln!(
+                "loop: {steps} steps at {rate_hz} Hz, state payload {payload_len} bytes; a raw round trip of the \
+                 same size half a period after each state"
+            );
+            let start = Instant::now();
+            for k in 0..steps {
+                let due = start + period.mul_f64(k as f64);
+                sleep_until(due);
+                let st = core.state(0);
+                let sent = Instant::now();
+                state_pub.put_blocking(&st)?;
+                match wait_reply(&cmd_rx, st.seq, timeout) {
+                    Some(at) => {
+                        loop_us.push(at.duration_since(sent).as_secs_f64() * 1e6);
+                        let cmd = cmds.lock().ok().and_then(|c| c.clone());
+                        if let Some(c) = cmd.filter(|c| c.seq == st.seq) {
+                            let _ = core.command(0, &c);
+                        }
+                    }
+                    None => missed += 1,
+                }
+                core.step()?;
+                // The raw round trip, in the same conditions (controller and perception busy
+                // with the same stream), after the loop's traffic of this period.
+                sleep_until(due + period / 2);
+                let mut p = vec![0u8; payload_len];
+                p[..8].copy_from_slice(&k.to_le_bytes());
+                let sent = Instant::now();
+                ping.put(p).wait().map_err(anyhow::Error::from_boxed)?;
+                match wait_reply(&pong_rx, k, timeout) {
+                    Some(at) => raw_us.push(at.duration_since(sent).as_secs_f64() * 1e6),
+                    None => raw_missed += 1,
+                }
+            }
+            let (lp50, lp99, lmax) = stats(loop_us.clone());
+            let (rp50, rp99, rmax) = stats(raw_us.clone());
+            println!("{:44} {:>9} {:>9} {:>9} {:>8}", "", "p50 µs", "p99 µs", "max µs", "samples");
+            println!(
+                "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+                "loop: state published → command received",
+                lp50,
+                lp99,
+                lmax,
+                loop_us.len()
+            );
+            println!(
+                "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+                format!("raw Zenoh round trip ({payload_len} bytes)"),
+                rp50,
+                rp99,
+                rmax,
+                raw_us.len()
+            );
+            println!(
+                "missed (no answer within 50 ms): commands {missed} of {steps}, raw {raw_missed} of {steps}; \
+                 loop p50 / raw p50 = {:.2}",
+                lp50 / rp50
+            );
+            println!(
+                "targets: loop p99 < 1000 µs: {}; loop p50 within 2× raw: {}",
+                if lp99 < 1000.0 { "met" } else { "NOT met" },
+                if lp50 <= 2.0 * rp50 { "met" } else { "NOT met" }
+            );
+            Ok(())
+        })
+        .await
+        .context("benchmark thread")?
+    })
+}

@@ -1,0 +1,101 @@
+//! A scenario's whole cell in this process, deterministic: the simulator core as the
+//! plant of [`scenario::Stepper`], and an exchange that answers each state as the services
+//! would over the bus — perception's obstacles and targets, then each arm's controller core
+//! — showing every message to an [`Observer`] (the viewer bridge). `veer scenario run` and
+//! the findings use it; the lockstep services reproduce its metrics bit for bit.
+
+use std::time::Instant;
+
+use controller::ControlCore;
+use perception::ScenarioSource;
+use protocol::{ArmState, TaskTargetMsg};
+use scenario::{Answer, BoxError, Exchange, Observer, RunError, RunResult, Scenario, Stepper};
+use simulator::SimCore;
+
+/// A controller core refused an input or failed a step.
+#[derive(Debug, thiserror::Error)]
+#[error("arm {arm}: {source}")]
+struct ArmError {
+    arm: usize,
+    #[source]
+    source: controller::CoreError,
+}
+
+/// Perception and the controllers, called directly.
+struct InProcess<'a> {
+    cores: Vec<ControlCore>,
+    source: ScenarioSource,
+    observer: &'a mut dyn Observer,
+    states: Vec<ArmState>,
+    targets: Vec<TaskTargetMsg>,
+}
+
+impl Exchange<SimCore> for InProcess<'_> {
+    fn answer(&mut self, sim: &SimCore, answers: &mut Vec<Answer>) -> Result<bool, BoxError> {
+        let arms = self.cores.len();
+        let t = sim.t_s();
+        // Perception, then control: the messages the services exchange over the bus.
+        let obstacles = self.source.obstacles(t);
+        self.states.clear();
+        self.targets.clear();
+        for a in 0..arms {
+            self.states.push(sim.state(a));
+            self.targets.push(self.source.target(a, t));
+        }
+        self.observer.obstacles(&obstacles);
+        for a in 0..arms {
+            self.observer.target(a, &self.targets[a]);
+            self.observer.state(a, &self.states[a]);
+        }
+        for a in 0..arms {
+            let core = &mut self.cores[a];
+            let arm_err = |source| ArmError { arm: a, source };
+            core.on_obstacles(&obstacles).map_err(arm_err)?;
+            core.on_target(&self.targets[a]).map_err(arm_err)?;
+            for (i, b) in (0..arms).filter(|&b| b != a).enumerate() {
+                core.on_other_state(i, &self.states[b]).map_err(arm_err)?;
+            }
+            let started = Instant::now();
+            let (cmd, mut status) = core.step(&self.states[a]).map_err(arm_err)?;
+            status.compute_time_ns = started.elapsed().as_nanos() as u64;
+            self.observer.status(a, &status);
+            self.observer.command(a, &cmd);
+            answers.push(Answer { cmd, status });
+        }
+        self.observer.contacts(&sim.contacts());
+        Ok(true)
+    }
+}
+
+/// Run `scenario` to the end in this process; `progress` gets the completed fraction now and
+/// then.
+pub fn run(scenario: &Scenario, progress: impl FnMut(f64)) -> Result<RunResult, RunError> {
+    run_observed(scenario, progress, &mut ())
+}
+
+/// [`run`], showing every message to `observer`.
+pub fn run_observed(
+    scenario: &Scenario,
+    progress: impl FnMut(f64),
+    observer: &mut dyn Observer,
+) -> Result<RunResult, RunError> {
+    let setup = scenario::build(scenario)?;
+    let invalid = |e: avoidance::ParamError| scenario::ScenarioError::Invalid {
+        scenario: scenario.name.clone(),
+        message: format!("[controller] {e}"),
+    };
+    let cores = controller::cores(&setup, &scenario.controller).map_err(|e| scenario::SetupError::from(invalid(e)))?;
+    let arms = cores.len();
+    let mut ex = InProcess {
+        cores,
+        source: ScenarioSource::of(&setup),
+        observer,
+        states: Vec::with_capacity(arms),
+        targets: Vec::with_capacity(arms),
+    };
+    let plant = SimCore::new(setup.world, scenario.control_rate_hz, scenario.substeps);
+    let mut stepper = Stepper::new(scenario, setup.tasks, plant);
+    stepper.run(scenario.steps() as u64, &mut ex, progress)?;
+    let (_, metrics, series) = stepper.finish();
+    Ok(RunResult { scenario: scenario.clone(), metrics, series })
+}

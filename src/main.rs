@@ -1,0 +1,112 @@
+//! The `veer` command: parse the command line, dispatch to the service or command.
+
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use clap::{Parser, Subcommand};
+use veer::{bench_cmd, model_cmd, runtime, scenario_cmd, service};
+
+/// On-line obstacle avoidance for redundant robot arms (Žlajpah & Petrič).
+#[derive(Parser, Debug)]
+#[command(name = "veer", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// `veer up`.
+#[derive(clap::Args, Debug)]
+struct UpArgs {
+    /// Scenario (built-in name or .toml file). Default: the dual-LWR demo.
+    scenario: Option<String>,
+    /// Lockstep instead of real time.
+    #[arg(long)]
+    lockstep: bool,
+    /// Stop after this much simulated time (s); default: run until Ctrl-C (real time) or
+    /// the scenario's duration (lockstep).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Write metrics.json here at the end (lockstep).
+    #[arg(long, value_name = "DIR")]
+    out: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    sinks: viewer::run::SinkArgs,
+    #[command(flatten)]
+    bus: bus::BusArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the whole cell in one process: simulator, controller and perception, each with
+    /// its own Zenoh session. Other processes and languages can join with --listen/--connect;
+    /// --viewer/--spawn/--save also run the Rerun bridge.
+    Up(UpArgs),
+    /// The simulator service: steps the scenario's world against the bus.
+    Sim(simulator::SimArgs),
+    /// The controller service: one avoidance controller per arm.
+    Control(controller::ControlArgs),
+    /// The perception service: publishes the scenario's obstacles and task targets.
+    Perceive(perception::PerceiveArgs),
+    /// A Zenoh router for services on several machines.
+    Router(RouterArgs),
+    /// The Rerun bridge: every topic of the cell to a viewer (--viewer [URL], --spawn) or
+    /// a file (--save FILE.rrd).
+    View(viewer::run::ViewArgs),
+    /// Robot models: export as URDF, evaluate kinematics and dynamics.
+    Model(model_cmd::ModelArgs),
+    /// Benchmarks: the control loop across processes (`veer bench loop`), this machine's
+    /// timer wake-up lateness (`veer bench clock`).
+    Bench(bench_cmd::BenchArgs),
+    /// Scenarios: the paper's figures and experiments, run headless in simulated time.
+    Scenario(scenario_cmd::ScenarioArgs),
+}
+
+/// `veer router`.
+#[derive(Debug, Clone, clap::Args)]
+struct RouterArgs {
+    /// Endpoint to listen on (repeatable).
+    #[arg(long, default_value = "tcp/0.0.0.0:7447")]
+    listen: Vec<String>,
+    /// Zenoh JSON5 configuration file.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<std::path::PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Model(args) => model_cmd::run(args),
+        Command::Bench(args) => bench_cmd::run(args),
+        Command::Scenario(args) => scenario_cmd::run(args),
+        Command::Sim(args) => runtime(service(args.common.bus.clone(), |b, s| simulator::run(args, b, s))),
+        Command::Control(args) => runtime(service(args.common.bus.clone(), |b, s| controller::run(args, b, s))),
+        Command::Perceive(args) => runtime(service(args.common.bus.clone(), |b, s| perception::run(args, b, s))),
+        Command::Router(args) => {
+            runtime(async move { bus::router(args.listen, args.zenoh_config, bus::ctrl_c()).await.context("router") })
+        }
+        Command::View(args) => {
+            // Before any thread starts, so that every thread of the bridge inherits it.
+            viewer::run::lower_priority(args.nice);
+            runtime(service(args.bus.clone(), |b, s| viewer::run::run(args, b, s)))
+        }
+        Command::Up(up) => runtime(async move {
+            let stop = bus::ctrl_c();
+            let sinks = up.sinks.sinks();
+            let viewer = if sinks.any() { Some((sinks, up.sinks.params()?)) } else { None };
+            let common = bus::ServiceArgs {
+                scenario: up.scenario.unwrap_or_else(|| "demo-dual-lwr".into()),
+                lockstep: up.lockstep,
+                bus: up.bus.clone(),
+            };
+            let sim = simulator::SimArgs { common, duration_s: up.duration_s, out: up.out };
+            veer::up::run(sim, up.bus, viewer, stop).await
+        }),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

@@ -1,0 +1,127 @@
+//! `veer up`: every service of the cell in this process, each with its own Zenoh session.
+//! The simulator's session listens (on `--listen`, default a free loopback port) and the
+//! others connect to it, so no multicast and no router are needed. The simulator starts
+//! once the controller, perception (and the viewer bridge, when asked for) have declared
+//! their liveliness tokens — each does so after its subscriptions — or fails after a
+//! timeout naming the ones missing. When the simulator ends (duration or Ctrl-C) the others
+//! are stopped and their sessions closed.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use bus::{Bus, BusArgs, Stop, wait_stop};
+use controller::ControlArgs;
+use perception::PerceiveArgs;
+use simulator::SimArgs;
+use tokio::sync::watch;
+
+/// How long `veer up` waits for its services to be alive.
+pub const READY_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// Wait until every service in `names` has a liveliness token in the cell of `bus`.
+pub async fn wait_alive(bus: &Bus, names: &[&str], timeout: Duration) -> anyhow::Result<()> {
+    let started = Instant::now();
+    loop {
+        let alive = bus.alive().await?;
+        let missing: Vec<&str> = names.iter().copied().filter(|n| !alive.iter().any(|a| a == n)).collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        if started.elapsed() > timeout {
+            bail!(
+                "the {} service(s) did not declare their liveliness tokens (veer/{}/health/…) within {:.0} s; \
+                 alive: {alive:?}",
+                missing.join(", "),
+                bus.cell(),
+                timeout.as_secs_f64()
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// Run the cell: `args` for the simulator (scenario, lockstep, duration, metrics), `bus_args`
+/// for every session, `viewer` the bridge's sinks and parameters when it is to run too.
+pub async fn run(
+    args: SimArgs,
+    bus_args: BusArgs,
+    viewer: Option<(viewer::sink::Sinks, viewer::BridgeParams)>,
+    stop: Stop,
+) -> anyhow::Result<()> {
+    // The viewer's sinks first: a missing viewer is reported before anything runs.
+    let bridge = match &viewer {
+        Some((sinks, params)) => {
+            let s = scenario::catalog::load(&args.common.scenario)?;
+            let b = viewer::run::open_bridge(&s, sinks, params.clone())?;
+            tracing::info!(?sinks, "viewer sinks open");
+            Some((s, b))
+        }
+        None => None,
+    };
+    let hub = if bus_args.listen.is_empty() {
+        let port = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port")?.local_addr()?.port();
+        BusArgs { listen: vec![format!("tcp/127.0.0.1:{port}")], ..bus_args.clone() }
+    } else {
+        bus_args.clone()
+    };
+    let connect: Vec<String> = hub.listen.iter().map(|e| e.replace("0.0.0.0", "127.0.0.1")).collect();
+    let peer = BusArgs { listen: vec![], connect: [connect, bus_args.connect.clone()].concat(), ..bus_args.clone() };
+    let sim_bus = bus::open(&hub).await.context("opening the simulator's session")?;
+    let control_bus = bus::open(&peer).await.context("opening the controller's session")?;
+    let perceive_bus = bus::open(&peer).await.context("opening the perception session")?;
+    tracing::info!(listen = ?hub.listen, "veer up: simulator, controller and perception in one process");
+    // One stop for all: Ctrl-C, or the simulator's end.
+    let (end_tx, end) = watch::channel(false);
+    let forward = end_tx.clone();
+    tokio::spawn(async move {
+        wait_stop(stop).await;
+        let _ = forward.send(true);
+    });
+    let common = bus::ServiceArgs { bus: bus_args, ..args.common.clone() };
+    let c = tokio::spawn(controller::run(
+        ControlArgs { common: common.clone(), max_perception_age_ms: None },
+        control_bus.clone(),
+        end.clone(),
+    ));
+    let p = tokio::spawn(perception::run(
+        PerceiveArgs {
+            common: common.clone(),
+            obstacle_rate_hz: perception::PerceiveParams::default().obstacle_rate_hz,
+        },
+        perceive_bus.clone(),
+        end.clone(),
+    ));
+    let mut needed = vec!["control", "perceive"];
+    let v = match bridge {
+        Some((s, b)) => {
+            needed.push("view");
+            let view_bus = bus::open(&peer).await.context("opening the viewer's session")?;
+            let end = end.clone();
+            Some(tokio::spawn(async move {
+                let r = viewer::run::run_bridge(&s, view_bus.clone(), b, end).await;
+                let _ = view_bus.close().await;
+                r
+            }))
+        }
+        None => None,
+    };
+    // The first state goes out once everyone listens.
+    let result = match wait_alive(&sim_bus, &needed, READY_TIMEOUT).await {
+        Ok(()) => simulator::run(SimArgs { common, ..args }, sim_bus.clone(), end).await,
+        Err(e) => Err(e),
+    };
+    let _ = end_tx.send(true);
+    for (what, task) in [("controller", Some(c)), ("perception", Some(p)), ("viewer", v)] {
+        let Some(task) = task else { continue };
+        match tokio::time::timeout(Duration::from_secs(5), task).await {
+            Ok(Ok(Ok(()))) => {}
+            Ok(Ok(Err(e))) => tracing::warn!("{what}: {e:#}"),
+            Ok(Err(e)) => tracing::warn!("{what} task: {e}"),
+            Err(_) => tracing::warn!("{what} did not stop within 5 s"),
+        }
+    }
+    for b in [control_bus, perceive_bus, sim_bus] {
+        let _ = b.close().await;
+    }
+    result.context("simulator")
+}

@@ -1,0 +1,138 @@
+//! The shared harness of the system tests: the real `veer` binary, temporary folders, free
+//! loopback ports, child processes that die with the test, Ctrl-C, bus sessions, and the
+//! external tools some tests need (Python with PyPI `eclipse-zenoh`, the Rerun CLI).
+//!
+//! External tools: `tools/test` (the README's test command) puts them in a project-local
+//! venv, `.venv/`, and runs `cargo test` with them. A test that needs a tool which is not
+//! there fails with the install hint, unless `VEER_SKIP_EXTERNAL=1` is set: the one way to
+//! skip, which `.ci/run` never sets.
+
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)] // each test file uses a part
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The `veer` binary under test (logs at info, no stdin).
+pub fn veer() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_veer"));
+    c.env("RUST_LOG", "info,zenoh=warn").stdin(Stdio::null());
+    c
+}
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A fresh, empty temporary folder for this test process, `group` and `name`.
+pub fn tmp(group: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("veer-{group}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A TCP port free on loopback now.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// A child process killed (and reaped) when dropped, so a failing test leaves none behind.
+pub struct Proc(pub Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Start `veer ARGS`, stdout and stderr into `log`.
+pub fn spawn(args: &[&str], log: &Path) -> Proc {
+    let f = std::fs::File::create(log).unwrap();
+    Proc(veer().args(args).stdout(f.try_clone().unwrap()).stderr(f).spawn().unwrap())
+}
+
+/// Send Ctrl-C (SIGINT) and wait up to `within` for the exit.
+pub fn interrupt(p: &mut Proc, within: Duration) -> std::process::ExitStatus {
+    let ok = Command::new("kill").args(["-INT", &p.0.id().to_string()]).status().unwrap();
+    assert!(ok.success(), "kill -INT failed");
+    let deadline = Instant::now() + within;
+    loop {
+        if let Some(st) = p.0.try_wait().unwrap() {
+            return st;
+        }
+        assert!(Instant::now() < deadline, "did not stop within {within:?} of Ctrl-C");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// A multi-threaded Tokio runtime for a test's bus sessions.
+pub fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap()
+}
+
+/// A session in `cell` connected to the loopback `port`.
+pub async fn connect(port: u16, cell: &str) -> bus::Bus {
+    bus::open(&bus::BusArgs {
+        connect: vec![format!("tcp/127.0.0.1:{port}")],
+        cell: cell.into(),
+        ..bus::BusArgs::default()
+    })
+    .await
+    .unwrap()
+}
+
+/// Whether an external tool is usable: `probe` says why not. Missing, the test fails with
+/// `hint`, unless `VEER_SKIP_EXTERNAL` is set, when it says it is skipped (and why) and the
+/// caller returns.
+pub fn require(tool: &str, probe: Result<(), String>, hint: &str) -> bool {
+    let Err(why) = probe else { return true };
+    if std::env::var_os("VEER_SKIP_EXTERNAL").is_some() {
+        eprintln!("SKIPPED (VEER_SKIP_EXTERNAL is set): {tool}: {why}");
+        return false;
+    }
+    panic!(
+        "{tool} is needed and {why}.\n  Run the tests with `tools/test` (it installs the tools into .venv/), or {hint};\n  \
+         VEER_SKIP_EXTERNAL=1 skips such tests explicitly."
+    );
+}
+
+/// The Python interpreter the tests use: `VEER_PYTHON` (set by `tools/test`), else `python3`.
+pub fn python() -> Command {
+    Command::new(std::env::var_os("VEER_PYTHON").unwrap_or_else(|| "python3".into()))
+}
+
+/// Python with PyPI `eclipse-zenoh` 1.10.
+pub fn have_python_zenoh() -> bool {
+    let probe = match python()
+        .args(["-c", "import zenoh, importlib.metadata as m; print(m.version('eclipse-zenoh'))"])
+        .output()
+    {
+        Ok(o) if o.status.success() && String::from_utf8_lossy(&o.stdout).starts_with("1.10") => Ok(()),
+        Ok(o) if o.status.success() => {
+            Err(format!("python's zenoh is {}, not 1.10", String::from_utf8_lossy(&o.stdout).trim()))
+        }
+        Ok(o) => Err(format!("python has no `zenoh` module ({})", String::from_utf8_lossy(&o.stderr).trim())),
+        Err(e) => Err(format!("there is no python ({e})")),
+    };
+    require("PyPI eclipse-zenoh 1.10", probe, "pip install 'eclipse-zenoh==1.10.*'")
+}
+
+/// The Rerun CLI 0.36.3 (`rerun` on PATH, analytics off).
+pub fn rerun() -> Command {
+    let mut c = Command::new("rerun");
+    c.env("RERUN_ANALYTICS", "0");
+    c
+}
+
+/// Whether the Rerun 0.36.3 CLI is here.
+pub fn have_rerun() -> bool {
+    let probe = match rerun().arg("--version").output() {
+        Ok(o) if String::from_utf8_lossy(&o.stdout).contains("0.36.3") => Ok(()),
+        Ok(o) => Err(format!("`rerun --version` is not 0.36.3: {}", String::from_utf8_lossy(&o.stdout).trim())),
+        Err(e) => Err(format!("there is no `rerun` on PATH ({e})")),
+    };
+    require("the Rerun CLI 0.36.3", probe, "pip install rerun-sdk==0.36.3")
+}

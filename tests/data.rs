@@ -1,0 +1,18 @@
+//! The data the project ships (data/README.md) is in the repository, whole.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
+mod common;
+
+#[test]
+fn the_cmu_capture_is_here_with_its_credit() {
+    let text = std::fs::read_to_string(common::repo().join("data/mocap/cmu_131_01_scaled.bvh")).unwrap();
+    assert!(text.starts_with("HIERARCHY\nROOT Hips"), "a BVH hierarchy");
+    let frames: usize =
+        text.lines().find_map(|l| l.strip_prefix("Frames:")).map(|n| n.trim().parse().unwrap()).expect("Frames:");
+    assert_eq!(frames, 995);
+    let motion = text.lines().skip_while(|l| !l.starts_with("Frame Time:")).skip(1);
+    assert_eq!(motion.filter(|l| !l.trim().is_empty()).count(), frames, "one line per frame");
+    let credit = std::fs::read_to_string(common::repo().join("data/README.md")).unwrap();
+    assert!(credit.contains("obtained from mocap.cs.cmu.edu") && credit.contains("NSF EIA-0196217"));
+}

@@ -1,0 +1,298 @@
+//! The bridge on the bus (`veer view`), and the same bridge for `veer up` and in-process
+//! scenario runs. The bridge has its own session; obstacles and human poses come through
+//! latest-value subscriptions (the scene needs only the newest), the streams plotted at the
+//! full rate through bounded FIFO queues, all decoded in their callbacks, so a slow viewer
+//! only ever drops the bridge's oldest messages and never holds back the control loop; the
+//! logging runs on a thread of its own.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow};
+use bus::{Bus, Stop, Sub};
+use clap::Args;
+use protocol::{ArmCommand, ArmState, ControllerStatus, TaskTargetMsg, arm, cell};
+use scenario::Scenario;
+
+use crate::sink::{DEFAULT_URL, Sinks};
+use crate::{ArmView, Bridge, BridgeParams, CellView, Thresholds, ViewerError};
+
+/// Where the bridge's Rerun stream goes, and how it draws.
+#[derive(Debug, Clone, Default, Args)]
+pub struct SinkArgs {
+    /// Stream to a running Rerun viewer at this URL; `--viewer` alone means the viewer on
+    /// this machine (rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_URL)]
+    pub viewer: Option<String>,
+    /// Write the recording to this .rrd file.
+    #[arg(long, value_name = "FILE.rrd")]
+    pub save: Option<PathBuf>,
+    /// Start the Rerun viewer (`rerun` on PATH) and stream to it.
+    #[arg(long)]
+    pub spawn: bool,
+    /// Rate of the 3D scene (Hz of simulated time); scalars go at the full rate. Default 50.
+    #[arg(long)]
+    pub scene_rate_hz: Option<f64>,
+    /// Bridge parameters (TOML: scene_rate_hz, trail_points, force_scale_m_per_n,
+    /// max_arrow_m, frame_axis_m).
+    #[arg(long, value_name = "FILE.toml")]
+    pub viewer_config: Option<PathBuf>,
+}
+
+impl SinkArgs {
+    /// The sinks these flags name.
+    pub fn sinks(&self) -> Sinks {
+        Sinks { connect: self.viewer.clone(), save: self.save.clone(), spawn: self.spawn }
+    }
+
+    /// The bridge parameters: the file's, then the flags'.
+    pub fn params(&self) -> anyhow::Result<BridgeParams> {
+        let mut p = match &self.viewer_config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+                toml::from_str(&text).with_context(|| format!("{}", path.display()))?
+            }
+            None => BridgeParams::default(),
+        };
+        if let Some(r) = self.scene_rate_hz {
+            p.scene_rate_hz = r;
+        }
+        p.validate()?;
+        Ok(p)
+    }
+}
+
+/// `veer view`.
+#[derive(Debug, Clone, Args)]
+pub struct ViewArgs {
+    /// Scenario (built-in name or .toml file) that defines the cell to draw.
+    #[arg(long, default_value = "demo-dual-lwr")]
+    pub scenario: String,
+    /// Where the recording goes.
+    #[command(flatten)]
+    pub sinks: SinkArgs,
+    /// Scheduling niceness of the bridge process (0 to 19; higher yields the CPU to the
+    /// control loop's processes on the same machine). Default 10.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u8).range(0..=19))]
+    pub nice: u8,
+    /// The bus flags.
+    #[command(flatten)]
+    pub bus: bus::BusArgs,
+}
+
+/// Lower this process's scheduling priority by `nice` (Linux `renice`; threads started
+/// afterwards inherit it). Says why when it cannot.
+pub fn lower_priority(nice: u8) {
+    if nice == 0 {
+        return;
+    }
+    let pid = std::process::id().to_string();
+    match std::process::Command::new("renice").args(["-n", &nice.to_string(), "-p", &pid]).output() {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => {
+            eprintln!("veer view: renice failed, running at normal priority: {}", String::from_utf8_lossy(&o.stderr))
+        }
+        Err(e) => eprintln!("veer view: no renice ({e}), running at normal priority"),
+    }
+}
+
+/// The cell of a scenario as the bridge draws it.
+pub fn cell_view(s: &Scenario) -> anyhow::Result<CellView> {
+    let setup = scenario::build(s)?;
+    let c = &s.controller;
+    let thresholds = Thresholds { d_i_m: c.d_i_m, d_m_m: c.d_m_m, d_b_m: c.d_b_m };
+    Ok(CellView {
+        arms: setup
+            .models
+            .iter()
+            .map(|model| ArmView { name: model.name.clone(), model: model.clone(), thresholds })
+            .collect(),
+        sensor_obstacles: setup.obstacles.iter().filter(|o| o.force_sensor).map(|o| o.obstacle.id).collect(),
+    })
+}
+
+/// Open the bridge of scenario `s` into `sinks`.
+pub fn open_bridge(s: &Scenario, sinks: &Sinks, params: BridgeParams) -> anyhow::Result<Bridge> {
+    let cell = cell_view(s)?;
+    let rec = crate::sink::open("veer", Some(&format!("veer-{}", s.name)), sinks)?;
+    Ok(Bridge::new(rec, &cell, params)?)
+}
+
+/// Feeds an in-process scenario run to the bridge; the first error is kept, the run goes
+/// on.
+pub struct RunObserver {
+    /// The bridge.
+    pub bridge: Bridge,
+    /// The first logging error, if any.
+    pub error: Option<ViewerError>,
+}
+
+impl RunObserver {
+    fn keep(&mut self, r: Result<(), ViewerError>) {
+        if let Err(e) = r
+            && self.error.is_none()
+        {
+            self.error = Some(e);
+        }
+    }
+}
+
+impl scenario::Observer for RunObserver {
+    fn obstacles(&mut self, msg: &protocol::ObstacleSet) {
+        let r = self.bridge.obstacles(msg);
+        self.keep(r);
+    }
+    fn target(&mut self, a: usize, msg: &TaskTargetMsg) {
+        let r = self.bridge.target(a, msg);
+        self.keep(r);
+    }
+    fn state(&mut self, a: usize, msg: &ArmState) {
+        let r = self.bridge.state(a, msg);
+        self.keep(r);
+    }
+    fn status(&mut self, a: usize, msg: &ControllerStatus) {
+        let r = self.bridge.status(a, msg);
+        self.keep(r);
+    }
+    fn command(&mut self, a: usize, msg: &ArmCommand) {
+        let r = self.bridge.command(a, msg);
+        self.keep(r);
+    }
+    fn contacts(&mut self, msg: &protocol::Contacts) {
+        let r = self.bridge.contacts(msg);
+        self.keep(r);
+    }
+}
+
+struct ArmSubs {
+    state: Sub<ArmState>,
+    status: Sub<ControllerStatus>,
+    command: Sub<ArmCommand>,
+    target: Sub<TaskTargetMsg>,
+}
+
+/// Capacity of each of the bridge's FIFO subscriptions: about 2 s of a 1 kHz stream.
+const QUEUE: usize = 2048;
+
+/// `veer view`: open the sinks, then bridge until `stop`.
+pub async fn run(args: ViewArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
+    let s = scenario::catalog::load(&args.scenario)?;
+    let sinks = args.sinks.sinks();
+    let bridge = open_bridge(&s, &sinks, args.sinks.params()?)?;
+    tracing::info!(?sinks, "viewer sinks open");
+    run_bridge(&s, bus, bridge, stop).await
+}
+
+/// The bridge on the bus: subscribe to every topic of the cell and log to Rerun until
+/// `stop`.
+pub async fn run_bridge(s: &Scenario, bus: Bus, mut bridge: Bridge, stop: Stop) -> anyhow::Result<()> {
+    let names = scenario::build(s)?.arm_names();
+    let c = bus.cell().to_string();
+    let mut arms = Vec::new();
+    for n in &names {
+        arms.push(ArmSubs {
+            state: bus.queue_subscriber(&arm::STATE.topic(&c, n), QUEUE).await?,
+            status: bus.queue_subscriber(&arm::STATUS.topic(&c, n), QUEUE).await?,
+            command: bus.queue_subscriber(&arm::COMMAND.topic(&c, n), QUEUE).await?,
+            target: bus.queue_subscriber(&arm::TARGET.topic(&c, n), QUEUE).await?,
+        });
+    }
+    // The scene needs only the newest obstacles and human pose; the streams plotted at the
+    // full rate go through bounded queues.
+    let mut obstacles = bus.subscriber(&cell::OBSTACLES.topic(&c)).await?;
+    let mut human = bus.subscriber(&cell::HUMAN.topic(&c)).await?;
+    let mut contacts = bus.queue_subscriber(&cell::CONTACTS.topic(&c), QUEUE).await?;
+    let _token = bus.liveliness("view").await?;
+    tracing::info!(scenario = %s.name, arms = ?names, "viewer bridge running");
+    let result = tokio::task::spawn_blocking(move || -> anyhow::Result<u64> {
+        let mut logged = 0u64;
+        let mut failed = 0u64;
+        let mut last_stamp = 0u64;
+        let mut bad: Vec<u64> = Vec::new();
+        let mut revs: Vec<Option<u32>> = vec![None; names.len()];
+        let mut last_warn: Option<Instant> = None;
+        let mut note = |r: Result<(), ViewerError>, logged: &mut u64| match r {
+            Ok(()) => *logged += 1,
+            Err(e) => {
+                failed += 1;
+                if last_warn.is_none_or(|t| t.elapsed() > Duration::from_secs(5)) {
+                    tracing::warn!(failed, "viewer: {e}");
+                    last_warn = Some(Instant::now());
+                }
+            }
+        };
+        while !*stop.borrow() {
+            let mut any = false;
+            while let Some(m) = obstacles.try_next() {
+                last_stamp = last_stamp.max(m.stamp_ns);
+                note(bridge.obstacles(&m), &mut logged);
+                any = true;
+            }
+            while let Some(m) = human.try_next() {
+                note(bridge.human(&m), &mut logged);
+                any = true;
+            }
+            for (a, subs) in arms.iter_mut().enumerate() {
+                while let Some(m) = subs.target.try_next() {
+                    note(bridge.target(a, &m), &mut logged);
+                    any = true;
+                }
+                while let Some(m) = subs.state.try_next() {
+                    last_stamp = last_stamp.max(m.stamp_ns);
+                    note(bridge.state(a, &m), &mut logged);
+                    any = true;
+                }
+                while let Some(m) = subs.command.try_next() {
+                    note(bridge.command(a, &m), &mut logged);
+                    any = true;
+                }
+                while let Some(m) = subs.status.try_next() {
+                    if revs[a].is_some_and(|r| r != m.params_rev) {
+                        // Parameters changed: the distances of the plots and colours follow.
+                        match fetch_thresholds(&bus) {
+                            Ok(t) => note(bridge.set_thresholds(a, t), &mut logged),
+                            Err(e) => tracing::warn!("viewer: cannot read the controller's parameters: {e:#}"),
+                        }
+                    }
+                    revs[a] = Some(m.params_rev);
+                    note(bridge.status(a, &m), &mut logged);
+                    any = true;
+                }
+            }
+            while let Some(m) = contacts.try_next() {
+                note(bridge.contacts(&m), &mut logged);
+                any = true;
+            }
+            // Bad messages the bridge itself received.
+            let mut drops = vec![obstacles.drops(), human.drops(), contacts.drops()];
+            for subs in &arms {
+                drops.extend([subs.state.drops(), subs.status.drops(), subs.command.drops(), subs.target.drops()]);
+            }
+            bad.resize(drops.len(), 0);
+            for (i, d) in drops.iter().enumerate() {
+                if d.count > bad[i] {
+                    bad[i] = d.count;
+                    note(bridge.drops(last_stamp, &d.topic, d.count, &d.last_reason), &mut logged);
+                }
+            }
+            if !any {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        if let Err(e) = bridge.flush() {
+            tracing::warn!("viewer: flushing the recording: {e}");
+        }
+        Ok(logged)
+    })
+    .await
+    .context("viewer thread")??;
+    tracing::info!(messages = result, "viewer bridge stopped");
+    Ok(())
+}
+
+/// The controller's distances from its parameters queryable.
+fn fetch_thresholds(bus: &Bus) -> anyhow::Result<Thresholds> {
+    let v = bus.params_blocking("control", Duration::from_millis(500))?;
+    let get = |k: &str| v[k].as_f64().ok_or_else(|| anyhow!("parameter `{k}` missing in {v}"));
+    Ok(Thresholds { d_i_m: get("d_i_m")?, d_m_m: get("d_m_m")?, d_b_m: get("d_b_m")? })
+}
