@@ -10,10 +10,12 @@
 //! message never reaches a controller. Golden-byte tests pin the format.
 
 mod messages;
+mod shape;
 mod topic;
 mod vocabulary;
 
 pub use messages::*;
+pub use shape::ShapeMsg;
 pub use topic::{ArmTopic, CellTopic, Topic, arm, cell};
 pub use vocabulary::{Avoided, Method};
 

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Avoided, Message, Method, SCHEMA_VERSION, ValidationError};
+use crate::{Avoided, Message, Method, SCHEMA_VERSION, ShapeMsg, ValidationError};
 
 /// Most joints an arm message may carry.
 pub const MAX_JOINTS: usize = 16;
@@ -40,33 +40,6 @@ macro_rules! message {
             }
         }
     };
-}
-
-/// Obstacle geometry (obstacle frame).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum ShapeMsg {
-    /// Sphere of radius (m).
-    Sphere {
-        /// Radius (m).
-        radius_m: f64,
-    },
-    /// Capsule along the local z axis.
-    Capsule {
-        /// Half core length (m).
-        half_length_m: f64,
-        /// Radius (m).
-        radius_m: f64,
-    },
-    /// Box.
-    Box {
-        /// Half extents (m).
-        half_extents_m: [f64; 3],
-    },
-    /// Convex hull of points (m).
-    Hull {
-        /// Points.
-        points_m: Vec<[f64; 3]>,
-    },
 }
 
 /// One obstacle.

@@ -134,6 +134,29 @@ fn methods_are_named_in_lower_case_and_listed_once() {
 }
 
 #[test]
+fn shapes_name_their_kind_in_json_and_keep_the_binary_layout() {
+    let shapes = [
+        ShapeMsg::Sphere { radius_m: 0.03 },
+        ShapeMsg::Capsule { half_length_m: 0.2, radius_m: 0.02 },
+        ShapeMsg::Box { half_extents_m: [0.1, 0.2, 0.3] },
+        ShapeMsg::Hull { points_m: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]] },
+    ];
+    let kinds = ["sphere", "capsule", "box", "hull"];
+    for (k, (shape, kind)) in shapes.iter().zip(kinds).enumerate() {
+        let json = serde_json::to_value(shape).unwrap();
+        assert_eq!(json["kind"], kind, "{json}");
+        assert_eq!(&serde_json::from_value::<ShapeMsg>(json).unwrap(), shape);
+        // Binary: the variant index first, as the golden bytes of the obstacle set say.
+        let bytes = postcard::to_allocvec(shape).unwrap();
+        assert_eq!(bytes[0], k as u8);
+        assert_eq!(&postcard::from_bytes::<ShapeMsg>(&bytes).unwrap(), shape);
+    }
+    let typo = serde_json::json!({"kind": "sphere", "radius": 0.03});
+    let e = serde_json::from_value::<ShapeMsg>(typo).unwrap_err().to_string();
+    assert!(e.contains("radius"), "an unknown field is refused by name: {e}");
+}
+
+#[test]
 fn every_message_round_trips() {
     let t = TaskTargetMsg::new(4, TargetKind::Joint { q_rad: vec![0.1, 0.2], qd_rad_s: vec![0.0, 0.0] });
     assert_eq!(decode::<TaskTargetMsg>(&encode(&t)).unwrap(), t);

@@ -10,7 +10,7 @@ use sim::ik::{IkParams, solve_ik};
 use sim::world::{ContactParams, ControlMode, ObstaclePath, World, WorldArm, WorldError, WorldObstacle};
 
 use crate::path::{Reference, TaskPath};
-use crate::spec::{PathSpec, Scenario, ScenarioError, ShapeSpec};
+use crate::spec::{PathSpec, Scenario, ScenarioError};
 
 /// The pieces of a scenario, ready to be stepped.
 #[derive(Debug, Clone)]
@@ -47,19 +47,6 @@ pub enum SetupError {
         #[source]
         source: WorldError,
     },
-}
-
-fn shape_of(s: &ShapeSpec) -> Shape {
-    match s {
-        ShapeSpec::Sphere { radius_m } => Shape::Sphere { radius_m: *radius_m },
-        ShapeSpec::Capsule { half_length_m, radius_m } => {
-            Shape::Capsule { half_length_m: *half_length_m, radius_m: *radius_m }
-        }
-        ShapeSpec::Box { half_extents_m } => Shape::Box { half_extents_m: Vector3::from(*half_extents_m) },
-        ShapeSpec::Hull { points_m } => {
-            Shape::ConvexHull { points_m: points_m.iter().map(|p| Vector3::from(*p)).collect() }
-        }
-    }
 }
 
 fn path_of(p: &PathSpec) -> ObstaclePath {
@@ -114,7 +101,7 @@ pub fn build(scenario: &Scenario) -> Result<Setup, SetupError> {
         .map(|(i, o)| WorldObstacle {
             obstacle: Obstacle {
                 id: o.id.unwrap_or(i as u32),
-                shape: shape_of(&o.shape),
+                shape: Shape::from(&o.shape),
                 pose: sim::Pose {
                     r: sim::Pose::rotation_rpy(o.rpy_rad[0], o.rpy_rad[1], o.rpy_rad[2]),
                     p: Vector3::from(o.position_m),

@@ -4,8 +4,8 @@
 //! `scenarios/`, compiled in), [`path`] the task paths, [`cell`] turns a scenario into the
 //! world, models, obstacles and tasks the services step, [`stepper`] is the one schedule of
 //! a deterministic run (used in process and by the lockstep simulator service), [`record`]
-//! and [`metrics`] what a run measures, [`findings`] the paper's findings checked on the
-//! runs, and [`plot`] (feature `plots`, for the command line only) the PNG figures.
+//! and [`metrics`] what a run measures; with the feature `report` (the command line only),
+//! `findings` checks the paper's findings on the runs and `plot` draws the PNG figures.
 //!
 //! This layer knows the simulator and the methods, not the services: the plant and the
 //! answering side of a run are the traits [`stepper::Plant`] and [`stepper::Exchange`],
@@ -13,11 +13,12 @@
 
 pub mod catalog;
 pub mod cell;
+#[cfg(feature = "report")]
 pub mod findings;
 pub mod metrics;
 pub mod observer;
 pub mod path;
-#[cfg(feature = "plots")]
+#[cfg(feature = "report")]
 pub mod plot;
 pub mod record;
 pub mod spec;

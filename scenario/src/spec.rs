@@ -158,34 +158,6 @@ impl PoseSpec {
     }
 }
 
-/// Obstacle geometry.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum ShapeSpec {
-    /// Sphere.
-    Sphere {
-        /// Radius (m).
-        radius_m: f64,
-    },
-    /// Capsule along the obstacle's z axis (a rod standing upright).
-    Capsule {
-        /// Half the core length (m).
-        half_length_m: f64,
-        /// Radius (m).
-        radius_m: f64,
-    },
-    /// Box.
-    Box {
-        /// Half extents (m).
-        half_extents_m: [f64; 3],
-    },
-    /// Convex hull of points (obstacle frame, m).
-    Hull {
-        /// Points.
-        points_m: Vec<[f64; 3]>,
-    },
-}
-
 /// How an obstacle moves.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -221,8 +193,10 @@ pub struct ObstacleSpec {
     /// Identifier (defaults to the index).
     #[serde(default)]
     pub id: Option<u32>,
-    /// Geometry.
-    pub shape: ShapeSpec,
+    /// Geometry: `{ kind = "sphere", radius_m = … }`, `capsule` (`half_length_m`,
+    /// `radius_m`, along the obstacle's z axis), `box` (`half_extents_m`), `hull`
+    /// (`points_m`, obstacle frame).
+    pub shape: protocol::ShapeMsg,
     /// Initial position (m).
     pub position_m: [f64; 3],
     /// Orientation (rad). Default zero.

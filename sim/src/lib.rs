@@ -12,6 +12,8 @@
 //! * [`integrator`]: fixed-step integration of the arm dynamics.
 //! * [`ik`]: damped least-squares inverse kinematics of the end-effector position.
 //!
+//! * [`wire`]: the obstacle shape to and from `protocol`'s.
+//!
 //! Units are SI and radians throughout.
 
 pub mod distance;
@@ -25,6 +27,7 @@ pub mod report;
 pub mod robots;
 pub mod spatial;
 pub mod urdf;
+pub mod wire;
 pub mod world;
 
 pub use kinematics::ArmData;

@@ -62,19 +62,6 @@ pub struct ControlCore {
     params_rev: u32,
 }
 
-fn shape_of(s: &ShapeMsg) -> Shape {
-    match s {
-        ShapeMsg::Sphere { radius_m } => Shape::Sphere { radius_m: *radius_m },
-        ShapeMsg::Capsule { half_length_m, radius_m } => {
-            Shape::Capsule { half_length_m: *half_length_m, radius_m: *radius_m }
-        }
-        ShapeMsg::Box { half_extents_m } => Shape::Box { half_extents_m: Vector3::from(*half_extents_m) },
-        ShapeMsg::Hull { points_m } => {
-            Shape::ConvexHull { points_m: points_m.iter().map(|p| Vector3::from(*p)).collect() }
-        }
-    }
-}
-
 fn rotation(q: &[f64; 4]) -> Matrix3<f64> {
     *UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2])).to_rotation_matrix().matrix()
 }
@@ -139,7 +126,7 @@ impl ControlCore {
                 .iter()
                 .map(|o| Obstacle {
                     id: o.id,
-                    shape: shape_of(&o.shape),
+                    shape: Shape::from(&o.shape),
                     pose: Pose { r: rotation(&o.orientation_xyzw), p: Vector3::from(o.position_m) },
                 })
                 .collect();

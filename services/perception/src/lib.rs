@@ -10,4 +10,4 @@ pub mod scenario_source;
 
 pub use params::PerceiveParams;
 pub use run::{PerceiveArgs, run};
-pub use scenario_source::{NS_PER_S, ScenarioSource, ns, quaternion_xyzw, shape_msg};
+pub use scenario_source::{NS_PER_S, ScenarioSource, ns, quaternion_xyzw};

@@ -4,7 +4,6 @@
 
 use nalgebra::{Matrix3, UnitQuaternion};
 use protocol::{ObstacleMsg, ObstacleSet, ShapeMsg, TargetKind, TaskTargetMsg};
-use sim::distance::Shape;
 use sim::world::WorldObstacle;
 
 use scenario::{Reference, TaskPath};
@@ -22,18 +21,6 @@ pub fn ns(t_s: f64) -> u64 {
 pub struct ScenarioSource {
     obstacles: Vec<WorldObstacle>,
     tasks: Vec<TaskPath>,
-}
-
-/// An obstacle's shape on the wire.
-pub fn shape_msg(s: &Shape) -> ShapeMsg {
-    match s {
-        Shape::Sphere { radius_m } => ShapeMsg::Sphere { radius_m: *radius_m },
-        Shape::Capsule { half_length_m, radius_m } => {
-            ShapeMsg::Capsule { half_length_m: *half_length_m, radius_m: *radius_m }
-        }
-        Shape::Box { half_extents_m } => ShapeMsg::Box { half_extents_m: (*half_extents_m).into() },
-        Shape::ConvexHull { points_m } => ShapeMsg::Hull { points_m: points_m.iter().map(|p| (*p).into()).collect() },
-    }
 }
 
 /// Quaternion (x, y, z, w) of a rotation matrix.
@@ -57,7 +44,7 @@ impl ScenarioSource {
                 let (off, vel) = o.path.offset(t_s);
                 ObstacleMsg {
                     id: o.obstacle.id,
-                    shape: shape_msg(&o.obstacle.shape),
+                    shape: ShapeMsg::from(&o.obstacle.shape),
                     position_m: (o.obstacle.pose.p + off).into(),
                     orientation_xyzw: quaternion_xyzw(&o.obstacle.pose.r),
                     velocity_m_s: vel.into(),
