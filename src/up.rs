@@ -18,10 +18,19 @@ use tokio::sync::watch;
 /// How long `veer up` waits for its services to be alive.
 pub const READY_TIMEOUT: Duration = Duration::from_secs(20);
 
-/// Wait until every service in `names` has a liveliness token in the cell of `bus`.
-pub async fn wait_alive(bus: &Bus, names: &[&str], timeout: Duration) -> anyhow::Result<()> {
+/// Wait until every service in `names` has a liveliness token in the cell of `bus`;
+/// `gone` names a service that ended before (its error is reported by whoever joins it).
+pub async fn wait_alive(
+    bus: &Bus,
+    names: &[&str],
+    timeout: Duration,
+    gone: impl Fn() -> Option<&'static str>,
+) -> anyhow::Result<()> {
     let started = Instant::now();
     loop {
+        if let Some(service) = gone() {
+            bail!("the {service} stopped before it was ready");
+        }
         let alive = bus.alive().await?;
         let missing: Vec<&str> = names.iter().copied().filter(|n| !alive.iter().any(|a| a == n)).collect();
         if missing.is_empty() {
@@ -106,8 +115,19 @@ pub async fn run(
         None => None,
     };
     // The first state goes out once everyone listens.
-    let result = match wait_alive(&sim_bus, &needed, READY_TIMEOUT).await {
-        Ok(()) => simulator::run(SimArgs { common, ..args }, sim_bus.clone(), end).await,
+    let gone = || {
+        if c.is_finished() {
+            Some("controller")
+        } else if p.is_finished() {
+            Some("perception")
+        } else if v.as_ref().is_some_and(|v| v.is_finished()) {
+            Some("viewer bridge")
+        } else {
+            None
+        }
+    };
+    let result = match wait_alive(&sim_bus, &needed, READY_TIMEOUT, gone).await {
+        Ok(()) => simulator::run(SimArgs { common, ..args }, sim_bus.clone(), end).await.context("simulator"),
         Err(e) => Err(e),
     };
     let _ = end_tx.send(true);
@@ -123,5 +143,5 @@ pub async fn run(
     for b in [control_bus, perceive_bus, sim_bus] {
         let _ = b.close().await;
     }
-    result.context("simulator")
+    result
 }

@@ -306,3 +306,13 @@ fn ctrl_c_stops_every_service_cleanly_in_real_time_across_a_router() {
     let st = interrupt(&mut router, Duration::from_secs(10));
     assert!(st.success(), "router exited with {st} on Ctrl-C");
 }
+
+#[test]
+fn up_fails_fast_naming_a_service_that_cannot_start() {
+    let started = Instant::now();
+    let out = veer().args(["up", "no-such-scenario", "--duration-s", "1"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("stopped before it was ready") && err.contains("no-such-scenario"), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(10), "took {:?}, not the ready timeout", started.elapsed());
+}
