@@ -35,6 +35,9 @@ impl Exchange<SimCore> for InProcess<'_> {
         let arms = self.cores.len();
         let t = sim.t_s();
         // Perception, then control: the messages the services exchange over the bus.
+        if let Some(sk) = self.source.play(t) {
+            self.observer.skeleton(sk);
+        }
         let obstacles = self.source.obstacles(t);
         self.states.clear();
         self.targets.clear();

@@ -17,7 +17,8 @@ struct Cli {
 /// `veer up`.
 #[derive(clap::Args, Debug)]
 struct UpArgs {
-    /// Scenario (built-in name or .toml file). Default: the dual-LWR demo.
+    /// Scenario (built-in name or .toml file). Default: dual-lwr-imitation (two LWRs
+    /// imitating the CMU capture, PT between the arms).
     scenario: Option<String>,
     /// Lockstep instead of real time.
     #[arg(long)]
@@ -45,7 +46,8 @@ enum Command {
     Sim(simulator::SimArgs),
     /// The controller service: one avoidance controller per arm.
     Control(controller::ControlArgs),
-    /// The perception service: publishes the scenario's obstacles and task targets.
+    /// The perception service: the scenario's obstacles and task targets, and the person
+    /// (its capture, another BVH, or a tracker's skeleton-json lines) with the imitation targets.
     Perceive(perception::PerceiveArgs),
     /// A Zenoh router for services on several machines.
     Router(RouterArgs),
@@ -94,7 +96,7 @@ fn main() -> ExitCode {
             let sinks = up.sinks.sinks();
             let viewer = if sinks.any() { Some((sinks, up.sinks.params()?)) } else { None };
             let common = bus::ServiceArgs {
-                scenario: up.scenario.unwrap_or_else(|| "demo-dual-lwr".into()),
+                scenario: up.scenario.unwrap_or_else(|| "dual-lwr-imitation".into()),
                 lockstep: up.lockstep,
                 bus: up.bus.clone(),
             };

@@ -48,6 +48,10 @@ enum ScenarioCommand {
         /// Also start the Rerun viewer and stream the run to it.
         #[arg(long)]
         spawn: bool,
+        /// Play this BVH motion capture as the scenario's person (imitation scenarios:
+        /// `veer scenario run dual-lwr-imitation --bvh my.bvh`).
+        #[arg(long, value_name = "FILE", conflicts_with = "all")]
+        bvh: Option<PathBuf>,
     },
 }
 
@@ -61,8 +65,17 @@ pub fn run(args: ScenarioArgs) -> Result<(), CliError> {
             }
             Ok(())
         }
-        ScenarioCommand::Run { scenario: Some(name), all: false, out, no_plots, no_recording, viewer, spawn } => {
-            let s = scenario::catalog::load(&name).map_err(CliError::input)?;
+        ScenarioCommand::Run { scenario: Some(name), all: false, out, no_plots, no_recording, viewer, spawn, bvh } => {
+            let mut s = scenario::catalog::load(&name).map_err(CliError::input)?;
+            if let Some(file) = bvh {
+                let human = s.human.as_mut().ok_or_else(|| {
+                    CliError::input(anyhow!("--bvh: scenario {} has no [human] section to play it in", s.name))
+                })?;
+                // Relative to where the command runs, not to the scenario file.
+                let file = std::path::absolute(&file).with_context(|| format!("--bvh {}", file.display()))?;
+                human.bvh = file.display().to_string();
+                scenario::build(&s).map_err(CliError::input)?;
+            }
             let live = Live { record: !no_recording, viewer, spawn };
             let r = run_one(&s, &out, !no_plots, &live, true)?;
             print_table(&[r.metrics]);

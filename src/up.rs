@@ -96,6 +96,13 @@ pub async fn run(
         PerceiveArgs {
             common: common.clone(),
             obstacle_rate_hz: perception::PerceiveParams::default().obstacle_rate_hz,
+            source: perception::SourceKind::Scenario,
+            bvh: None,
+            speed: None,
+            start_s: None,
+            no_loop: false,
+            udp: None,
+            stdin: false,
         },
         perceive_bus.clone(),
         end.clone(),

@@ -17,37 +17,7 @@ use serde_json::Value;
 
 #[test]
 fn lockstep_processes_reproduce_the_in_process_metrics() {
-    let dir = common::tmp("services", "lockstep");
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let name = "fig10-tf";
-    let _c = spawn(&["control", "--scenario", name, "--lockstep", "--connect", &ep], &dir.join("control.log"));
-    let _p = spawn(&["perceive", "--scenario", name, "--lockstep", "--connect", &ep], &dir.join("perceive.log"));
-    let out = dir.join("bus");
-    let status = veer()
-        .args(["sim", "--scenario", name, "--lockstep", "--listen", &ep, "--out"])
-        .arg(&out)
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let inproc = dir.join("inproc");
-    assert!(
-        veer()
-            .args(["scenario", "run", name, "--no-plots", "--out"])
-            .arg(&inproc)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .status()
-            .unwrap()
-            .success()
-    );
-    let read = |p: std::path::PathBuf| {
-        let mut v: Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-        v.as_object_mut().unwrap().remove("step_time_us");
-        v
-    };
-    let (a, b) = (read(out.join("metrics.json")), read(inproc.join("metrics.json")));
+    let (a, b) = common::lockstep_and_in_process("fig10-tf", &common::tmp("services", "lockstep"));
     assert_eq!(a, b, "lockstep over the bus differs from the in-process run");
     assert!(a["contact_time_s"].as_f64().unwrap() > 0.0, "the scenario exercised contacts");
 }

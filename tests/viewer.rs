@@ -222,14 +222,15 @@ fn the_bridge_logs_every_scene_element_and_event() {
             ],
         ))
         .unwrap();
-        b.human(&HumanPose {
-            version: SCHEMA_VERSION,
-            stamp_ns: stamp,
-            joints: [("Hips", 0.0), ("LowerBack", 0.1), ("Spine", 0.2), ("Head", 0.5)]
+        b.skeleton(&Skeleton::new(
+            stamp,
+            "test",
+            0,
+            [(BodyJoint::Pelvis, 0.0), (BodyJoint::Neck, 0.5), (BodyJoint::Head, 0.7)]
                 .iter()
-                .map(|(n, z)| HumanJoint { name: n.to_string(), position_m: [1.0, 0.0, 1.0 + z], confidence: 0.9 })
+                .map(|&(joint, z)| SkeletonJoint { joint, position_m: [1.0, 0.0, 1.0 + z], confidence: 0.9 })
                 .collect(),
-        })
+        ))
         .unwrap();
         for a in 0..2 {
             b.target(

@@ -9,11 +9,13 @@
 //! version, trailing bytes and (via [`Message::validate`]) non-finite numbers, so a bad
 //! message never reaches a controller. Golden-byte tests pin the format.
 
+mod body;
 mod messages;
 mod shape;
 mod topic;
 mod vocabulary;
 
+pub use body::BodyJoint;
 pub use messages::*;
 pub use shape::ShapeMsg;
 pub use topic::{ArmTopic, CellTopic, Topic, arm, cell};
@@ -22,10 +24,11 @@ pub use vocabulary::{Avoided, Method};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-/// The schema version every message carries first. Version 2: `ControllerStatus::method`
-/// is a [`Method`] and `CriticalPointMsg::avoided` an [`Avoided`] (version 1 carried a
-/// string and an encoded integer).
-pub const SCHEMA_VERSION: u16 = 2;
+/// The schema version every message carries first. Version 3: the human is a [`Skeleton`]
+/// of [`BodyJoint`]s with source and person id (version 2 had `HumanPose` with free joint
+/// names). Version 2: `ControllerStatus::method` is a [`Method`] and
+/// `CriticalPointMsg::avoided` an [`Avoided`] (version 1 carried a string and an integer).
+pub const SCHEMA_VERSION: u16 = 3;
 
 /// A message type of the protocol.
 pub trait Message: Serialize + DeserializeOwned {

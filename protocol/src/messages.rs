@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Avoided, Message, Method, SCHEMA_VERSION, ShapeMsg, ValidationError};
+use crate::{Avoided, BodyJoint, Message, Method, SCHEMA_VERSION, ShapeMsg, ValidationError};
 
 /// Most joints an arm message may carry.
 pub const MAX_JOINTS: usize = 16;
@@ -120,31 +120,59 @@ impl ObstacleSet {
 message!(ObstacleSet, "veer.ObstacleSet");
 
 /// One joint of a tracked human.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct HumanJoint {
-    /// Joint name (e.g. `RightShoulder`).
-    pub name: String,
-    /// Position (m, world).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SkeletonJoint {
+    /// Which joint.
+    pub joint: BodyJoint,
+    /// Position (m, cell frame).
     pub position_m: [f64; 3],
-    /// Tracking confidence in [0, 1].
+    /// Tracking confidence in [0, 1] (1 for motion capture).
     pub confidence: f32,
 }
 
-/// `perception/human`: a tracked human pose.
+/// Longest `Skeleton::source` (bytes).
+pub const MAX_SOURCE_LEN: usize = 64;
+
+/// `perception/skeleton`: one tracked person, as a motion capture, a body tracker or a
+/// camera's pose estimator saw them. Joints a source did not see are absent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct HumanPose {
+pub struct Skeleton {
     /// Schema version.
     pub version: u16,
-    /// Time (ns).
+    /// Time of the observation (ns, cell clock).
     pub stamp_ns: u64,
-    /// Joints.
-    pub joints: Vec<HumanJoint>,
+    /// Who produced it (`"bvh"`, `"skeleton-json"`, `"camera"`, `"mcap"`).
+    pub source: String,
+    /// The tracked person (stable while the tracker keeps them).
+    pub person_id: u32,
+    /// The joints seen, each at most once.
+    pub joints: Vec<SkeletonJoint>,
 }
 
-impl HumanPose {
+impl Skeleton {
+    /// A skeleton of the current schema version.
+    pub fn new(stamp_ns: u64, source: &str, person_id: u32, joints: Vec<SkeletonJoint>) -> Self {
+        Self { version: SCHEMA_VERSION, stamp_ns, source: source.into(), person_id, joints }
+    }
+
+    /// The joint `j`, when seen.
+    pub fn joint(&self, j: BodyJoint) -> Option<&SkeletonJoint> {
+        self.joints.iter().find(|s| s.joint == j)
+    }
+
     fn check(&self) -> Result<(), ValidationError> {
-        count("joints", self.joints.len(), MAX_ITEMS)?;
+        if self.source.len() > MAX_SOURCE_LEN {
+            return Err(ValidationError::new(
+                "source",
+                format!("{} bytes, at most {MAX_SOURCE_LEN}", self.source.len()),
+            ));
+        }
+        count("joints", self.joints.len(), BodyJoint::ALL.len())?;
+        let mut seen = [false; BodyJoint::ALL.len()];
         for (i, j) in self.joints.iter().enumerate() {
+            if std::mem::replace(&mut seen[j.joint.index()], true) {
+                return Err(ValidationError::new(format!("joints[{i}].joint"), format!("{} given twice", j.joint)));
+            }
             finite(&format!("joints[{i}].position_m"), &j.position_m)?;
             if !(0.0..=1.0).contains(&j.confidence) {
                 return Err(ValidationError::new(
@@ -156,7 +184,7 @@ impl HumanPose {
         Ok(())
     }
 }
-message!(HumanPose, "veer.HumanPose");
+message!(Skeleton, "veer.Skeleton");
 
 /// A task reference.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -3,7 +3,7 @@
 use std::marker::PhantomData;
 
 use crate::Message;
-use crate::messages::{ArmCommand, ArmState, Contacts, ControllerStatus, HumanPose, ObstacleSet, TaskTargetMsg};
+use crate::messages::{ArmCommand, ArmState, Contacts, ControllerStatus, ObstacleSet, Skeleton, TaskTargetMsg};
 
 /// A concrete key expression carrying messages of type `M`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -70,8 +70,8 @@ pub mod cell {
     use super::*;
     /// Obstacles seen by perception.
     pub const OBSTACLES: CellTopic<ObstacleSet> = CellTopic::new("perception/obstacles");
-    /// Human pose seen by perception.
-    pub const HUMAN: CellTopic<HumanPose> = CellTopic::new("perception/human");
+    /// A tracked person's skeleton (one message per person and observation).
+    pub const SKELETON: CellTopic<Skeleton> = CellTopic::new("perception/skeleton");
     /// True contacts of the simulator.
     pub const CONTACTS: CellTopic<Contacts> = CellTopic::new("sim/contacts");
 

@@ -19,7 +19,7 @@ fn arm_command_golden_bytes() {
         mode: CommandMode::Velocity,
         values: vec![0.5, -1.0],
     };
-    let mut want = vec![0x02, 0x07, 0xE8, 0x07, 0x00, 0x02];
+    let mut want = vec![0x03, 0x07, 0xE8, 0x07, 0x00, 0x02];
     want.extend(f64le(0.5));
     want.extend(f64le(-1.0));
     assert_eq!(encode(&cmd), want);
@@ -39,7 +39,7 @@ fn arm_state_golden_bytes() {
         contact_points_m: vec![[0.0, 0.0, 0.0]],
         held: false,
     };
-    let mut want = vec![0x02, 0x03, 0x05, 0x01];
+    let mut want = vec![0x03, 0x03, 0x05, 0x01];
     want.extend(f64le(1.0));
     want.push(0x01);
     want.extend(f64le(0.0));
@@ -65,7 +65,7 @@ fn obstacle_set_golden_bytes() {
             velocity_m_s: [0.0, 0.0, 0.0],
         }],
     );
-    let mut want = vec![0x02, 0x02, 0x02, b's', b'c', 0x01, 0x09, 0x01];
+    let mut want = vec![0x03, 0x02, 0x02, b's', b'c', 0x01, 0x09, 0x01];
     want.extend(f64le(0.25));
     want.extend(f64le(0.5));
     for x in [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0] {
@@ -105,8 +105,8 @@ fn controller_status_golden_bytes() {
         compute_time_ns: 7,
         dropped: vec![],
     };
-    // version 2, seq 1, stamp 2, method VF = variant 5, params_rev 3, three critical points.
-    let mut want = vec![0x02, 0x01, 0x02, 0x05, 0x03, 0x03];
+    // version 3, seq 1, stamp 2, method VF = variant 5, params_rev 3, three critical points.
+    let mut want = vec![0x03, 0x01, 0x02, 0x05, 0x03, 0x03];
     // Each point: link 2, the avoided body (variant index, then its fields), then the numbers.
     for avoided in [vec![0x00, 0xAC, 0x02], vec![0x01, 0x00, 0x04], vec![0x02, 0x01]] {
         want.push(0x02);
@@ -122,6 +122,45 @@ fn controller_status_golden_bytes() {
     want.extend([0x01, 0x00, 0x07, 0x00]);
     assert_eq!(encode(&st), want);
     assert_eq!(decode::<ControllerStatus>(&want).unwrap(), st);
+}
+
+#[test]
+fn skeleton_golden_bytes() {
+    let sk = Skeleton::new(
+        5,
+        "bvh",
+        1,
+        vec![SkeletonJoint { joint: BodyJoint::LeftElbow, position_m: [0.25, -0.5, 1.0], confidence: 0.5 }],
+    );
+    // version 3, stamp 5, source "bvh" (length 3), person 1, one joint: left_elbow is variant
+    // 4, three f64 positions, the confidence as a little-endian f32.
+    let mut want = vec![0x03, 0x05, 0x03, b'b', b'v', b'h', 0x01, 0x01, 0x04];
+    for x in [0.25, -0.5, 1.0] {
+        want.extend(f64le(x));
+    }
+    want.extend(0.5f32.to_le_bytes());
+    assert_eq!(encode(&sk), want);
+    assert_eq!(decode::<Skeleton>(&want).unwrap(), sk);
+}
+
+#[test]
+fn a_bad_skeleton_is_refused_with_the_joint() {
+    let j = |joint, x: f64, c: f32| SkeletonJoint { joint, position_m: [x, 0.0, 1.0], confidence: c };
+    let twice = Skeleton::new(1, "json", 0, vec![j(BodyJoint::Head, 0.0, 1.0), j(BodyJoint::Head, 0.1, 1.0)]);
+    let e = decode::<Skeleton>(&encode(&twice)).unwrap_err().to_string();
+    assert!(e.contains("joints[1].joint") && e.contains("head given twice"), "{e}");
+    let nan = Skeleton::new(1, "json", 0, vec![j(BodyJoint::Neck, f64::NAN, 1.0)]);
+    let e = decode::<Skeleton>(&encode(&nan)).unwrap_err().to_string();
+    assert!(e.contains("joints[0].position_m[0]") && e.contains("NaN"), "{e}");
+    let conf = Skeleton::new(1, "json", 0, vec![j(BodyJoint::Neck, 0.0, 1.5)]);
+    let e = decode::<Skeleton>(&encode(&conf)).unwrap_err().to_string();
+    assert!(e.contains("confidence") && e.contains("1.5"), "{e}");
+    let long = Skeleton::new(1, &"x".repeat(65), 0, vec![]);
+    assert!(decode::<Skeleton>(&encode(&long)).unwrap_err().to_string().contains("at most 64"));
+    // An unknown joint index (15 and beyond) is a malformed payload, not a panic.
+    let mut bad = encode(&Skeleton::new(1, "b", 0, vec![j(BodyJoint::Head, 0.0, 1.0)]));
+    bad[6] = 15;
+    assert!(matches!(decode::<Skeleton>(&bad), Err(DecodeError::Malformed { .. })));
 }
 
 #[test]
@@ -160,12 +199,6 @@ fn shapes_name_their_kind_in_json_and_keep_the_binary_layout() {
 fn every_message_round_trips() {
     let t = TaskTargetMsg::new(4, TargetKind::Joint { q_rad: vec![0.1, 0.2], qd_rad_s: vec![0.0, 0.0] });
     assert_eq!(decode::<TaskTargetMsg>(&encode(&t)).unwrap(), t);
-    let h = HumanPose {
-        version: SCHEMA_VERSION,
-        stamp_ns: 1,
-        joints: vec![HumanJoint { name: "Head".into(), position_m: [0.0, 0.1, 1.7], confidence: 0.9 }],
-    };
-    assert_eq!(decode::<HumanPose>(&encode(&h)).unwrap(), h);
     let c = Contacts {
         version: SCHEMA_VERSION,
         stamp_ns: 1,

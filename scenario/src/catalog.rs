@@ -31,6 +31,7 @@ builtin![
     "fig19-vf-3",
     "dual-lwr-self-collision",
     "demo-dual-lwr",
+    "dual-lwr-imitation",
 ];
 
 /// A built-in scenario by name, or a scenario file by path.

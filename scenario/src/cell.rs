@@ -23,6 +23,19 @@ pub struct Setup {
     pub obstacles: Vec<WorldObstacle>,
     /// Per arm, the task path.
     pub tasks: Vec<TaskPath>,
+    /// The person: the capture's player and the mapping's parameters.
+    pub human: Option<HumanSetup>,
+}
+
+/// The person of a scenario, ready to play.
+#[derive(Debug, Clone)]
+pub struct HumanSetup {
+    /// The capture.
+    pub player: human::BvhPlayer,
+    /// Robustness of the imitation.
+    pub imitation: human::ImitationParams,
+    /// Limbs as obstacles.
+    pub limbs: Option<human::limbs::LimbParams>,
 }
 
 impl Setup {
@@ -121,5 +134,13 @@ pub fn build(scenario: &Scenario) -> Result<Setup, SetupError> {
     let world = World::new(world_arms, obstacles.clone(), contact)
         .map_err(|source| SetupError::World { scenario: scenario.name.clone(), source })?;
     let tasks = scenario.arms.iter().map(|a| a.task.clone()).collect();
-    Ok(Setup { world, models, obstacles, tasks })
+    let human = match &scenario.human {
+        None => None,
+        Some(h) => Some(HumanSetup {
+            player: h.player(scenario.dir.as_deref()).map_err(|e| invalid(format!("[human] {e}")))?,
+            imitation: h.imitation,
+            limbs: h.limbs,
+        }),
+    };
+    Ok(Setup { world, models, obstacles, tasks, human })
 }

@@ -18,13 +18,14 @@ pub mod findings;
 pub mod metrics;
 pub mod observer;
 pub mod path;
+pub mod person;
 #[cfg(feature = "report")]
 pub mod plot;
 pub mod record;
 pub mod spec;
 pub mod stepper;
 
-pub use cell::{Setup, SetupError, build};
+pub use cell::{HumanSetup, Setup, SetupError, build};
 pub use metrics::{Metrics, RunResult, Series};
 pub use observer::Observer;
 pub use path::{Reference, TaskPath};

@@ -63,6 +63,16 @@ pub struct Metrics {
     /// Smallest distance between the two arms of the dual cell (m).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub min_inter_arm_distance_m: Option<f64>,
+    /// Imitation (arms whose task is `imitate`): RMS of the joint error ‖q_d − q‖ (rad) over
+    /// the arm-steps at which that arm's avoidance is inactive (every activation 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub imitation_error_rms_rad: Option<f64>,
+    /// Imitation: the largest joint error ‖q_d − q‖ (rad), avoidance active or not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub imitation_error_max_rad: Option<f64>,
+    /// Imitation: the fraction of control steps at which some arm's avoidance is active.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub avoidance_active_fraction: Option<f64>,
 }
 
 /// One sampled configuration for the plots.

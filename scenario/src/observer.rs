@@ -1,9 +1,12 @@
 //! What an in-process run shows an observer (the viewer bridge): the messages the services
-//! would exchange on the bus, in the order they would: obstacles, every arm's target and
+//! would exchange on the bus, in the order they would: the person's skeleton (when the
+//! scenario has one), obstacles, every arm's target and
 //! state, then per arm the controller's status and command, then the contacts.
 
 /// Sees every message of an in-process run.
 pub trait Observer {
+    /// A person's skeleton, as perception saw it.
+    fn skeleton(&mut self, _msg: &protocol::Skeleton) {}
     /// Perception's obstacles.
     fn obstacles(&mut self, _msg: &protocol::ObstacleSet) {}
     /// An arm's task target.

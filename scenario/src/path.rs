@@ -47,6 +47,19 @@ pub enum TaskPath {
         /// Period (s).
         period_s: f64,
     },
+    /// Imitate a person's arm (section 6.2): the arm's joint-space target comes from the
+    /// skeletons perception sees (the scenario's `[human]` capture, or a live source), mapped
+    /// by `human::imitation`. It has no reference of its own: [`TaskPath::sample`] is `None`.
+    Imitate {
+        /// The person's arm this robot follows (`left` / `right`).
+        side: human::Side,
+        /// Robot joints 1–4: `{ angle = "flexion" | "abduction" | "external-rotation" |
+        /// "elbow", offset_rad, sign, scale, min_rad, max_rad }`.
+        joints: [human::imitation::JointMap; 4],
+        /// Joints 5 and on, held (rad). Default 0.
+        #[serde(default)]
+        hold_rad: Vec<f64>,
+    },
     /// No task.
     None,
 }
@@ -131,7 +144,17 @@ impl TaskPath {
                 }
                 Reference::Joint(q, qd, center_rad.len().min(MAX_DOF))
             }
-            TaskPath::None => Reference::None,
+            TaskPath::Imitate { .. } | TaskPath::None => Reference::None,
+        }
+    }
+
+    /// The imitation mapping of an [`TaskPath::Imitate`] task.
+    pub fn imitation(&self) -> Option<human::ArmMapping> {
+        match self {
+            TaskPath::Imitate { side, joints, hold_rad } => {
+                Some(human::ArmMapping { side: *side, joints: *joints, hold_rad: hold_rad.clone() })
+            }
+            _ => None,
         }
     }
 }

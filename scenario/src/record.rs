@@ -58,6 +58,18 @@ pub struct Recorder {
     step_us: f64,
     steps: usize,
     arms: usize,
+    /// Per arm, whether its task is to imitate a person.
+    imitating: Vec<bool>,
+    imitation: Imitation,
+}
+
+/// The imitation metrics' sums.
+#[derive(Debug, Clone, Copy, Default)]
+struct Imitation {
+    sum_err2_free: f64,
+    samples_free: usize,
+    max_err: f64,
+    active_steps: usize,
 }
 
 fn chain_points(model: &ArmModel, d: &ArmData) -> Vec<Vector3<f64>> {
@@ -111,6 +123,8 @@ impl Recorder {
             step_us: 0.0,
             steps: 0,
             arms,
+            imitating: scenario.arms.iter().map(|a| matches!(a.task, crate::TaskPath::Imitate { .. })).collect(),
+            imitation: Imitation::default(),
         }
     }
 
@@ -171,7 +185,16 @@ impl Recorder {
         }
         self.series.ee_path[arm].push(ee_m);
         self.step_err = self.step_err.max(status.tracking_error);
-        self.step_act = self.step_act.max(status.critical.iter().map(|c| c.activation).fold(0.0, f64::max));
+        let act = status.critical.iter().map(|c| c.activation).fold(0.0, f64::max);
+        self.step_act = self.step_act.max(act);
+        if self.imitating.get(arm).copied().unwrap_or(false) {
+            let im = &mut self.imitation;
+            im.max_err = im.max_err.max(status.tracking_error);
+            if act <= 0.0 {
+                im.sum_err2_free += status.tracking_error * status.tracking_error;
+                im.samples_free += 1;
+            }
+        }
         self.step_us += step_us;
         if status.aborted && self.abort_time.is_none() {
             self.abort_time = Some(t_s);
@@ -202,6 +225,9 @@ impl Recorder {
         s.contact_force_n.push(self.force);
         s.sensor_force_n.push(self.sensor);
         s.activation.push(self.step_act);
+        if self.step_act > 0.0 {
+            self.imitation.active_steps += 1;
+        }
         self.steps += 1;
     }
 
@@ -235,6 +261,20 @@ impl Recorder {
                 max: self.step_times.last().copied().unwrap_or(0.0),
             },
             min_inter_arm_distance_m: if self.arms == 2 { finite(self.min_inter) } else { None },
+            imitation_error_rms_rad: None,
+            imitation_error_max_rad: None,
+            avoidance_active_fraction: None,
+        };
+        let metrics = if self.imitating.iter().any(|&b| b) {
+            let im = self.imitation;
+            Metrics {
+                imitation_error_rms_rad: Some((im.sum_err2_free / im.samples_free.max(1) as f64).sqrt()),
+                imitation_error_max_rad: Some(im.max_err),
+                avoidance_active_fraction: Some(im.active_steps as f64 / self.steps.max(1) as f64),
+                ..metrics
+            }
+        } else {
+            metrics
         };
         (metrics, self.series)
     }

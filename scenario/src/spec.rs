@@ -30,6 +30,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::path::TaskPath;
+pub use crate::person::{BUILTIN_CAPTURE, HumanSpec};
 
 /// A whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -65,6 +66,10 @@ pub struct Scenario {
     /// Base poses of the dual-LWR cell (only for `dual-lwr`).
     #[serde(default)]
     pub bases: Option<[PoseSpec; 2]>,
+    /// The person in the cell: a motion capture played as skeletons (imitation tasks follow
+    /// it; its limbs can be obstacles).
+    #[serde(default)]
+    pub human: Option<HumanSpec>,
     /// Plot settings.
     #[serde(default)]
     pub plot: PlotSpec,
@@ -385,6 +390,13 @@ impl Scenario {
                 }
                 TaskPath::Line { accel_m_s2, max_velocity_m_s, .. } => pos(*accel_m_s2) && pos(*max_velocity_m_s),
                 TaskPath::Circle { radius_m, period_s, .. } => pos(*radius_m) && pos(*period_s),
+                TaskPath::Imitate { .. } => {
+                    let mapping = a.task.imitation();
+                    if let Some(Err(e)) = mapping.map(|m| m.validate()) {
+                        return bad(format!("arms[{i}].task (imitate): {e}"));
+                    }
+                    true
+                }
                 TaskPath::PaperPath | TaskPath::None => true,
             };
             if !task_ok {
@@ -397,6 +409,14 @@ impl Scenario {
         for (i, o) in self.obstacles.iter().enumerate() {
             if o.position_m.iter().chain(o.rpy_rad.iter()).any(|v| !v.is_finite()) {
                 return bad(format!("obstacles[{i}]: position_m / rpy_rad must be finite"));
+            }
+        }
+        if let Some(h) = &self.human {
+            if let Err(e) = h.imitation.validate() {
+                return bad(format!("[human.imitation] {e}"));
+            }
+            if let Err(e) = h.placement.validate() {
+                return bad(format!("[human.placement] {e}"));
             }
         }
         if self.bases.is_some() && self.robot != "dual-lwr" {

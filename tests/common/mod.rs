@@ -68,6 +68,34 @@ pub fn interrupt(p: &mut Proc, within: Duration) -> std::process::ExitStatus {
     }
 }
 
+/// Wait up to 20 s for `service`'s liveliness token on `bus`.
+pub async fn wait_alive(bus: &bus::Bus, service: &str) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !bus.alive().await.unwrap().iter().any(|a| a == service) {
+        assert!(Instant::now() < deadline, "{service} not alive within 20 s");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// Run scenario `name` twice, as three lockstep processes on loopback and in process; both
+/// `metrics.json`, the wall-clock step times left out: `(over the bus, in process)`.
+pub fn lockstep_and_in_process(name: &str, dir: &Path) -> (serde_json::Value, serde_json::Value) {
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let _c = spawn(&["control", "--scenario", name, "--lockstep", "--connect", &ep], &dir.join("control.log"));
+    let _p = spawn(&["perceive", "--scenario", name, "--lockstep", "--connect", &ep], &dir.join("perceive.log"));
+    let run = |args: &[&str], out: &Path| {
+        let st = veer().args(args).arg("--out").arg(out).stdout(Stdio::null()).stderr(Stdio::null()).status().unwrap();
+        assert!(st.success(), "veer {args:?} failed");
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+        v.as_object_mut().unwrap().remove("step_time_us");
+        v
+    };
+    let bus = run(&["sim", "--scenario", name, "--lockstep", "--listen", &ep], &dir.join("bus"));
+    let inproc = run(&["scenario", "run", name, "--no-plots"], &dir.join("inproc"));
+    (bus, inproc)
+}
+
 /// A multi-threaded Tokio runtime for a test's bus sessions.
 pub fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap()

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use nalgebra::Vector3;
 use protocol::{
-    ArmCommand, ArmState, Contacts, ControllerStatus, HumanPose, Method, ObstacleSet, TargetKind, TaskTargetMsg,
+    ArmCommand, ArmState, Contacts, ControllerStatus, Method, ObstacleSet, Skeleton, TargetKind, TaskTargetMsg,
 };
 use rerun::{RecordingStream, Scalars, SeriesLines, TextLog};
 use sim::distance::ArmGeometry;
@@ -61,7 +61,8 @@ pub struct Bridge {
     arms: Vec<ArmTrack>,
     sensor_obstacles: Vec<u32>,
     obstacles: Option<ObstacleSet>,
-    human: Option<HumanPose>,
+    /// The newest skeleton of each tracked person (dropped 1 s after the newest stamp).
+    humans: BTreeMap<u32, Skeleton>,
     contacts: Option<Contacts>,
     rates: BTreeMap<String, RateMeter>,
     scene_ns: Option<u64>,
@@ -116,7 +117,7 @@ impl Bridge {
             arms,
             sensor_obstacles: cell.sensor_obstacles.clone(),
             obstacles: None,
-            human: None,
+            humans: BTreeMap::new(),
             contacts: None,
             rates: BTreeMap::new(),
             scene_ns: None,
@@ -151,6 +152,10 @@ impl Bridge {
             for path in [a.paths.q_fraction.as_str(), a.paths.qd_fraction.as_str()] {
                 rec.log_static(path, &SeriesLines::new().with_names(joint_names.clone()))?;
             }
+            rec.log_static(
+                a.paths.q_target.as_str(),
+                &SeriesLines::new().with_names(joint_names.iter().map(|n| format!("{n} target"))),
+            )?;
             for path in [a.paths.q_limits.as_str(), a.paths.qd_limits.as_str()] {
                 rec.log_static(
                     path,
@@ -400,6 +405,26 @@ impl Bridge {
             _ => None,
         };
         let paths = Arc::clone(&a.paths);
+        if let TargetKind::Joint { q_rad, .. } = &msg.target
+            && q_rad.len() == a.model.dof()
+        {
+            // The same scale as the measured q/fraction: desired against actual.
+            let fq: Vec<f64> = a
+                .model
+                .joints
+                .iter()
+                .zip(q_rad)
+                .map(|(j, q)| {
+                    let (mid, half) = (
+                        0.5 * (j.limits.q_max_rad + j.limits.q_min_rad),
+                        0.5 * (j.limits.q_max_rad - j.limits.q_min_rad),
+                    );
+                    if half > 0.0 { (q - mid) / half } else { 0.0 }
+                })
+                .collect();
+            self.at(msg.stamp_ns);
+            self.rec.log(paths.q_target.as_str(), &Scalars::new(fq))?;
+        }
         self.rate(&paths.topics[3], msg.stamp_ns)
     }
 
@@ -410,11 +435,12 @@ impl Bridge {
         self.rate("perception/obstacles", stamp)
     }
 
-    /// A human pose (drawn with the next scene).
-    pub fn human(&mut self, msg: &HumanPose) -> Result<(), ViewerError> {
+    /// A person's skeleton (drawn with the next scene; a person not seen for 1 s goes).
+    pub fn skeleton(&mut self, msg: &Skeleton) -> Result<(), ViewerError> {
         let stamp = msg.stamp_ns;
-        self.human = Some(msg.clone());
-        self.rate("perception/human", stamp)
+        self.humans.insert(msg.person_id, msg.clone());
+        self.humans.retain(|_, h| h.stamp_ns.saturating_add(1_000_000_000) >= stamp);
+        self.rate("perception/skeleton", stamp)
     }
 
     /// True contacts and the force sensor: force plots at the full rate.

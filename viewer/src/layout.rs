@@ -62,6 +62,9 @@ pub struct ArmPaths {
     pub q_fraction: String,
     /// See [`ArmPaths::q_fraction`].
     pub q_limits: String,
+    /// Joint-space task targets as fractions of the joint ranges, beside `q/fraction`:
+    /// desired against actual joint angles (imitation, joint oscillation).
+    pub q_target: String,
     /// See [`ArmPaths::q_fraction`].
     pub qd_fraction: String,
     /// See [`ArmPaths::q_fraction`].
@@ -100,6 +103,7 @@ impl ArmPaths {
             compute_time: format!("{p}/compute_time_us"),
             q_fraction: format!("{p}/q/fraction"),
             q_limits: format!("{p}/q/limits"),
+            q_target: format!("{p}/q/target"),
             qd_fraction: format!("{p}/qd/fraction"),
             qd_limits: format!("{p}/qd/limits"),
             d_m: format!("{p}/distance/d_m"),
@@ -165,7 +169,7 @@ fn arm_tab(name: &str) -> Horizontal {
     let plots = Grid::new([
         series("distance (m): links, d_m, d_b", std::slice::from_ref(&p.distance)),
         series("tracking error and activations", &[p.tracking_error.clone(), p.activation.clone()]),
-        series("joint positions (fraction of range)", std::slice::from_ref(&p.q)),
+        series("joint positions and targets (fraction of range)", std::slice::from_ref(&p.q)),
         series("joint velocities (fraction of limit)", std::slice::from_ref(&p.qd)),
         series("torques (N·m), commands, forces (N)", &[p.tau.clone(), p.command.clone(), "plots/forces".to_string()]),
         series("compute time (µs), bus rates (Hz), drops", &[p.compute_time.clone(), "plots/bus".to_string()]),

@@ -1,7 +1,7 @@
 //! The bridge on the bus (`veer view`), and the same bridge for `veer up` and in-process
-//! scenario runs. The bridge has its own session; obstacles and human poses come through
+//! scenario runs. The bridge has its own session; obstacles come through
 //! latest-value subscriptions (the scene needs only the newest), the streams plotted at the
-//! full rate through bounded FIFO queues, all decoded in their callbacks, so a slow viewer
+//! full rate and the skeletons through bounded FIFO queues, all decoded in their callbacks, so a slow viewer
 //! only ever drops the bridge's oldest messages and never holds back the control loop; the
 //! logging runs on a thread of its own.
 
@@ -66,7 +66,7 @@ impl SinkArgs {
 #[derive(Debug, Clone, Args)]
 pub struct ViewArgs {
     /// Scenario (built-in name or .toml file) that defines the cell to draw.
-    #[arg(long, default_value = "demo-dual-lwr")]
+    #[arg(long, default_value = "dual-lwr-imitation")]
     pub scenario: String,
     /// Where the recording goes.
     #[command(flatten)]
@@ -138,6 +138,10 @@ impl RunObserver {
 }
 
 impl scenario::Observer for RunObserver {
+    fn skeleton(&mut self, msg: &protocol::Skeleton) {
+        let r = self.bridge.skeleton(msg);
+        self.keep(r);
+    }
     fn obstacles(&mut self, msg: &protocol::ObstacleSet) {
         let r = self.bridge.obstacles(msg);
         self.keep(r);
@@ -197,10 +201,10 @@ pub async fn run_bridge(s: &Scenario, bus: Bus, mut bridge: Bridge, stop: Stop) 
             target: bus.queue_subscriber(&arm::TARGET.topic(&c, n), QUEUE).await?,
         });
     }
-    // The scene needs only the newest obstacles and human pose; the streams plotted at the
-    // full rate go through bounded queues.
+    // The scene needs only the newest obstacles; the streams plotted at the
+    // full rate and the skeletons (one message per person) go through bounded queues.
     let mut obstacles = bus.subscriber(&cell::OBSTACLES.topic(&c)).await?;
-    let mut human = bus.subscriber(&cell::HUMAN.topic(&c)).await?;
+    let mut human = bus.queue_subscriber(&cell::SKELETON.topic(&c), QUEUE).await?;
     let mut contacts = bus.queue_subscriber(&cell::CONTACTS.topic(&c), QUEUE).await?;
     let _token = bus.liveliness("view").await?;
     tracing::info!(scenario = %s.name, arms = ?names, "viewer bridge running");
@@ -229,7 +233,7 @@ pub async fn run_bridge(s: &Scenario, bus: Bus, mut bridge: Bridge, stop: Stop) 
                 any = true;
             }
             while let Some(m) = human.try_next() {
-                note(bridge.human(&m), &mut logged);
+                note(bridge.skeleton(&m), &mut logged);
                 any = true;
             }
             for (a, subs) in arms.iter_mut().enumerate() {

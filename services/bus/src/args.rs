@@ -119,7 +119,7 @@ mod tests {
 pub struct ServiceArgs {
     /// Scenario (built-in name or .toml file) that defines the cell, the obstacles, the
     /// tasks and the controller parameters.
-    #[arg(long, default_value = "demo-dual-lwr")]
+    #[arg(long, default_value = "dual-lwr-imitation")]
     pub scenario: String,
     /// Lockstep: the simulator waits for the command answering each state (deterministic).
     #[arg(long)]

@@ -1,13 +1,20 @@
 //! # perception — where obstacles and task targets come from
 //!
 //! Sources turn time into `protocol` messages: [`ScenarioSource`] replays a scenario's
-//! obstacles and task paths. [`run`] is the bus node (`veer perceive`); [`PerceiveParams`]
-//! its tunables. A new source is a module beside [`scenario_source`], published by [`run`].
+//! obstacles, task paths and person ([`HumanCell`]: skeletons, imitation targets, limbs);
+//! `feed` brings a live person (another capture, a tracker's JSON lines). [`run`] is the bus
+//! node (`veer perceive`); [`PerceiveParams`] its tunables.
 
+pub mod args;
+mod feed;
+pub mod human_cell;
+mod out;
 pub mod params;
 pub mod run;
 pub mod scenario_source;
 
+pub use args::{PerceiveArgs, SourceKind};
+pub use human_cell::HumanCell;
 pub use params::PerceiveParams;
-pub use run::{PerceiveArgs, run};
+pub use run::run;
 pub use scenario_source::{NS_PER_S, ScenarioSource, ns, quaternion_xyzw};

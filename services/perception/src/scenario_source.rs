@@ -1,12 +1,17 @@
-//! The scenario source: a scenario's obstacles (static or on scripted paths) and its task
-//! paths ([`scenario::path`]) as perception reports them, at any time. Pure: time in,
-//! `protocol` messages out.
+//! The scenario source: a scenario's obstacles (static or on scripted paths), its task
+//! paths ([`scenario::path`]) and its person ([`HumanCell`]: a capture, imitation targets,
+//! limbs as obstacles) as perception reports them. Pure: time in, `protocol` messages out.
+//! Called in time order, once per state: [`ScenarioSource::play`], then
+//! [`ScenarioSource::obstacles`], then every arm's [`ScenarioSource::target`] — the order
+//! the in-process run and the perception service share, so both give the same targets.
 
 use nalgebra::{Matrix3, UnitQuaternion};
-use protocol::{ObstacleMsg, ObstacleSet, ShapeMsg, TargetKind, TaskTargetMsg};
+use protocol::{ObstacleMsg, ObstacleSet, ShapeMsg, Skeleton, TargetKind, TaskTargetMsg};
 use sim::world::WorldObstacle;
 
 use scenario::{Reference, TaskPath};
+
+use crate::HumanCell;
 
 /// Nanoseconds in a second.
 pub const NS_PER_S: f64 = 1e9;
@@ -21,6 +26,7 @@ pub fn ns(t_s: f64) -> u64 {
 pub struct ScenarioSource {
     obstacles: Vec<WorldObstacle>,
     tasks: Vec<TaskPath>,
+    human: Option<HumanCell>,
 }
 
 /// Quaternion (x, y, z, w) of a rotation matrix.
@@ -32,12 +38,27 @@ pub fn quaternion_xyzw(r: &Matrix3<f64>) -> [f64; 4] {
 impl ScenarioSource {
     /// A source of `obstacles` and one task path per arm.
     pub fn new(obstacles: Vec<WorldObstacle>, tasks: Vec<TaskPath>) -> Self {
-        Self { obstacles, tasks }
+        Self { obstacles, tasks, human: None }
     }
 
-    /// The obstacles at `t_s`.
+    /// The person, if the scenario has one (or an arm imitates).
+    pub fn human(&mut self) -> Option<&mut HumanCell> {
+        self.human.as_mut()
+    }
+
+    /// The person, made bare ([`HumanCell::bare`]) when there was none.
+    pub fn human_or_insert(&mut self) -> &mut HumanCell {
+        self.human.get_or_insert_with(HumanCell::bare)
+    }
+
+    /// Play the scenario's capture at `t_s`: the person's skeleton then, for publication.
+    pub fn play(&mut self, t_s: f64) -> Option<&Skeleton> {
+        self.human.as_mut()?.play(t_s)
+    }
+
+    /// The obstacles at `t_s` (the person's limbs among them when the scenario asks).
     pub fn obstacles(&self, t_s: f64) -> ObstacleSet {
-        let list = self
+        let mut list: Vec<ObstacleMsg> = self
             .obstacles
             .iter()
             .map(|o| {
@@ -51,11 +72,17 @@ impl ScenarioSource {
                 }
             })
             .collect();
+        if let Some(h) = &self.human {
+            h.limbs(&mut list);
+        }
         ObstacleSet::new(ns(t_s), "scenario", list)
     }
 
-    /// The task target of arm `arm` at `t_s`.
-    pub fn target(&self, arm: usize, t_s: f64) -> TaskTargetMsg {
+    /// The task target of arm `arm` at `t_s` (an imitating arm's from the person).
+    pub fn target(&mut self, arm: usize, t_s: f64) -> TaskTargetMsg {
+        if let Some(t) = self.human.as_mut().and_then(|h| h.target(arm, t_s)) {
+            return t;
+        }
         let target = match self.tasks.get(arm).map(|p| p.sample(t_s)) {
             Some(Reference::Cartesian(x, v, a)) => {
                 TargetKind::Cartesian { x_m: x.into(), xd_m_s: v.into(), xdd_m_s2: a.into() }
@@ -70,7 +97,7 @@ impl ScenarioSource {
 
     /// The source of a scenario's set-up.
     pub fn of(setup: &scenario::Setup) -> Self {
-        Self::new(setup.obstacles.clone(), setup.tasks.clone())
+        Self { human: HumanCell::of(setup), ..Self::new(setup.obstacles.clone(), setup.tasks.clone()) }
     }
 
     /// Number of arms with a task.

@@ -1,12 +1,12 @@
 //! The 3D scene under `world/`, drawn at most at `scene_rate_hz` of simulated time: each
 //! arm (capsules, joint frames, end effector and trail, target and path, critical points,
 //! virtual forces, bumpers), the obstacles coloured by the nearest arm's distance, the
-//! human skeleton ([`BONES`]) and the contact and sensor forces.
+//! human skeletons (`protocol::BodyJoint::BONES`) and the contact and sensor forces.
 
 use std::collections::BTreeMap;
 
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
-use protocol::{Avoided, Contacts, ControllerStatus, Method, ShapeMsg};
+use protocol::{Avoided, BodyJoint, Contacts, ControllerStatus, Method, ShapeMsg, SkeletonJoint};
 use rerun::{Arrows3D, Boxes3D, Capsules3D, Color, Ellipsoids3D, LineStrips3D, Points3D};
 
 use super::palette::{ARM_COLORS, GREY, ORANGE, RED, YELLOW, a3, activation_color, rgb, v3};
@@ -239,19 +239,27 @@ impl Bridge {
     }
 
     fn human_scene(&self) -> Result<(), ViewerError> {
-        let Some(h) = &self.human else { return Ok(()) };
-        let pos: BTreeMap<&str, [f32; 3]> = h.joints.iter().map(|j| (j.name.as_str(), a3(&j.position_m))).collect();
+        if self.humans.is_empty() {
+            return Ok(());
+        }
+        let joints: Vec<&SkeletonJoint> = self.humans.values().flat_map(|h| h.joints.iter()).collect();
         self.rec.log(
             layout::human("joints"),
-            &Points3D::new(h.joints.iter().map(|j| a3(&j.position_m))).with_radii([0.02]).with_colors(
-                h.joints.iter().map(|j| {
+            &Points3D::new(joints.iter().map(|j| a3(&j.position_m))).with_radii([0.02]).with_colors(joints.iter().map(
+                |j| {
                     let c = (j.confidence.clamp(0.0, 1.0) * 200.0) as u8 + 55;
                     rgb(c, c / 2, 40)
-                }),
-            ),
+                },
+            )),
         )?;
-        let bones: Vec<Vec<[f32; 3]>> =
-            BONES.iter().filter_map(|(a, b)| Some(vec![*pos.get(a)?, *pos.get(b)?])).collect();
+        let mut bones: Vec<Vec<[f32; 3]>> = Vec::new();
+        for h in self.humans.values() {
+            for (a, b) in BodyJoint::BONES {
+                if let (Some(a), Some(b)) = (h.joint(a), h.joint(b)) {
+                    bones.push(vec![a3(&a.position_m), a3(&b.position_m)]);
+                }
+            }
+        }
         self.rec.log(
             layout::human("bones"),
             &LineStrips3D::new(bones).with_colors([rgb(230, 150, 60)]).with_radii([0.01]),
@@ -292,54 +300,3 @@ impl Bridge {
         Ok(())
     }
 }
-
-/// Bones drawn between named joints: the CMU motion-capture (BVH) skeleton and the Kinect v2
-/// one. Joints of other skeletons are drawn as points only.
-const BONES: &[(&str, &str)] = &[
-    // CMU BVH
-    ("Hips", "LowerBack"),
-    ("LowerBack", "Spine"),
-    ("Spine", "Spine1"),
-    ("Spine1", "Neck"),
-    ("Neck", "Neck1"),
-    ("Neck1", "Head"),
-    ("Spine1", "LeftShoulder"),
-    ("LeftShoulder", "LeftArm"),
-    ("LeftArm", "LeftForeArm"),
-    ("LeftForeArm", "LeftHand"),
-    ("Spine1", "RightShoulder"),
-    ("RightShoulder", "RightArm"),
-    ("RightArm", "RightForeArm"),
-    ("RightForeArm", "RightHand"),
-    ("Hips", "LHipJoint"),
-    ("LHipJoint", "LeftUpLeg"),
-    ("LeftUpLeg", "LeftLeg"),
-    ("LeftLeg", "LeftFoot"),
-    ("LeftFoot", "LeftToeBase"),
-    ("Hips", "RHipJoint"),
-    ("RHipJoint", "RightUpLeg"),
-    ("RightUpLeg", "RightLeg"),
-    ("RightLeg", "RightFoot"),
-    ("RightFoot", "RightToeBase"),
-    // Kinect v2
-    ("SpineBase", "SpineMid"),
-    ("SpineMid", "SpineShoulder"),
-    ("SpineShoulder", "Neck"),
-    ("Neck", "Head"),
-    ("SpineShoulder", "ShoulderLeft"),
-    ("ShoulderLeft", "ElbowLeft"),
-    ("ElbowLeft", "WristLeft"),
-    ("WristLeft", "HandLeft"),
-    ("SpineShoulder", "ShoulderRight"),
-    ("ShoulderRight", "ElbowRight"),
-    ("ElbowRight", "WristRight"),
-    ("WristRight", "HandRight"),
-    ("SpineBase", "HipLeft"),
-    ("HipLeft", "KneeLeft"),
-    ("KneeLeft", "AnkleLeft"),
-    ("AnkleLeft", "FootLeft"),
-    ("SpineBase", "HipRight"),
-    ("HipRight", "KneeRight"),
-    ("KneeRight", "AnkleRight"),
-    ("AnkleRight", "FootRight"),
-];

@@ -1,0 +1,110 @@
+//! A person's limbs as obstacles: upper arms, forearms and the torso as capsules (the
+//! shape the protocol's obstacle sets already carry), so a robot sharing the workspace with
+//! the person can keep clear of them like of any other obstacle.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use protocol::{BodyJoint, ObstacleMsg, ShapeMsg, Skeleton};
+use serde::{Deserialize, Serialize};
+
+/// Limb radii and the id range of their obstacles. Defaults: 5 cm upper arm, 4 cm forearm,
+/// 15 cm torso, ids from 1000.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LimbParams {
+    /// Upper-arm capsule radius (m). Default 0.05.
+    pub upper_arm_radius_m: f64,
+    /// Forearm capsule radius (m). Default 0.04.
+    pub forearm_radius_m: f64,
+    /// Torso capsule radius (m). Default 0.15.
+    pub torso_radius_m: f64,
+    /// Id of the first limb obstacle; person `p`'s limbs take `first_id + 8 p …`. Default 1000.
+    pub first_id: u32,
+    /// Minimum confidence of both end joints. Default 0.5.
+    pub min_confidence: f32,
+}
+
+impl Default for LimbParams {
+    fn default() -> Self {
+        Self {
+            upper_arm_radius_m: 0.05,
+            forearm_radius_m: 0.04,
+            torso_radius_m: 0.15,
+            first_id: 1000,
+            min_confidence: 0.5,
+        }
+    }
+}
+
+/// The limbs: (from, to, which radius).
+const LIMBS: [(BodyJoint, BodyJoint, usize); 5] = [
+    (BodyJoint::Pelvis, BodyJoint::Neck, 2),
+    (BodyJoint::LeftShoulder, BodyJoint::LeftElbow, 0),
+    (BodyJoint::LeftElbow, BodyJoint::LeftWrist, 1),
+    (BodyJoint::RightShoulder, BodyJoint::RightElbow, 0),
+    (BodyJoint::RightElbow, BodyJoint::RightWrist, 1),
+];
+
+/// Capsule obstacles of the limbs of `sk` seen with enough confidence, appended to `out`;
+/// `velocity_m_s` of each is the midpoint's change since `previous` over `dt_s` (0 without).
+pub fn limb_obstacles(sk: &Skeleton, p: &LimbParams, previous: Option<(&Skeleton, f64)>, out: &mut Vec<ObstacleMsg>) {
+    let radii = [p.upper_arm_radius_m, p.forearm_radius_m, p.torso_radius_m];
+    let seg = |s: &Skeleton, a: BodyJoint, b: BodyJoint| -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let (a, b) = (s.joint(a)?, s.joint(b)?);
+        (a.confidence >= p.min_confidence && b.confidence >= p.min_confidence)
+            .then(|| (Vector3::from(a.position_m), Vector3::from(b.position_m)))
+    };
+    for (k, (a, b, r)) in LIMBS.into_iter().enumerate() {
+        let Some((pa, pb)) = seg(sk, a, b) else { continue };
+        let mid = (pa + pb) * 0.5;
+        let axis = pb - pa;
+        let len = axis.norm();
+        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &axis)
+            .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+        let velocity = previous
+            .and_then(|(s, dt)| Some((seg(s, a, b)?, dt)))
+            .filter(|(_, dt)| *dt > 0.0)
+            .map_or(Vector3::zeros(), |((qa, qb), dt)| (mid - (qa + qb) * 0.5) / dt);
+        out.push(ObstacleMsg {
+            id: p.first_id + 8 * sk.person_id + k as u32,
+            shape: ShapeMsg::Capsule { half_length_m: 0.5 * len, radius_m: radii[r] },
+            position_m: mid.into(),
+            orientation_xyzw: [rot.i, rot.j, rot.k, rot.w],
+            velocity_m_s: velocity.into(),
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::SkeletonJoint;
+
+    #[test]
+    fn a_forearm_becomes_a_capsule_along_it() {
+        let j = |joint, p: [f64; 3]| SkeletonJoint { joint, position_m: p, confidence: 1.0 };
+        let sk = Skeleton::new(
+            0,
+            "t",
+            1,
+            vec![j(BodyJoint::LeftElbow, [0.0, 0.0, 1.0]), j(BodyJoint::LeftWrist, [0.3, 0.0, 1.0])],
+        );
+        let mut out = Vec::new();
+        limb_obstacles(&sk, &LimbParams::default(), None, &mut out);
+        assert_eq!(out.len(), 1);
+        let o = &out[0];
+        assert_eq!(o.id, 1000 + 8 + 2);
+        assert_eq!(o.shape, ShapeMsg::Capsule { half_length_m: 0.15, radius_m: 0.04 });
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            o.orientation_xyzw[3],
+            o.orientation_xyzw[0],
+            o.orientation_xyzw[1],
+            o.orientation_xyzw[2],
+        ));
+        assert!((q * Vector3::z() - Vector3::x()).norm() < 1e-12, "the capsule's z is the forearm");
+        let mut moved = sk.clone();
+        moved.joints[1].position_m = [0.3, 0.2, 1.0];
+        out.clear();
+        limb_obstacles(&moved, &LimbParams::default(), Some((&sk, 0.5)), &mut out);
+        assert!((Vector3::from(out[0].velocity_m_s) - Vector3::new(0.0, 0.2, 0.0)).norm() < 1e-12);
+    }
+}

@@ -1,0 +1,178 @@
+//! Live person feeds: `--source bvh` swaps the scenario's capture, `--source skeleton-json`
+//! reads an external tracker's lines (`human::json`) from UDP datagrams or standard input on
+//! a thread of its own. Every line is parsed and checked; a bad one is counted and reported
+//! (at most once a second), never fatal: a tracker that sends garbage or stops only makes the
+//! person stale, and the imitating arms' task stops after `max_age_s`.
+
+use std::io::{BufRead, Read};
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::anyhow;
+use bus::{Stop, Throttled, stopped};
+use human::json::{MAX_LINE_BYTES, parse_line};
+use human::{BvhPlayer, Placement, Playback};
+use protocol::Skeleton;
+
+use crate::HumanCell;
+use crate::args::{PerceiveArgs, SourceKind, check_flags, read_bvh};
+use crate::out::{PerceiveOut, lock};
+use crate::scenario_source::{ScenarioSource, ns};
+
+/// Where lines come from.
+#[derive(Debug, Clone)]
+pub(crate) enum Lines {
+    /// UDP datagrams, one or more lines each.
+    Udp(SocketAddr),
+    /// Standard input.
+    Stdin,
+}
+
+/// What feeds the person besides the scenario.
+pub(crate) enum Feed {
+    /// Nothing (the scenario's or `--bvh`'s capture is played at the states' times).
+    None,
+    /// A tracker's lines.
+    Lines(Lines),
+}
+
+/// Set the person's source up from the flags.
+pub(crate) fn choose(args: &PerceiveArgs, s: &scenario::Scenario, source: &mut ScenarioSource) -> anyhow::Result<Feed> {
+    check_flags(args)?;
+    let (playback, placement) = s.human.as_ref().map_or_else(Default::default, |h| (h.playback, h.placement));
+    match args.source {
+        SourceKind::Scenario => Ok(Feed::None),
+        SourceKind::Bvh => {
+            let path = args.bvh.as_ref().ok_or_else(|| anyhow!("--source bvh needs --bvh FILE"))?;
+            let playback = Playback {
+                speed: args.speed.unwrap_or(playback.speed),
+                start_s: args.start_s.unwrap_or(playback.start_s),
+                looping: playback.looping && !args.no_loop,
+            };
+            let player = BvhPlayer::new(read_bvh(path)?, playback, placement)
+                .map_err(|e| anyhow!("--bvh {}: {e}", path.display()))?;
+            person(source).set_player(Some(player));
+            Ok(Feed::None)
+        }
+        SourceKind::SkeletonJson => {
+            let lines = match (args.udp, args.stdin) {
+                (Some(a), false) => Lines::Udp(a),
+                (None, true) => Lines::Stdin,
+                _ => return Err(anyhow!("--source skeleton-json needs one of --udp ADDR or --stdin")),
+            };
+            person(source).set_player(None);
+            Ok(Feed::Lines(lines))
+        }
+    }
+}
+
+/// The source's person, made when the scenario had none.
+fn person(source: &mut ScenarioSource) -> &mut HumanCell {
+    source.human_or_insert()
+}
+
+/// Read `lines` on a thread until `stop`; each good line becomes a skeleton of the person
+/// at the cell's current time.
+pub(crate) fn spawn(lines: Lines, out: Arc<Mutex<PerceiveOut>>, stop: Stop) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let placement = Placement::default();
+        let mut reader = LineReader { out, placement, bad: 0, failed: Throttled::new() };
+        let result = match &lines {
+            Lines::Udp(addr) => reader.udp(*addr, &stop),
+            Lines::Stdin => reader.stdin(&stop),
+        };
+        if let Err(e) = result {
+            tracing::error!("skeleton-json feed {lines:?}: {e}");
+        }
+    })
+}
+
+struct LineReader {
+    out: Arc<Mutex<PerceiveOut>>,
+    placement: Placement,
+    bad: u64,
+    failed: Throttled,
+}
+
+impl LineReader {
+    fn udp(&mut self, addr: SocketAddr, stop: &Stop) -> std::io::Result<()> {
+        let socket = UdpSocket::bind(addr)?;
+        socket.set_read_timeout(Some(Duration::from_millis(100)))?;
+        tracing::info!(%addr, "skeleton-json: listening for datagrams");
+        let mut buf = vec![0u8; MAX_LINE_BYTES + 1];
+        while !stopped(stop) {
+            match socket.recv_from(&mut buf) {
+                Ok((n, _)) => match std::str::from_utf8(&buf[..n]) {
+                    Ok(text) => text.lines().filter(|l| !l.trim().is_empty()).for_each(|l| self.line(l)),
+                    Err(e) => self.refuse(&format!("a datagram of {n} bytes is not UTF-8: {e}")),
+                },
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+
+    fn stdin(&mut self, stop: &Stop) -> std::io::Result<()> {
+        let stdin = std::io::stdin();
+        let mut input = stdin.lock();
+        let mut line = Vec::new();
+        while !stopped(stop) {
+            line.clear();
+            // At most one byte over the limit is kept: a longer line is refused, the rest of
+            // it skipped.
+            let n = (&mut input).take(MAX_LINE_BYTES as u64 + 1).read_until(b'\n', &mut line)?;
+            if n == 0 {
+                tracing::info!(refused = self.bad, "skeleton-json: end of standard input");
+                return Ok(());
+            }
+            if line.last() != Some(&b'\n') && line.len() > MAX_LINE_BYTES {
+                let mut skipped = 0usize;
+                loop {
+                    let chunk = input.fill_buf()?;
+                    if chunk.is_empty() {
+                        break;
+                    }
+                    let end = chunk.iter().position(|&b| b == b'\n');
+                    let take = end.map_or(chunk.len(), |e| e + 1);
+                    skipped += take;
+                    input.consume(take);
+                    if end.is_some() {
+                        break;
+                    }
+                }
+                self.refuse(&format!("line of more than {} bytes ({} skipped)", MAX_LINE_BYTES, line.len() + skipped));
+                continue;
+            }
+            match std::str::from_utf8(&line) {
+                Ok(text) if text.trim().is_empty() => {}
+                Ok(text) => self.line(text),
+                Err(e) => self.refuse(&format!("a line is not UTF-8: {e}")),
+            }
+        }
+        Ok(())
+    }
+
+    fn line(&mut self, text: &str) {
+        match parse_line(text, &self.placement) {
+            Ok(frame) => {
+                let mut out = lock(&self.out);
+                let t = out.now_s;
+                let source = frame.source.as_deref().unwrap_or("skeleton-json");
+                let sk = Skeleton::new(ns(t), source, frame.person, frame.joints);
+                out.publish_skeleton(&sk);
+                if let Some(h) = out.source.human() {
+                    h.observe(sk, t);
+                }
+            }
+            Err(e) => self.refuse(&e.to_string()),
+        }
+    }
+
+    fn refuse(&mut self, why: &str) {
+        self.bad += 1;
+        let bad = self.bad;
+        self.failed.warn(|n| tracing::warn!(refused = bad, suppressed = n, "skeleton-json: {why}"));
+    }
+}

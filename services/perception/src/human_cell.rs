@@ -1,0 +1,112 @@
+//! The person in the cell, for perception: skeletons from any source (the scenario's
+//! capture played at the simulator's time, or lines from a tracker), the imitation targets
+//! of the arms whose task is to imitate (`human::imitation`, one [`Imitator`] per arm), and
+//! the person's limbs as capsule obstacles. Pure: skeletons and times in, messages out.
+
+use human::imitation::Observed;
+use human::limbs::{LimbParams, limb_obstacles};
+use human::{BvhPlayer, ImitationParams, Imitator};
+use protocol::{ObstacleMsg, Skeleton, TargetKind, TaskTargetMsg};
+
+use crate::scenario_source::ns;
+
+/// The person, the imitating arms and the limbs.
+#[derive(Debug, Clone)]
+pub struct HumanCell {
+    player: Option<BvhPlayer>,
+    imitators: Vec<Option<Imitator>>,
+    limbs: Option<LimbParams>,
+    newest: Option<(Skeleton, f64)>,
+    previous: Option<(Skeleton, f64)>,
+    dropped: u64,
+}
+
+impl HumanCell {
+    /// The person of a scenario's set-up: its capture (when it has a `[human]` section), an
+    /// imitator for every arm whose task is `imitate`, starting at the arm's configuration.
+    /// `None` when the scenario has neither.
+    pub fn of(setup: &scenario::Setup) -> Option<Self> {
+        let params = setup.human.as_ref().map_or_else(ImitationParams::default, |h| h.imitation);
+        let imitators: Vec<Option<Imitator>> = setup
+            .tasks
+            .iter()
+            .zip(&setup.world.arms)
+            .map(|(t, arm)| t.imitation().map(|m| Imitator::new(m, params, arm.state.q.as_slice())))
+            .collect();
+        if setup.human.is_none() && imitators.iter().all(Option::is_none) {
+            return None;
+        }
+        Some(Self {
+            player: setup.human.as_ref().map(|h| h.player.clone()),
+            imitators,
+            limbs: setup.human.as_ref().and_then(|h| h.limbs),
+            newest: None,
+            previous: None,
+            dropped: 0,
+        })
+    }
+
+    /// A person without capture, imitating arms or limbs (skeletons are only passed on).
+    pub fn bare() -> Self {
+        Self { player: None, imitators: Vec::new(), limbs: None, newest: None, previous: None, dropped: 0 }
+    }
+
+    /// Replace the capture (`--source bvh FILE`), or drop it (`None`: skeletons come from
+    /// [`HumanCell::observe`] only).
+    pub fn set_player(&mut self, player: Option<BvhPlayer>) {
+        self.player = player;
+    }
+
+    /// Play the capture at cell time `t_s` and observe its skeleton; the skeleton, if the
+    /// capture has one then.
+    pub fn play(&mut self, t_s: f64) -> Option<&Skeleton> {
+        let sk = self.player.as_mut()?.skeleton(t_s, ns(t_s))?;
+        self.observe(sk, t_s);
+        self.newest.as_ref().map(|(s, _)| s)
+    }
+
+    /// A skeleton from any source, seen at cell time `t_s`.
+    pub fn observe(&mut self, sk: Skeleton, t_s: f64) {
+        for im in self.imitators.iter_mut().flatten() {
+            if let Observed::Dropped(_) = im.observe(&sk, t_s) {
+                self.dropped += 1;
+            }
+        }
+        self.previous = self.newest.take();
+        self.newest = Some((sk, t_s));
+    }
+
+    /// The newest skeleton.
+    pub fn newest(&self) -> Option<&Skeleton> {
+        self.newest.as_ref().map(|(s, _)| s)
+    }
+
+    /// Arm-skeletons not usable for imitation (an arm joint unseen or below the confidence
+    /// threshold), counted once per imitating arm.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Whether arm `arm` imitates.
+    pub fn imitates(&self, arm: usize) -> bool {
+        self.imitators.get(arm).is_some_and(Option::is_some)
+    }
+
+    /// The target of imitating arm `arm` at `t_s` (`TargetKind::None` while no fresh skeleton
+    /// is held); `None` when the arm does not imitate.
+    pub fn target(&mut self, arm: usize, t_s: f64) -> Option<TaskTargetMsg> {
+        let im = self.imitators.get_mut(arm)?.as_mut()?;
+        let kind = match im.target(t_s) {
+            Some((q, qd)) => TargetKind::Joint { q_rad: q.to_vec(), qd_rad_s: qd.to_vec() },
+            None => TargetKind::None,
+        };
+        Some(TaskTargetMsg::new(ns(t_s), kind))
+    }
+
+    /// The limbs of the newest skeleton as obstacles (when the scenario asks for them).
+    pub fn limbs(&self, out: &mut Vec<ObstacleMsg>) {
+        let (Some(p), Some((sk, t))) = (&self.limbs, &self.newest) else { return };
+        let previous = self.previous.as_ref().map(|(s, t0)| (s, t - t0));
+        limb_obstacles(sk, p, previous, out);
+    }
+}
