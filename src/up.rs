@@ -103,6 +103,8 @@ pub async fn run(
             no_loop: false,
             udp: None,
             stdin: false,
+            camera: None,
+            camera_python: None,
         },
         perceive_bus.clone(),
         end.clone(),

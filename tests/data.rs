@@ -16,3 +16,15 @@ fn the_cmu_capture_is_here_with_its_credit() {
     let credit = std::fs::read_to_string(common::repo().join("data/README.md")).unwrap();
     assert!(credit.contains("obtained from mocap.cs.cmu.edu") && credit.contains("NSF EIA-0196217"));
 }
+
+#[test]
+fn the_photo_of_a_person_is_here_with_its_credit() {
+    let png = std::fs::read(common::repo().join("data/images/astronaut.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "a PNG");
+    // IHDR: width and height, big-endian, at bytes 16..24.
+    let (w, h) =
+        (u32::from_be_bytes(png[16..20].try_into().unwrap()), u32::from_be_bytes(png[20..24].try_into().unwrap()));
+    assert_eq!((w, h), (512, 512));
+    let credit = std::fs::read_to_string(common::repo().join("data/README.md")).unwrap();
+    assert!(credit.contains("images/astronaut.png") && credit.contains("NASA") && credit.contains("public domain"));
+}

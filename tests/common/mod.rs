@@ -164,3 +164,26 @@ pub fn have_rerun() -> bool {
     };
     require("the Rerun CLI 0.36.3", probe, "pip install rerun-sdk==0.36.3")
 }
+
+/// The camera sidecar's Python (with `mediapipe==0.10.21`): `VEER_CAMERA_PYTHON`, set by
+/// `tools/test` to `.venv-camera/bin/python`.
+pub fn camera_python() -> Option<PathBuf> {
+    std::env::var_os("VEER_CAMERA_PYTHON").map(PathBuf::from)
+}
+
+/// Whether the camera sidecar can run (MediaPipe importable).
+pub fn have_camera_python() -> bool {
+    let probe = match camera_python() {
+        None => Err("VEER_CAMERA_PYTHON is not set".to_string()),
+        Some(py) => match Command::new(&py).args(["-c", "import mediapipe, cv2"]).output() {
+            Ok(o) if o.status.success() => Ok(()),
+            Ok(o) => Err(format!("{} cannot import mediapipe: {}", py.display(), String::from_utf8_lossy(&o.stderr))),
+            Err(e) => Err(format!("{} does not run: {e}", py.display())),
+        },
+    };
+    require(
+        "the camera sidecar's Python (PyPI mediapipe==0.10.21)",
+        probe,
+        "make a venv with `pip install mediapipe==0.10.21 --no-deps` and its dependencies (tools/test shows them) and set VEER_CAMERA_PYTHON",
+    )
+}

@@ -16,6 +16,9 @@ pub enum SourceKind {
     Bvh,
     /// JSON lines of an external body tracker (`--udp ADDR` or `--stdin`).
     SkeletonJson,
+    /// RGB pose estimation (MediaPipe BlazePose) on `--camera SRC`: veer runs the camera
+    /// sidecar (`tools/camera/pose_sidecar.py`, compiled in) with `--camera-python`.
+    Camera,
 }
 
 /// `veer perceive`.
@@ -50,6 +53,14 @@ pub struct PerceiveArgs {
     /// Read skeleton-json lines from standard input (`--source skeleton-json`).
     #[arg(long)]
     pub stdin: bool,
+    /// What the camera sidecar reads (`--source camera`): a webcam index (`0`) or
+    /// `/dev/videoN`, a video file, an image, or a folder of images.
+    #[arg(long, value_name = "SRC")]
+    pub camera: Option<String>,
+    /// The Python with MediaPipe that runs the sidecar (`--source camera`); default
+    /// `$VEER_CAMERA_PYTHON`, else `python3`. `tools/test` makes one in `.venv-camera/`.
+    #[arg(long, value_name = "PYTHON")]
+    pub camera_python: Option<PathBuf>,
 }
 
 /// `--speed` etc. without `--source bvh` are mistakes, said so.
@@ -60,6 +71,9 @@ pub(crate) fn check_flags(args: &PerceiveArgs) -> anyhow::Result<()> {
     }
     if (args.udp.is_some() || args.stdin) && args.source != SourceKind::SkeletonJson {
         return Err(anyhow!("--udp and --stdin belong to --source skeleton-json"));
+    }
+    if (args.camera.is_some() || args.camera_python.is_some()) && args.source != SourceKind::Camera {
+        return Err(anyhow!("--camera and --camera-python belong to --source camera"));
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! Live person feeds: `--source bvh` swaps the scenario's capture, `--source skeleton-json`
-//! reads an external tracker's lines (`human::json`) from UDP datagrams or standard input on
-//! a thread of its own. Every line is parsed and checked; a bad one is counted and reported
+//! reads an external tracker's lines (`human::json`) from UDP datagrams or standard input,
+//! `--source camera` from the camera sidecar's standard output (a child process), each on a
+//! thread of its own. Every line is parsed and checked; a bad one is counted and reported
 //! (at most once a second), never fatal: a tracker that sends garbage or stops only makes the
 //! person stale, and the imitating arms' task stops after `max_age_s`.
 
@@ -27,7 +28,17 @@ pub(crate) enum Lines {
     Udp(SocketAddr),
     /// Standard input.
     Stdin,
+    /// The camera sidecar: this Python, reading this source.
+    Camera {
+        /// Python with MediaPipe.
+        python: std::path::PathBuf,
+        /// Webcam, video, image or folder.
+        source: String,
+    },
 }
+
+/// The camera sidecar, compiled in (written to a temporary file when it runs).
+const SIDECAR: &str = include_str!("../../../tools/camera/pose_sidecar.py");
 
 /// What feeds the person besides the scenario.
 pub(crate) enum Feed {
@@ -64,6 +75,14 @@ pub(crate) fn choose(args: &PerceiveArgs, s: &scenario::Scenario, source: &mut S
             person(source).set_player(None);
             Ok(Feed::Lines(lines))
         }
+        SourceKind::Camera => {
+            let camera = args.camera.clone().ok_or_else(|| anyhow!("--source camera needs --camera SRC"))?;
+            let python = args.camera_python.clone().unwrap_or_else(|| {
+                std::env::var_os("VEER_CAMERA_PYTHON").map_or_else(|| "python3".into(), std::path::PathBuf::from)
+            });
+            person(source).set_player(None);
+            Ok(Feed::Lines(Lines::Camera { python, source: camera }))
+        }
     }
 }
 
@@ -80,7 +99,11 @@ pub(crate) fn spawn(lines: Lines, out: Arc<Mutex<PerceiveOut>>, stop: Stop) -> s
         let mut reader = LineReader { out, placement, bad: 0, failed: Throttled::new() };
         let result = match &lines {
             Lines::Udp(addr) => reader.udp(*addr, &stop),
-            Lines::Stdin => reader.stdin(&stop),
+            Lines::Stdin => {
+                let stdin = std::io::stdin();
+                reader.lines(stdin.lock(), "standard input", &stop)
+            }
+            Lines::Camera { python, source } => reader.camera(python, source, &stop),
         };
         if let Err(e) = result {
             tracing::error!("skeleton-json feed {lines:?}: {e}");
@@ -114,9 +137,37 @@ impl LineReader {
         Ok(())
     }
 
-    fn stdin(&mut self, stop: &Stop) -> std::io::Result<()> {
-        let stdin = std::io::stdin();
-        let mut input = stdin.lock();
+    /// Run the camera sidecar and read its lines; when it ends (the camera gone, the
+    /// sidecar killed), say so: the person goes stale, the service goes on.
+    fn camera(&mut self, python: &std::path::Path, source: &str, stop: &Stop) -> std::io::Result<()> {
+        let dir = std::env::temp_dir().join(format!("veer-sidecar-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        let script = dir.join("pose_sidecar.py");
+        std::fs::write(&script, SIDECAR)?;
+        let mut child = std::process::Command::new(python)
+            .arg(&script)
+            .arg(source)
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .map_err(|e| std::io::Error::new(e.kind(), format!("cannot run {}: {e}", python.display())))?;
+        tracing::info!(python = %python.display(), %source, pid = child.id(), "camera sidecar started");
+        let result = match child.stdout.take() {
+            Some(out) => self.lines(std::io::BufReader::new(out), "the camera sidecar", stop),
+            None => Ok(()),
+        };
+        if stopped(stop) {
+            let _ = child.kill();
+        }
+        let status = child.wait()?;
+        if !stopped(stop) {
+            tracing::error!(%status, refused = self.bad, "camera sidecar ended: no more skeletons (the imitating arms stop after max_age_s)");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        result
+    }
+
+    fn lines(&mut self, mut input: impl BufRead, what: &str, stop: &Stop) -> std::io::Result<()> {
         let mut line = Vec::new();
         while !stopped(stop) {
             line.clear();
@@ -124,7 +175,7 @@ impl LineReader {
             // it skipped.
             let n = (&mut input).take(MAX_LINE_BYTES as u64 + 1).read_until(b'\n', &mut line)?;
             if n == 0 {
-                tracing::info!(refused = self.bad, "skeleton-json: end of standard input");
+                tracing::info!(refused = self.bad, "skeleton-json: end of {what}");
                 return Ok(());
             }
             if line.last() != Some(&b'\n') && line.len() > MAX_LINE_BYTES {

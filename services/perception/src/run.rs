@@ -4,9 +4,9 @@
 //! (at the obstacle rate) when there is one.
 //!
 //! Where the person comes from (`--source`): `scenario` (its `[human]` capture), `bvh FILE`
-//! (another capture, with `--speed`, `--start-s`, `--no-loop`), or `skeleton-json` (lines
-//! of an external tracker on `--udp ADDR` or `--stdin`, see `human::json`). Imitating arms
-//! follow whichever it is.
+//! (another capture, with `--speed`, `--start-s`, `--no-loop`), `skeleton-json` (lines of
+//! an external tracker on `--udp ADDR` or `--stdin`, see `human::json`) or `camera` (the
+//! MediaPipe sidecar on `--camera SRC`). Imitating arms follow whichever it is.
 
 use std::sync::{Arc, Mutex};
 
