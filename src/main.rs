@@ -49,6 +49,11 @@ enum Command {
     /// The perception service: the scenario's obstacles and task targets, and the person
     /// (its capture, another BVH, or a tracker's skeleton-json lines) with the imitation targets.
     Perceive(perception::PerceiveArgs),
+    /// Record topics of the cell (default all) to an MCAP file, until Ctrl-C or --duration-s.
+    Record(recorder::RecordArgs),
+    /// Replay an MCAP recording: with its timing (--speed, --loop) or in lockstep with the
+    /// simulator (--lockstep), optionally only some topics (--topics perception/,arm/left/target).
+    Replay(recorder::ReplayArgs),
     /// A Zenoh router for services on several machines.
     Router(RouterArgs),
     /// The Rerun bridge: every topic of the cell to a viewer (--viewer [URL], --spawn) or
@@ -83,6 +88,14 @@ fn main() -> ExitCode {
         Command::Sim(args) => runtime(service(args.common.bus.clone(), |b, s| simulator::run(args, b, s))),
         Command::Control(args) => runtime(service(args.common.bus.clone(), |b, s| controller::run(args, b, s))),
         Command::Perceive(args) => runtime(service(args.common.bus.clone(), |b, s| perception::run(args, b, s))),
+        Command::Record(args) => runtime(service(args.bus.clone(), |b, s| recorder::record(args, b, s))),
+        Command::Replay(args) => {
+            // The whole file is checked before a session opens: a bad one replays nothing.
+            match recorder::load(&args) {
+                Ok(msgs) => runtime(service(args.common.bus.clone(), |b, s| recorder::replay(args, msgs, b, s))),
+                Err(e) => Err(veer::CliError::input(e)),
+            }
+        }
         Command::Router(args) => {
             runtime(async move { bus::router(args.listen, args.zenoh_config, bus::ctrl_c()).await.context("router") })
         }

@@ -9,6 +9,7 @@
 //! version, trailing bytes and (via [`Message::validate`]) non-finite numbers, so a bad
 //! message never reaches a controller. Golden-byte tests pin the format.
 
+pub mod any;
 mod body;
 mod messages;
 mod shape;
@@ -71,6 +72,9 @@ pub enum DecodeError {
         /// Version expected.
         expected: u16,
     },
+    /// A type name this build does not know (a recording from another program).
+    #[error("unknown message type {0:?}: veer's types are {types}", types = any::TYPE_NAMES.join(", "))]
+    UnknownType(String),
     /// The values are not valid.
     #[error("{type_name}: {source}")]
     Invalid {

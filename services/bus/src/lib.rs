@@ -12,6 +12,7 @@
 mod args;
 mod params;
 mod pubsub;
+mod raw;
 mod session;
 pub mod stop;
 mod throttle;
@@ -19,6 +20,7 @@ mod throttle;
 pub use args::{BusArgs, Mode, ServiceArgs};
 pub use params::{latest, serve_params};
 pub use pubsub::{Drops, Handler, Pub, Sub};
+pub use raw::{RawPub, RawSample, RawSub};
 pub use session::{Bus, open};
 pub use stop::{Stop, ctrl_c, router, stopped, wait_stop};
 pub use throttle::Throttled;

@@ -52,10 +52,21 @@ impl Bus {
     /// waits in a batch: every message is sent at once (Zenoh `express`), the lowest latency
     /// for veer's small, periodic messages.
     pub async fn publisher<M: Message>(&self, topic: &Topic<M>) -> Result<Pub<M>, BusError> {
+        self.publisher_with(topic, CongestionControl::Drop).await
+    }
+
+    /// A typed publisher that never drops: on congestion it waits (Zenoh `Block`). For
+    /// lockstep runs, whose every message must reach every subscriber (a recorder among
+    /// them) for the run to be repeatable; real-time control paths use [`Bus::publisher`].
+    pub async fn reliable_publisher<M: Message>(&self, topic: &Topic<M>) -> Result<Pub<M>, BusError> {
+        self.publisher_with(topic, CongestionControl::Block).await
+    }
+
+    async fn publisher_with<M: Message>(&self, topic: &Topic<M>, cc: CongestionControl) -> Result<Pub<M>, BusError> {
         let publisher = self
             .session
             .declare_publisher(topic.key().to_string())
-            .congestion_control(CongestionControl::Drop)
+            .congestion_control(cc)
             .express(true)
             .await
             .map_err(zerr)?;

@@ -32,11 +32,20 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
     initial.validate().map_err(|e| anyhow!("--obstacle-rate-hz: {e}"))?;
     let params = Arc::new(Mutex::new(initial));
     let _params_task = bus::serve_params(&bus, "perceive", params.clone(), PerceiveParams::validate).await?;
-    let obstacles_pub = bus.publisher(&cell::OBSTACLES.topic(&c)).await?;
-    let skeleton_pub = bus.publisher(&cell::SKELETON.topic(&c)).await?;
-    let mut target_pubs = Vec::new();
+    // Lockstep: nothing may be lost on the way to any subscriber (a recorder replays it).
+    let lockstep = args.common.lockstep;
+    let (obstacles_pub, skeleton_pub, mut target_pubs) = if lockstep {
+        (
+            bus.reliable_publisher(&cell::OBSTACLES.topic(&c)).await?,
+            bus.reliable_publisher(&cell::SKELETON.topic(&c)).await?,
+            Vec::new(),
+        )
+    } else {
+        (bus.publisher(&cell::OBSTACLES.topic(&c)).await?, bus.publisher(&cell::SKELETON.topic(&c)).await?, Vec::new())
+    };
     for n in &names {
-        target_pubs.push(bus.publisher(&arm::TARGET.topic(&c, n)).await?);
+        let t = arm::TARGET.topic(&c, n);
+        target_pubs.push(if lockstep { bus.reliable_publisher(&t).await? } else { bus.publisher(&t).await? });
     }
     let out = Arc::new(Mutex::new(PerceiveOut {
         source,
@@ -54,7 +63,6 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
     // The clock is the simulator's: perception answers the states of the first arm. The
     // token says "alive" once subscribed: whoever waits for it may publish the first state.
     let clock = arm::STATE.topic(&c, &names[0]);
-    let lockstep = args.common.lockstep;
     let kind = args.source.to_possible_value().map_or_else(String::new, |v| v.get_name().to_string());
     if lockstep {
         let mut states = bus.queue_subscriber(&clock, 256).await?;

@@ -1,0 +1,74 @@
+//! Messages by name, for tools that carry bytes they did not make (the MCAP recorder and
+//! replay): which message type a key carries, and the check of bytes against a type named
+//! at run time.
+
+use crate::{
+    ArmCommand, ArmState, Contacts, ControllerStatus, DecodeError, Message, ObstacleSet, Skeleton, TaskTargetMsg,
+    decode,
+};
+
+/// Every message type's name (`Message::TYPE_NAME`), the MCAP schema names.
+pub const TYPE_NAMES: [&str; 7] = [
+    ObstacleSet::TYPE_NAME,
+    Skeleton::TYPE_NAME,
+    TaskTargetMsg::TYPE_NAME,
+    ArmState::TYPE_NAME,
+    ArmCommand::TYPE_NAME,
+    ControllerStatus::TYPE_NAME,
+    Contacts::TYPE_NAME,
+];
+
+/// The message type a key `veer/<cell>/<suffix>` carries (the topic table), by name.
+pub fn type_of_key(key: &str) -> Option<&'static str> {
+    let mut parts = key.split('/');
+    if parts.next() != Some("veer") {
+        return None;
+    }
+    let _cell = parts.next()?;
+    let rest: Vec<&str> = parts.collect();
+    Some(match rest.as_slice() {
+        ["perception", "obstacles"] => ObstacleSet::TYPE_NAME,
+        ["perception", "skeleton"] => Skeleton::TYPE_NAME,
+        ["sim", "contacts"] => Contacts::TYPE_NAME,
+        ["arm", _, "target"] => TaskTargetMsg::TYPE_NAME,
+        ["arm", _, "state"] => ArmState::TYPE_NAME,
+        ["arm", _, "command"] => ArmCommand::TYPE_NAME,
+        ["arm", _, "status"] => ControllerStatus::TYPE_NAME,
+        _ => return None,
+    })
+}
+
+fn stamp<M: Message>(bytes: &[u8], f: fn(&M) -> u64) -> Result<u64, DecodeError> {
+    decode::<M>(bytes).map(|m| f(&m))
+}
+
+/// Decode and validate `bytes` as the message type `type_name`; its stamp (ns).
+pub fn check_named(type_name: &str, bytes: &[u8]) -> Result<u64, DecodeError> {
+    match type_name {
+        n if n == ObstacleSet::TYPE_NAME => stamp::<ObstacleSet>(bytes, |m| m.stamp_ns),
+        n if n == Skeleton::TYPE_NAME => stamp::<Skeleton>(bytes, |m| m.stamp_ns),
+        n if n == TaskTargetMsg::TYPE_NAME => stamp::<TaskTargetMsg>(bytes, |m| m.stamp_ns),
+        n if n == ArmState::TYPE_NAME => stamp::<ArmState>(bytes, |m| m.stamp_ns),
+        n if n == ArmCommand::TYPE_NAME => stamp::<ArmCommand>(bytes, |m| m.stamp_ns),
+        n if n == ControllerStatus::TYPE_NAME => stamp::<ControllerStatus>(bytes, |m| m.stamp_ns),
+        n if n == Contacts::TYPE_NAME => stamp::<Contacts>(bytes, |m| m.stamp_ns),
+        other => Err(DecodeError::UnknownType(other.to_string())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_name_their_types_and_bytes_are_checked_by_name() {
+        assert_eq!(type_of_key("veer/lab/arm/left/target"), Some("veer.TaskTarget"));
+        assert_eq!(type_of_key("veer/lab/perception/skeleton"), Some("veer.Skeleton"));
+        assert_eq!(type_of_key("veer/lab/health/sim"), None);
+        assert_eq!(type_of_key("other/lab/sim/contacts"), None);
+        let t = TaskTargetMsg::new(42, crate::TargetKind::None);
+        assert_eq!(check_named("veer.TaskTarget", &crate::encode(&t)), Ok(42));
+        assert!(matches!(check_named("veer.ArmState", &crate::encode(&t)), Err(DecodeError::Malformed { .. })));
+        assert_eq!(check_named("foo.Bar", &[]), Err(DecodeError::UnknownType("foo.Bar".into())));
+    }
+}
