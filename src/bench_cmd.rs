@@ -38,6 +38,10 @@ enum BenchCommand {
         /// what it costs the loop.
         #[arg(long, value_name = "FILE.rrd")]
         view: Option<std::path::PathBuf>,
+        /// Also record every topic of the cell (`veer record -o FILE.mcap`) on the same bus,
+        /// to see what recording costs the loop.
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<std::path::PathBuf>,
     },
     /// How late this machine wakes a thread that sleeps to a periodic deadline, as the
     /// real-time simulator does: if this is often more than a period, expect watchdog holds
@@ -140,8 +144,8 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             }
             Ok(())
         }),
-        BenchCommand::Loop { rate_hz, duration_s, scenario, view } => {
-            bench_loop(rate_hz, duration_s, &scenario, view.as_deref())
+        BenchCommand::Loop { rate_hz, duration_s, scenario, view, record } => {
+            bench_loop(rate_hz, duration_s, &scenario, view.as_deref(), record.as_deref())
         }
         BenchCommand::Clock { rate_hz, duration_s } => bench_clock(rate_hz, duration_s),
     }?)
@@ -205,6 +209,7 @@ fn bench_loop(
     duration_s: f64,
     scenario_name: &str,
     view: Option<&std::path::Path>,
+    record: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     let s = scenario::catalog::load(scenario_name)?;
     let setup = scenario::build(&s)?;
@@ -223,6 +228,10 @@ fn bench_loop(
                 let p = path.to_string_lossy();
                 Some(child(&["view", "--scenario", scenario_name, "--save", &p, "--connect", &ep, "--cell", &cell])?)
             }
+            None => None,
+        };
+        let _record = match record {
+            Some(path) => Some(child(&["record", "-o", &path.to_string_lossy(), "--connect", &ep, "--cell", &cell])?),
             None => None,
         };
         let mut core = simulator::SimCore::new(setup.world, rate_hz, s.substeps);

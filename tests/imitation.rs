@@ -25,16 +25,19 @@ fn num(m: &Value, key: &str) -> f64 {
     m[key].as_f64().unwrap_or_else(|| panic!("metrics.json has no number {key}: {m}"))
 }
 
-/// The imitation scenario with avoidance switched off in effect (thresholds of 1–2 mm), as
-/// a scenario file beside the test's output.
-fn without_avoidance(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(common::repo().join("scenarios/dual-lwr-imitation.toml")).unwrap();
+/// Scenario `name` with avoidance switched off in effect (thresholds of 1–2 mm; `d_i` was
+/// `d_i`), as a scenario file beside the test's output.
+fn without_avoidance(name: &str, d_i: &str, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(common::repo().join(format!("scenarios/{name}.toml"))).unwrap();
     let text = text
-        .replace("name = \"dual-lwr-imitation\"", "name = \"dual-lwr-imitation-off\"")
+        .replace(&format!("name = \"{name}\""), &format!("name = \"{name}-off\""))
         .replace("d_m_m = 0.1", "d_m_m = 0.002")
-        .replace("d_i_m = 0.2", "d_i_m = 0.004")
+        .replace(&format!("d_i_m = {d_i}"), "d_i_m = 0.004")
         .replace("d_b_m = 0.01", "d_b_m = 0.001");
-    assert!(text.contains("d_i_m = 0.004"), "the scenario's thresholds moved: update this test");
+    assert!(
+        text.contains("d_i_m = 0.004") && text.contains("d_m_m = 0.002"),
+        "the scenario's thresholds moved: update this test"
+    );
     std::fs::create_dir_all(dir).unwrap();
     let path = dir.join("off.toml");
     std::fs::write(&path, text).unwrap();
@@ -60,10 +63,25 @@ fn the_arms_imitate_and_never_come_closer_than_d_b() {
 
     // The same motion without avoidance brings the arms closer than d_b: avoidance is what
     // keeps them apart.
-    let off = without_avoidance(&common::tmp("imitation", "off-file"));
+    let off = without_avoidance("dual-lwr-imitation", "0.2", &common::tmp("imitation", "off-file"));
     let m_off = run(off.to_str().unwrap(), &common::tmp("imitation", "off"), &[]);
     let closest_off = num(&m_off, "min_inter_arm_distance_m");
     assert!(closest_off < d_b, "without avoidance the arms stay {closest_off} m apart: the test shows nothing");
+}
+
+#[test]
+fn a_robot_keeps_clear_of_a_persons_swinging_arm() {
+    // The person's limbs are capsule obstacles of the world: the recorded distance is to them.
+    let m = run("lwr-person", &common::tmp("imitation", "person"), &[]);
+    let closest = num(&m, "min_distance_m");
+    assert!(closest >= 0.01, "the arm came {closest} m close to the person, below d_b = 10 mm");
+    assert_eq!(m["aborted"], false);
+    assert_eq!(num(&m, "max_contact_force_n"), 0.0, "no contact with the person");
+    let off = without_avoidance("lwr-person", "0.35", &common::tmp("imitation", "person-off-file"));
+    let m_off = run(off.to_str().unwrap(), &common::tmp("imitation", "person-off"), &[]);
+    let closest_off = num(&m_off, "min_distance_m");
+    assert!(closest_off < 0.0, "without avoidance the person's arm passes through the robot's: {closest_off} m");
+    assert!(num(&m_off, "max_contact_force_n") > 0.0, "and the simulator feels it");
 }
 
 #[test]

@@ -44,31 +44,65 @@ const LIMBS: [(BodyJoint, BodyJoint, usize); 5] = [
     (BodyJoint::RightElbow, BodyJoint::RightWrist, 1),
 ];
 
-/// Capsule obstacles of the limbs of `sk` seen with enough confidence, appended to `out`;
-/// `velocity_m_s` of each is the midpoint's change since `previous` over `dt_s` (0 without).
-pub fn limb_obstacles(sk: &Skeleton, p: &LimbParams, previous: Option<(&Skeleton, f64)>, out: &mut Vec<ObstacleMsg>) {
+/// Number of limbs a person has here.
+pub const LIMB_COUNT: usize = LIMBS.len();
+
+/// One limb as a capsule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limb {
+    /// Obstacle id: `first_id + 8 · person + k`.
+    pub id: u32,
+    /// Centre (m).
+    pub center_m: Vector3<f64>,
+    /// Rotation taking z to the limb's axis.
+    pub rotation: UnitQuaternion<f64>,
+    /// Half the length between the joints (m).
+    pub half_length_m: f64,
+    /// Radius (m).
+    pub radius_m: f64,
+}
+
+fn segment(s: &Skeleton, p: &LimbParams, a: BodyJoint, b: BodyJoint) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let (a, b) = (s.joint(a)?, s.joint(b)?);
+    (a.confidence >= p.min_confidence && b.confidence >= p.min_confidence)
+        .then(|| (Vector3::from(a.position_m), Vector3::from(b.position_m)))
+}
+
+/// The limbs of `sk` seen with enough confidence.
+pub fn limbs(sk: &Skeleton, p: &LimbParams) -> Vec<Limb> {
     let radii = [p.upper_arm_radius_m, p.forearm_radius_m, p.torso_radius_m];
-    let seg = |s: &Skeleton, a: BodyJoint, b: BodyJoint| -> Option<(Vector3<f64>, Vector3<f64>)> {
-        let (a, b) = (s.joint(a)?, s.joint(b)?);
-        (a.confidence >= p.min_confidence && b.confidence >= p.min_confidence)
-            .then(|| (Vector3::from(a.position_m), Vector3::from(b.position_m)))
-    };
+    let mut out = Vec::with_capacity(LIMBS.len());
     for (k, (a, b, r)) in LIMBS.into_iter().enumerate() {
-        let Some((pa, pb)) = seg(sk, a, b) else { continue };
-        let mid = (pa + pb) * 0.5;
+        let Some((pa, pb)) = segment(sk, p, a, b) else { continue };
         let axis = pb - pa;
-        let len = axis.norm();
-        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &axis)
+        let rotation = UnitQuaternion::rotation_between(&Vector3::z(), &axis)
             .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
-        let velocity = previous
-            .and_then(|(s, dt)| Some((seg(s, a, b)?, dt)))
-            .filter(|(_, dt)| *dt > 0.0)
-            .map_or(Vector3::zeros(), |((qa, qb), dt)| (mid - (qa + qb) * 0.5) / dt);
-        out.push(ObstacleMsg {
+        out.push(Limb {
             id: p.first_id + 8 * sk.person_id + k as u32,
-            shape: ShapeMsg::Capsule { half_length_m: 0.5 * len, radius_m: radii[r] },
-            position_m: mid.into(),
-            orientation_xyzw: [rot.i, rot.j, rot.k, rot.w],
+            center_m: (pa + pb) * 0.5,
+            rotation,
+            half_length_m: 0.5 * axis.norm(),
+            radius_m: radii[r],
+        });
+    }
+    out
+}
+
+/// Capsule obstacles of the limbs of `sk` seen with enough confidence, appended to `out`;
+/// `velocity_m_s` of each is the centre's change since `previous` over `dt_s` (0 without).
+pub fn limb_obstacles(sk: &Skeleton, p: &LimbParams, previous: Option<(&Skeleton, f64)>, out: &mut Vec<ObstacleMsg>) {
+    let before = previous.filter(|(_, dt)| *dt > 0.0).map(|(s, dt)| (limbs(s, p), dt));
+    for l in limbs(sk, p) {
+        let velocity = before
+            .as_ref()
+            .and_then(|(ls, dt)| ls.iter().find(|o| o.id == l.id).map(|o| (l.center_m - o.center_m) / *dt))
+            .unwrap_or_else(Vector3::zeros);
+        let q = l.rotation;
+        out.push(ObstacleMsg {
+            id: l.id,
+            shape: ShapeMsg::Capsule { half_length_m: l.half_length_m, radius_m: l.radius_m },
+            position_m: l.center_m.into(),
+            orientation_xyzw: [q.i, q.j, q.k, q.w],
             velocity_m_s: velocity.into(),
         });
     }

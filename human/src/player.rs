@@ -104,6 +104,11 @@ impl BvhPlayer {
         Ok(Self { bvh, map, playback, placement, a: Vec::new(), b: Vec::new() })
     }
 
+    /// Cell time between two frames of the capture (s): its frame time over the speed.
+    pub fn frame_period_s(&self) -> f64 {
+        self.bvh.frame_time_s / self.playback.speed
+    }
+
     /// The capture.
     pub fn bvh(&self) -> &Bvh {
         &self.bvh

@@ -32,6 +32,7 @@ builtin![
     "dual-lwr-self-collision",
     "demo-dual-lwr",
     "dual-lwr-imitation",
+    "lwr-person",
 ];
 
 /// A built-in scenario by name, or a scenario file by path.

@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use sim::ArmModel;
 use sim::distance::{Obstacle, Shape};
 use sim::ik::{IkParams, solve_ik};
-use sim::world::{ContactParams, ControlMode, ObstaclePath, World, WorldArm, WorldError, WorldObstacle};
+use sim::world::{ContactParams, ControlMode, ObstaclePath, SampledPath, World, WorldArm, WorldError, WorldObstacle};
 
 use crate::path::{Reference, TaskPath};
 use crate::spec::{PathSpec, Scenario, ScenarioError};
@@ -73,6 +73,38 @@ fn path_of(p: &PathSpec) -> ObstaclePath {
     }
 }
 
+/// The person's limbs over `duration_s` of the capture, as world obstacles on sampled paths
+/// (one sample per capture frame): the simulator's contacts and the recorded distances see
+/// the person like any scripted obstacle, and perception reports them.
+fn limb_obstacles(mut player: human::BvhPlayer, p: &human::limbs::LimbParams, duration_s: f64) -> Vec<WorldObstacle> {
+    let dt = player.frame_period_s();
+    let n = (duration_s / dt).ceil() as usize + 1;
+    let mut samples: Vec<Vec<human::limbs::Limb>> = Vec::with_capacity(n);
+    for k in 0..n {
+        let Some(sk) = player.skeleton(k as f64 * dt, 0) else { break };
+        samples.push(human::limbs::limbs(&sk, p));
+    }
+    let Some(first) = samples.first() else { return Vec::new() };
+    first
+        .iter()
+        .enumerate()
+        .map(|(j, l)| {
+            let pose =
+                |l: &human::limbs::Limb| sim::Pose { r: l.rotation.to_rotation_matrix().into_inner(), p: l.center_m };
+            let poses: Vec<sim::Pose> = samples.iter().filter_map(|s| s.get(j)).map(pose).collect();
+            WorldObstacle {
+                obstacle: Obstacle {
+                    id: l.id,
+                    shape: Shape::Capsule { half_length_m: l.half_length_m, radius_m: l.radius_m },
+                    pose: pose(l),
+                },
+                path: ObstaclePath::Sampled(std::sync::Arc::new(SampledPath { dt_s: dt, poses, looping: false })),
+                force_sensor: false,
+            }
+        })
+        .collect()
+}
+
 /// Set `scenario` up: validate it, scale the models, put every arm on the start of its
 /// path (IK for Cartesian tasks with `solve_ik`), place the obstacles.
 pub fn build(scenario: &Scenario) -> Result<Setup, SetupError> {
@@ -107,7 +139,15 @@ pub fn build(scenario: &Scenario) -> Result<Setup, SetupError> {
         world_arms.push(WorldArm::new(model.clone(), &q0, mode));
         models.push(model);
     }
-    let obstacles: Vec<WorldObstacle> = scenario
+    let human = match &scenario.human {
+        None => None,
+        Some(h) => Some(HumanSetup {
+            player: h.player(scenario.dir.as_deref()).map_err(|e| invalid(format!("[human] {e}")))?,
+            imitation: h.imitation,
+            limbs: h.limbs,
+        }),
+    };
+    let mut obstacles: Vec<WorldObstacle> = scenario
         .obstacles
         .iter()
         .enumerate()
@@ -124,6 +164,11 @@ pub fn build(scenario: &Scenario) -> Result<Setup, SetupError> {
             force_sensor: o.force_sensor,
         })
         .collect();
+    if let Some(h) = &human
+        && let Some(p) = &h.limbs
+    {
+        obstacles.extend(limb_obstacles(h.player.clone(), p, scenario.duration_s));
+    }
     let c = &scenario.contact;
     let contact = ContactParams {
         stiffness_n_m: c.stiffness_n_m,
@@ -134,13 +179,5 @@ pub fn build(scenario: &Scenario) -> Result<Setup, SetupError> {
     let world = World::new(world_arms, obstacles.clone(), contact)
         .map_err(|source| SetupError::World { scenario: scenario.name.clone(), source })?;
     let tasks = scenario.arms.iter().map(|a| a.task.clone()).collect();
-    let human = match &scenario.human {
-        None => None,
-        Some(h) => Some(HumanSetup {
-            player: h.player(scenario.dir.as_deref()).map_err(|e| invalid(format!("[human] {e}")))?,
-            imitation: h.imitation,
-            limbs: h.limbs,
-        }),
-    };
     Ok(Setup { world, models, obstacles, tasks, human })
 }

@@ -54,8 +54,48 @@ impl Default for ContactParams {
     }
 }
 
-/// A scripted obstacle trajectory (the obstacle frame's origin moves, orientation fixed).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A pose trajectory sampled at a fixed period (a person's limb from a motion capture):
+/// positions interpolated linearly, orientations spherically, between samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampledPath {
+    /// Time between samples (s).
+    pub dt_s: f64,
+    /// The poses, from t = 0.
+    pub poses: Vec<Pose>,
+    /// Start again after the last sample (else the last pose is held).
+    pub looping: bool,
+}
+
+impl SampledPath {
+    /// Pose and velocity at `t_s`.
+    pub fn at(&self, t_s: f64) -> (Pose, Vector3<f64>) {
+        let n = self.poses.len();
+        if n == 0 || self.dt_s.is_nan() || self.dt_s <= 0.0 {
+            return (Pose::IDENTITY, Vector3::zeros());
+        }
+        let f = (t_s.max(0.0) / self.dt_s).max(0.0);
+        let (k, alpha, moving) = if self.looping {
+            let f = f % n as f64;
+            (f.floor() as usize % n, f.fract(), true)
+        } else if f >= (n - 1) as f64 {
+            (n - 1, 0.0, false)
+        } else {
+            (f.floor() as usize, f.fract(), true)
+        };
+        let next = if self.looping { (k + 1) % n } else { (k + 1).min(n - 1) };
+        let (a, b) = (&self.poses[k], &self.poses[next]);
+        let p = a.p * (1.0 - alpha) + b.p * alpha;
+        let qa = nalgebra::UnitQuaternion::from_matrix(&a.r);
+        let qb = nalgebra::UnitQuaternion::from_matrix(&b.r);
+        let r = qa.try_slerp(&qb, alpha, 1e-9).unwrap_or(qa).to_rotation_matrix().into_inner();
+        let v = if moving { (b.p - a.p) / self.dt_s } else { Vector3::zeros() };
+        (Pose { r, p }, v)
+    }
+}
+
+/// A scripted obstacle trajectory (the obstacle frame's origin moves, orientation fixed;
+/// a sampled path turns the obstacle too).
+#[derive(Debug, Clone, PartialEq)]
 pub enum ObstaclePath {
     /// Does not move.
     Static,
@@ -79,13 +119,31 @@ pub enum ObstaclePath {
         /// Period (s).
         period_s: f64,
     },
+    /// Poses sampled over time (the initial pose is ignored).
+    Sampled(std::sync::Arc<SampledPath>),
 }
 
 impl ObstaclePath {
-    /// Offset from the initial position and velocity at time `t_s`.
+    /// World pose and velocity at `t_s` of an obstacle that starts at `initial`.
+    pub fn pose(&self, initial: &Pose, t_s: f64) -> (Pose, Vector3<f64>) {
+        match self {
+            ObstaclePath::Sampled(s) => s.at(t_s),
+            _ => {
+                let (off, vel) = self.offset(t_s);
+                (Pose { r: initial.r, p: initial.p + off }, vel)
+            }
+        }
+    }
+
+    /// Offset from the initial position and velocity at time `t_s` (a sampled path: from
+    /// its first sample).
     pub fn offset(&self, t_s: f64) -> (Vector3<f64>, Vector3<f64>) {
         use std::f64::consts::TAU;
         match *self {
+            ObstaclePath::Sampled(ref s) => {
+                let (p, v) = s.at(t_s);
+                (p.p - s.poses.first().map_or(p.p, |f| f.p), v)
+            }
             ObstaclePath::Static => (Vector3::zeros(), Vector3::zeros()),
             ObstaclePath::Linear { velocity_m_s } => (velocity_m_s * t_s, velocity_m_s),
             ObstaclePath::Oscillate { amplitude_m, period_s } => {
@@ -269,8 +327,7 @@ impl World {
     /// World pose and velocity of obstacle `i` at the current time.
     pub fn obstacle_state(&self, i: usize) -> (Pose, Vector3<f64>) {
         let o = &self.obstacles[i];
-        let (off, vel) = o.path.offset(self.t_s);
-        (Pose { r: o.obstacle.pose.r, p: o.obstacle.pose.p + off }, vel)
+        o.path.pose(&o.obstacle.pose, self.t_s)
     }
 
     /// The obstacles at the current time, prepared for distance queries.

@@ -52,6 +52,9 @@ pub(crate) enum Feed {
 pub(crate) fn choose(args: &PerceiveArgs, s: &scenario::Scenario, source: &mut ScenarioSource) -> anyhow::Result<Feed> {
     check_flags(args)?;
     let (playback, placement) = s.human.as_ref().map_or_else(Default::default, |h| (h.playback, h.placement));
+    if args.source != SourceKind::Scenario {
+        source.go_live(s.human.as_ref().and_then(|h| h.limbs));
+    }
     match args.source {
         SourceKind::Scenario => Ok(Feed::None),
         SourceKind::Bvh => {

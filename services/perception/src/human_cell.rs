@@ -39,7 +39,9 @@ impl HumanCell {
         Some(Self {
             player: setup.human.as_ref().map(|h| h.player.clone()),
             imitators,
-            limbs: setup.human.as_ref().and_then(|h| h.limbs),
+            // The capture's limbs are world obstacles on sampled paths (`scenario::build`),
+            // reported with the others; a live person's come from here (`set_limbs`).
+            limbs: None,
             newest: None,
             previous: None,
             dropped: 0,
@@ -49,6 +51,11 @@ impl HumanCell {
     /// A person without capture, imitating arms or limbs (skeletons are only passed on).
     pub fn bare() -> Self {
         Self { player: None, imitators: Vec::new(), limbs: None, newest: None, previous: None, dropped: 0 }
+    }
+
+    /// Publish the limbs of the skeletons observed as obstacles (a live person), or not.
+    pub fn set_limbs(&mut self, limbs: Option<LimbParams>) {
+        self.limbs = limbs;
     }
 
     /// Replace the capture (`--source bvh FILE`), or drop it (`None`: skeletons come from

@@ -46,6 +46,14 @@ impl ScenarioSource {
         self.human.as_mut()
     }
 
+    /// The person comes from a live source (another capture, a tracker, a camera): the
+    /// scenario capture's limbs (the obstacles on sampled paths) are no longer reported, the
+    /// live person's are, with `limbs` (the scenario's `[human.limbs]`), if any.
+    pub fn go_live(&mut self, limbs: Option<human::limbs::LimbParams>) {
+        self.obstacles.retain(|o| !matches!(o.path, sim::world::ObstaclePath::Sampled(_)));
+        self.human_or_insert().set_limbs(limbs);
+    }
+
     /// The person, made bare ([`HumanCell::bare`]) when there was none.
     pub fn human_or_insert(&mut self) -> &mut HumanCell {
         self.human.get_or_insert_with(HumanCell::bare)
@@ -62,12 +70,12 @@ impl ScenarioSource {
             .obstacles
             .iter()
             .map(|o| {
-                let (off, vel) = o.path.offset(t_s);
+                let (pose, vel) = o.path.pose(&o.obstacle.pose, t_s);
                 ObstacleMsg {
                     id: o.obstacle.id,
                     shape: ShapeMsg::from(&o.obstacle.shape),
-                    position_m: (o.obstacle.pose.p + off).into(),
-                    orientation_xyzw: quaternion_xyzw(&o.obstacle.pose.r),
+                    position_m: pose.p.into(),
+                    orientation_xyzw: quaternion_xyzw(&pose.r),
                     velocity_m_s: vel.into(),
                 }
             })
