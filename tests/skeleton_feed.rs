@@ -105,9 +105,11 @@ fn udp_lines_become_skeletons_and_targets_and_bad_lines_are_survived() {
         sender.send_to(line(0.0).as_bytes(), &udp).unwrap();
         let sk = skeletons.next_timeout(Duration::from_secs(5)).await.expect("a skeleton from the good line");
         assert_eq!((sk.person_id, sk.source.as_str()), (3, "test-tracker"));
-        // Kinect names in veer's words, y-up turned z-up: the right shoulder at y = −0.18 m.
+        // Kinect names in veer's words, y-up turned z-up and placed as the scenario's person
+        // (at (1.2, 0.5, 0), turned by π): the right shoulder (−0.18, 1.45, 0) at
+        // (1.2, 0.5 + 0.18, 1.45).
         let rs = sk.joint(BodyJoint::RightShoulder).unwrap().position_m;
-        assert!((rs[1] + 0.18).abs() < 1e-9 && (rs[2] - 1.45).abs() < 1e-9, "{rs:?}");
+        assert!((rs[0] - 1.2).abs() < 1e-6 && (rs[1] - 0.68).abs() < 1e-6 && (rs[2] - 1.45).abs() < 1e-9, "{rs:?}");
         assert!(sk.joint(BodyJoint::Pelvis).is_some() && sk.joint(BodyJoint::Neck).is_some());
         // The person raises the right arm: the left robot's target (it follows the right arm,
         // joint 2 from flexion) moves towards it, within the velocity limit of 1.5 rad/s.
@@ -128,10 +130,24 @@ fn udp_lines_become_skeletons_and_targets_and_bad_lines_are_survived() {
         let fastest = steps.iter().copied().fold(0.0, f64::max);
         assert!(fastest <= 1.5 * 0.01 + 1e-9, "a target step of {fastest} rad in 10 ms");
         assert!(q2.last().unwrap() - q2[0] > 0.3, "raising the arm moved joint 2: {q2:?}");
-        // The tracker stops: after max_age_s (0.5 s) the target is withdrawn.
+        // A skeleton with fewer joints (no right wrist): a skeleton, but not one the right
+        // arm's robot can follow; its target holds (no jump), then goes stale.
+        let few = r#"{"person": 3, "joints": {"SpineBase": [0, 1.0, 0], "SpineShoulder": [0, 1.5, 0], "ShoulderRight": [-0.18, 1.45, 0], "ElbowRight": [-0.18, 1.45, 0.28]}}"#;
+        while skeletons.try_next().is_some() {}
+        sender.send_to(few.as_bytes(), &udp).unwrap();
+        let sk = skeletons.next_timeout(Duration::from_secs(5)).await.expect("the short skeleton is published");
+        assert!(sk.joint(BodyJoint::RightWrist).is_none());
+        let held = *q2.last().unwrap();
+        // The tracker stops: after max_age_s (0.5 s) the target is withdrawn; until then it
+        // moves on from where it was by at most the velocity limit.
+        let mut last = held;
         for k in 101..=200u64 {
             clock.put(&state(k, k as f64 * 0.01)).await.unwrap();
-            let _ = targets.next_timeout(Duration::from_secs(5)).await.expect("targets keep answering");
+            let t = targets.next_timeout(Duration::from_secs(5)).await.expect("targets keep answering");
+            if let TargetKind::Joint { q_rad, .. } = t.target {
+                assert!((q_rad[1] - last).abs() <= 1.5 * 0.01 + 1e-9, "a jump after the short skeleton");
+                last = q_rad[1];
+            }
         }
         clock.put(&state(201, 2.01)).await.unwrap();
         let t = targets.next_timeout(Duration::from_secs(5)).await.unwrap();

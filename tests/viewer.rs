@@ -169,6 +169,38 @@ fn veer_view_records_the_services_with_events() {
 }
 
 #[test]
+fn veer_up_shows_the_person_beside_the_imitating_robots() {
+    if !have_rerun() {
+        return;
+    }
+    // The default of `veer up` is the imitation experiment; --save writes what --spawn shows.
+    let dir = common::tmp("viewer", "up-imitation");
+    let rrd_path = dir.join("up.rrd");
+    let out = veer()
+        .args(["up", "--lockstep", "--duration-s", "1", "--out"])
+        .arg(&dir)
+        .arg("--save")
+        .arg(&rrd_path)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["scenario"], "dual-lwr-imitation");
+    let (rows, _) = rrd(&rrd_path);
+    // The person's skeleton in the 3D scene, beside both arms.
+    for e in ["/world/human/joints", "/world/human/bones", "/world/left/links", "/world/right/links"] {
+        assert!(rows.get(e).is_some_and(|&n| n >= 10), "{e}: {:?}", rows.get(e));
+    }
+    // Desired against actual joint angles, one sample per step of each arm.
+    for arm in ["left", "right"] {
+        let target = rows.get(&format!("/plots/{arm}/q/target")).copied().unwrap_or(0);
+        let actual = rows.get(&format!("/plots/{arm}/q/fraction")).copied().unwrap_or(0);
+        assert!(target >= 400 && actual >= 400, "{arm}: {target} targets, {actual} states plotted for 500 steps");
+    }
+}
+
+#[test]
 fn up_with_spawn_and_no_viewer_says_how_to_install_it() {
     let out = veer().env("PATH", "/nonexistent").args(["up", "--spawn", "--duration-s", "0.1"]).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);

@@ -44,8 +44,8 @@ const SIDECAR: &str = include_str!("../../../tools/camera/pose_sidecar.py");
 pub(crate) enum Feed {
     /// Nothing (the scenario's or `--bvh`'s capture is played at the states' times).
     None,
-    /// A tracker's lines.
-    Lines(Lines),
+    /// A tracker's lines, placed in the cell by the scenario's `[human] placement`.
+    Lines(Lines, Placement),
 }
 
 /// Set the person's source up from the flags.
@@ -76,7 +76,7 @@ pub(crate) fn choose(args: &PerceiveArgs, s: &scenario::Scenario, source: &mut S
                 _ => return Err(anyhow!("--source skeleton-json needs one of --udp ADDR or --stdin")),
             };
             person(source).set_player(None);
-            Ok(Feed::Lines(lines))
+            Ok(Feed::Lines(lines, placement))
         }
         SourceKind::Camera => {
             let camera = args.camera.clone().ok_or_else(|| anyhow!("--source camera needs --camera SRC"))?;
@@ -84,7 +84,7 @@ pub(crate) fn choose(args: &PerceiveArgs, s: &scenario::Scenario, source: &mut S
                 std::env::var_os("VEER_CAMERA_PYTHON").map_or_else(|| "python3".into(), std::path::PathBuf::from)
             });
             person(source).set_player(None);
-            Ok(Feed::Lines(Lines::Camera { python, source: camera }))
+            Ok(Feed::Lines(Lines::Camera { python, source: camera }, placement))
         }
     }
 }
@@ -96,9 +96,13 @@ fn person(source: &mut ScenarioSource) -> &mut HumanCell {
 
 /// Read `lines` on a thread until `stop`; each good line becomes a skeleton of the person
 /// at the cell's current time.
-pub(crate) fn spawn(lines: Lines, out: Arc<Mutex<PerceiveOut>>, stop: Stop) -> std::thread::JoinHandle<()> {
+pub(crate) fn spawn(
+    lines: Lines,
+    placement: Placement,
+    out: Arc<Mutex<PerceiveOut>>,
+    stop: Stop,
+) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
-        let placement = Placement::default();
         let mut reader = LineReader { out, placement, bad: 0, failed: Throttled::new() };
         let result = match &lines {
             Lines::Udp(addr) => reader.udp(*addr, &stop),

@@ -19,6 +19,10 @@ pub struct HumanCell {
     newest: Option<(Skeleton, f64)>,
     previous: Option<(Skeleton, f64)>,
     dropped: u64,
+    /// The person the arms follow and when they were last seen: the first person seen,
+    /// until they are gone for `max_age_s` (then whoever is seen next).
+    following: Option<(u32, f64)>,
+    max_age_s: f64,
 }
 
 impl HumanCell {
@@ -45,12 +49,23 @@ impl HumanCell {
             newest: None,
             previous: None,
             dropped: 0,
+            following: None,
+            max_age_s: params.max_age_s,
         })
     }
 
     /// A person without capture, imitating arms or limbs (skeletons are only passed on).
     pub fn bare() -> Self {
-        Self { player: None, imitators: Vec::new(), limbs: None, newest: None, previous: None, dropped: 0 }
+        Self {
+            player: None,
+            imitators: Vec::new(),
+            limbs: None,
+            newest: None,
+            previous: None,
+            dropped: 0,
+            following: None,
+            max_age_s: ImitationParams::default().max_age_s,
+        }
     }
 
     /// Publish the limbs of the skeletons observed as obstacles (a live person), or not.
@@ -72,11 +87,16 @@ impl HumanCell {
         self.newest.as_ref().map(|(s, _)| s)
     }
 
-    /// A skeleton from any source, seen at cell time `t_s`.
+    /// A skeleton from any source, seen at cell time `t_s`. The imitating arms follow one
+    /// person: the first seen, until they are gone for `max_age_s`.
     pub fn observe(&mut self, sk: Skeleton, t_s: f64) {
-        for im in self.imitators.iter_mut().flatten() {
-            if let Observed::Dropped(_) = im.observe(&sk, t_s) {
-                self.dropped += 1;
+        let other = self.following.is_some_and(|(p, seen)| p != sk.person_id && t_s - seen <= self.max_age_s);
+        if !other {
+            self.following = Some((sk.person_id, t_s));
+            for im in self.imitators.iter_mut().flatten() {
+                if let Observed::Dropped(_) = im.observe(&sk, t_s) {
+                    self.dropped += 1;
+                }
             }
         }
         self.previous = self.newest.take();
@@ -115,5 +135,34 @@ impl HumanCell {
         let (Some(p), Some((sk, t))) = (&self.limbs, &self.newest) else { return };
         let previous = self.previous.as_ref().map(|(s, t0)| (s, t - t0));
         limb_obstacles(sk, p, previous, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_arms_follow_one_person_until_they_are_gone() {
+        let s = scenario::catalog::load("dual-lwr-imitation").unwrap();
+        let setup = scenario::build(&s).unwrap();
+        let mut cell = HumanCell::of(&setup).unwrap();
+        cell.set_player(None);
+        let mut player = setup.human.as_ref().unwrap().player.clone();
+        let person = |id: u32, t: f64, player: &mut BvhPlayer| {
+            let mut sk = player.skeleton(t, ns(t)).unwrap();
+            sk.person_id = id;
+            sk
+        };
+        cell.observe(person(5, 0.0, &mut player), 0.0);
+        assert_eq!(cell.following.map(|f| f.0), Some(5));
+        // Someone else in view while person 5 is: published, not followed.
+        cell.observe(person(7, 0.1, &mut player), 0.1);
+        assert_eq!(cell.following, Some((5, 0.0)));
+        assert_eq!(cell.newest().map(|s| s.person_id), Some(7), "still the newest skeleton");
+        // Person 5 gone for longer than max_age_s: person 7 is followed.
+        cell.observe(person(7, 1.0, &mut player), 1.0);
+        assert_eq!(cell.following, Some((7, 1.0)));
+        assert!(matches!(cell.target(0, 1.0).map(|t| t.target), Some(TargetKind::Joint { .. })));
     }
 }

@@ -57,7 +57,7 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
         failed: Throttled::new(),
     }));
     let _feed_task = match feed {
-        Feed::Lines(lines) => Some(feed::spawn(lines, out.clone(), stop.clone())),
+        Feed::Lines(lines, placement) => Some(feed::spawn(lines, placement, out.clone(), stop.clone())),
         Feed::None => None,
     };
     // The clock is the simulator's: perception answers the states of the first arm. The
@@ -88,6 +88,7 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
         wait_stop(stop).await;
         drop(handler);
     }
-    tracing::info!("perception stopped");
+    let dropped = lock(&out).source.human().map_or(0, |h| h.dropped());
+    tracing::info!(skeletons_not_followed = dropped, "perception stopped");
     Ok(())
 }
