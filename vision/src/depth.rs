@@ -1,0 +1,498 @@
+//! The Kinect path: a depth frame (16-bit, mm) → points in the robot frame (the camera's
+//! intrinsics and pose, [`crate::camera`]) → the workspace crop (an axis-aligned box) →
+//! the **robot self-filter** (points within `self_margin_m` of the surface of one of the
+//! arms' capsules at the current state are the robot, not an obstacle) → voxel
+//! downsampling (the centroid of the points in each `voxel_m` cube) → Euclidean clusters
+//! (voxels closer than `cluster_tolerance_m` are connected; a grid of that cell size makes
+//! the neighbour search constant time) → obstacles with ids and velocities from a 3-D
+//! tracker ([`crate::track`]).
+//!
+//! A depth camera sees only the front of an object: each cluster's volume is its visible
+//! surface swept `hidden_depth_m` further along the viewing rays. The obstacle is that
+//! volume's axis-aligned box, bounding sphere, or convex hull (of at most 64 of its
+//! extreme points), as `shape` says.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use nalgebra::Vector3;
+use protocol::{ObstacleMsg, ShapeMsg};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{Camera, Capsule};
+use crate::frame::{DepthFrame, FrameError};
+use crate::track::{Measurement, OutOfOrder, TrackParams, Tracker};
+
+/// The shape reported for a cluster.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClusterShape {
+    /// The axis-aligned bounding box.
+    #[default]
+    Box,
+    /// The bounding sphere about the centroid.
+    Sphere,
+    /// The convex hull of extreme points.
+    Hull,
+}
+
+/// Tunables of the depth pipeline (the `[depth]` table of a perception configuration).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DepthParams {
+    /// Nearest range used (m). Default 0.4 (the Kinect v1's minimum).
+    pub min_range_m: f64,
+    /// Farthest range used (m). Default 4.
+    pub max_range_m: f64,
+    /// Workspace crop, lower corner (m, robot frame). Default (−1.5, −1.5, 0.02): above the
+    /// floor or table the robots stand on.
+    pub crop_min_m: [f64; 3],
+    /// Workspace crop, upper corner (m). Default (1.5, 1.5, 2).
+    pub crop_max_m: [f64; 3],
+    /// Points within this distance of an arm capsule's surface are the robot (m). Default 0.03.
+    pub self_margin_m: f64,
+    /// Voxel edge (m). Default 0.02.
+    pub voxel_m: f64,
+    /// Voxels closer than this are one cluster (m). Default 0.045 (diagonal neighbours of
+    /// 2 cm voxels connect, a 1 cm gap does not split an object).
+    pub cluster_tolerance_m: f64,
+    /// Clusters with fewer voxels are noise. Default 4.
+    pub min_cluster_voxels: usize,
+    /// At most this many clusters, the largest first. Default 64.
+    pub max_clusters: usize,
+    /// Assumed depth of what the camera cannot see behind a surface (m). Default 0.05.
+    pub hidden_depth_m: f64,
+    /// Reported shape. Default box.
+    pub shape: ClusterShape,
+    /// Use every n-th pixel in u and v. Default 1.
+    pub stride_px: u32,
+    /// Cluster tracking (ids and velocities); its `id_base` defaults to 2000 here.
+    pub track: TrackParams,
+}
+
+impl Default for DepthParams {
+    fn default() -> Self {
+        Self {
+            min_range_m: 0.4,
+            max_range_m: 4.0,
+            crop_min_m: [-1.5, -1.5, 0.02],
+            crop_max_m: [1.5, 1.5, 2.0],
+            self_margin_m: 0.03,
+            voxel_m: 0.02,
+            cluster_tolerance_m: 0.045,
+            min_cluster_voxels: 4,
+            max_clusters: 64,
+            hidden_depth_m: 0.05,
+            shape: ClusterShape::Box,
+            stride_px: 1,
+            track: TrackParams {
+                gate_m: 0.1,
+                min_hits: 1,
+                occluded_area_ratio: 0.0,
+                id_base: 2000,
+                ..TrackParams::default()
+            },
+        }
+    }
+}
+
+impl DepthParams {
+    /// Check every value; the message names the offending one.
+    pub fn validate(&self) -> Result<(), String> {
+        self.track.validate()?;
+        for (name, v) in [
+            ("min_range_m", self.min_range_m),
+            ("voxel_m", self.voxel_m),
+            ("cluster_tolerance_m", self.cluster_tolerance_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v} must be positive and finite"));
+            }
+        }
+        for (name, v) in [("self_margin_m", self.self_margin_m), ("hidden_depth_m", self.hidden_depth_m)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} = {v} must be finite and not negative"));
+            }
+        }
+        if !(self.max_range_m.is_finite() && self.max_range_m > self.min_range_m) {
+            return Err(format!("max_range_m = {} must exceed min_range_m = {}", self.max_range_m, self.min_range_m));
+        }
+        for i in 0..3 {
+            if !(self.crop_min_m[i].is_finite()
+                && self.crop_max_m[i].is_finite()
+                && self.crop_min_m[i] < self.crop_max_m[i])
+            {
+                return Err(format!(
+                    "crop_min_m {:?} must lie below crop_max_m {:?}",
+                    self.crop_min_m, self.crop_max_m
+                ));
+            }
+        }
+        if self.stride_px == 0 {
+            return Err("stride_px must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// What became of one pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u8)]
+pub enum PixelClass {
+    /// No reading, out of range, or skipped by the stride.
+    #[default]
+    None = 0,
+    /// Outside the workspace crop.
+    Cropped = 1,
+    /// The robot (removed by the self-filter).
+    Robot = 2,
+    /// Kept: an obstacle candidate.
+    Kept = 3,
+}
+
+/// A point of the output cloud (for the viewer).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CloudLabel {
+    /// The robot.
+    Robot,
+    /// Kept but in no cluster (noise, too small).
+    Noise,
+    /// Of the obstacle with this id.
+    Obstacle(u32),
+}
+
+/// What one depth frame gave.
+#[derive(Debug, Clone, Default)]
+pub struct DepthOutput {
+    /// The obstacles (robot frame).
+    pub obstacles: Vec<ObstacleMsg>,
+    /// The voxel centroids (m, robot frame), robot voxels included.
+    pub cloud_m: Vec<[f32; 3]>,
+    /// The label of each cloud point.
+    pub labels: Vec<CloudLabel>,
+    /// Pixels with a reading in range.
+    pub points: usize,
+    /// Of those, inside the crop.
+    pub in_crop: usize,
+    /// Of those, the robot.
+    pub robot: usize,
+}
+
+/// A fast hasher for voxel keys (a multiplicative hash; keys are already well spread).
+#[derive(Default)]
+struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0 ^ *b as u64).wrapping_mul(0x100_0000_01B3);
+        }
+    }
+    fn write_u64(&mut self, k: u64) {
+        self.0 = (k ^ (k >> 29)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    }
+}
+
+type KeyMap<V> = HashMap<u64, V, BuildHasherDefault<KeyHasher>>;
+
+fn key(c: [i64; 3]) -> u64 {
+    let m = (1u64 << 21) - 1;
+    ((c[0] as u64) & m) | (((c[1] as u64) & m) << 21) | (((c[2] as u64) & m) << 42)
+}
+
+fn cell(p: &Vector3<f64>, size: f64) -> [i64; 3] {
+    [(p.x / size).floor() as i64, (p.y / size).floor() as i64, (p.z / size).floor() as i64]
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Voxel {
+    sum: Vector3<f64>,
+    n: u32,
+    robot: bool,
+}
+
+/// Depth frames in, obstacles out; keeps its buffers and cluster tracks between frames.
+#[derive(Debug, Clone)]
+pub struct DepthPipeline {
+    camera: Camera,
+    params: DepthParams,
+    pixel_class: Vec<PixelClass>,
+    voxels: KeyMap<usize>,
+    voxel_list: Vec<Voxel>,
+    grid: KeyMap<Vec<usize>>,
+    cluster_of: Vec<u32>,
+    tracker: Tracker<3>,
+    meas: Vec<Measurement<3>>,
+    clusters: Vec<Vec<usize>>,
+    out: DepthOutput,
+}
+
+impl DepthPipeline {
+    /// A pipeline for `camera` (its intrinsics set the frame size).
+    pub fn new(camera: Camera, params: DepthParams) -> Result<Self, String> {
+        camera.intrinsics.validate()?;
+        params.validate()?;
+        let tracker = Tracker::new(params.track.clone());
+        Ok(Self {
+            camera,
+            params,
+            pixel_class: Vec::new(),
+            voxels: KeyMap::default(),
+            voxel_list: Vec::new(),
+            grid: KeyMap::default(),
+            cluster_of: Vec::new(),
+            tracker,
+            meas: Vec::new(),
+            clusters: Vec::new(),
+            out: DepthOutput::default(),
+        })
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// What became of each pixel in the last frame (row-major).
+    pub fn pixel_classes(&self) -> &[PixelClass] {
+        &self.pixel_class
+    }
+
+    /// Process the frame taken at `stamp_ns` with the robot's capsules at that time.
+    pub fn process(
+        &mut self,
+        frame: &DepthFrame,
+        stamp_ns: u64,
+        robot: &[Capsule],
+    ) -> Result<&DepthOutput, DepthError> {
+        let k = self.camera.intrinsics;
+        frame.check("depth frame", k.width_px, k.height_px)?;
+        let p = &self.params;
+        let (rot, t) = (self.camera.pose.rotation.matrix(), self.camera.pose.position_m);
+        let (lo, hi) = (Vector3::from(p.crop_min_m), Vector3::from(p.crop_max_m));
+        let bounds: Vec<(Vector3<f64>, Vector3<f64>)> = robot.iter().map(|c| c.bounds(p.self_margin_m)).collect();
+        let (min_mm, max_mm) = ((p.min_range_m * 1e3).ceil() as u16, (p.max_range_m * 1e3).min(65535.0) as u16);
+        self.pixel_class.clear();
+        self.pixel_class.resize(frame.mm.len(), PixelClass::None);
+        self.voxels.clear();
+        self.voxel_list.clear();
+        let (mut points, mut in_crop, mut robot_n) = (0, 0, 0);
+        let s = p.stride_px;
+        for v in (0..k.height_px).step_by(s as usize) {
+            let yc = (v as f64 + 0.5 - k.cy_px) / k.fy_px;
+            let row = (v * k.width_px) as usize;
+            for u in (0..k.width_px).step_by(s as usize) {
+                let d = frame.mm[row + u as usize];
+                if d == 0 || d < min_mm || d > max_mm {
+                    continue;
+                }
+                points += 1;
+                let z = d as f64 * 1e-3;
+                let pc = Vector3::new((u as f64 + 0.5 - k.cx_px) / k.fx_px * z, yc * z, z);
+                let pr = rot * pc + t;
+                let idx = row + u as usize;
+                if (0..3).any(|i| pr[i] < lo[i] || pr[i] > hi[i]) {
+                    self.pixel_class[idx] = PixelClass::Cropped;
+                    continue;
+                }
+                in_crop += 1;
+                let is_robot = robot.iter().zip(&bounds).any(|(c, (bl, bh))| {
+                    (0..3).all(|i| pr[i] >= bl[i] && pr[i] <= bh[i])
+                        && c.segment_distance(&pr) <= c.radius_m + p.self_margin_m
+                });
+                self.pixel_class[idx] = if is_robot { PixelClass::Robot } else { PixelClass::Kept };
+                robot_n += usize::from(is_robot);
+                let kv = key(cell(&pr, p.voxel_m));
+                let n = self.voxel_list.len();
+                let vi = *self.voxels.entry(kv ^ u64::from(is_robot) << 63).or_insert(n);
+                if vi == n {
+                    self.voxel_list.push(Voxel { sum: Vector3::zeros(), n: 0, robot: is_robot });
+                }
+                let vx = &mut self.voxel_list[vi];
+                vx.sum += pr;
+                vx.n += 1;
+            }
+        }
+        self.cluster(stamp_ns)?;
+        let out = &mut self.out;
+        out.points = points;
+        out.in_crop = in_crop;
+        out.robot = robot_n;
+        Ok(&self.out)
+    }
+
+    fn cluster(&mut self, stamp_ns: u64) -> Result<(), DepthError> {
+        let p = &self.params;
+        let tol = p.cluster_tolerance_m;
+        self.grid.clear();
+        let centroid = |v: &Voxel| v.sum / v.n as f64;
+        for (i, v) in self.voxel_list.iter().enumerate() {
+            if !v.robot {
+                self.grid.entry(key(cell(&centroid(v), tol))).or_default().push(i);
+            }
+        }
+        self.cluster_of.clear();
+        self.cluster_of.resize(self.voxel_list.len(), u32::MAX);
+        self.clusters.clear();
+        let mut stack = Vec::new();
+        for seed in 0..self.voxel_list.len() {
+            if self.voxel_list[seed].robot || self.cluster_of[seed] != u32::MAX {
+                continue;
+            }
+            let c = self.clusters.len() as u32;
+            let mut members = Vec::new();
+            self.cluster_of[seed] = c;
+            stack.push(seed);
+            while let Some(i) = stack.pop() {
+                members.push(i);
+                let pi = centroid(&self.voxel_list[i]);
+                let g = cell(&pi, tol);
+                for dx in -1..=1 {
+                    for dy in -1..=1 {
+                        for dz in -1..=1 {
+                            let Some(list) = self.grid.get(&key([g[0] + dx, g[1] + dy, g[2] + dz])) else { continue };
+                            for &j in list {
+                                if self.cluster_of[j] == u32::MAX
+                                    && (centroid(&self.voxel_list[j]) - pi).norm_squared() <= tol * tol
+                                {
+                                    self.cluster_of[j] = c;
+                                    stack.push(j);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            self.clusters.push(members);
+        }
+        // Largest first; small ones are noise.
+        let mut order: Vec<usize> =
+            (0..self.clusters.len()).filter(|&c| self.clusters[c].len() >= p.min_cluster_voxels).collect();
+        order.sort_by(|&a, &b| self.clusters[b].len().cmp(&self.clusters[a].len()).then(a.cmp(&b)));
+        order.truncate(p.max_clusters);
+        self.meas.clear();
+        for &c in &order {
+            let (sum, n) = self.clusters[c]
+                .iter()
+                .fold((Vector3::zeros(), 0u32), |(s, n), &i| (s + self.voxel_list[i].sum, n + self.voxel_list[i].n));
+            let m = sum / n.max(1) as f64;
+            self.meas.push(Measurement {
+                class: 0,
+                position_m: m.into(),
+                area_m2: self.clusters[c].len() as f64,
+                clipped: false,
+            });
+        }
+        self.tracker.update(stamp_ns, &self.meas)?;
+        let mut id_of = vec![None; self.clusters.len()];
+        let out = &mut self.out;
+        out.obstacles.clear();
+        for t in self.tracker.reported() {
+            let Some(mi) = t.measurement else { continue };
+            let c = order[mi];
+            id_of[c] = Some(t.id);
+            let (shape, position) = shape_of(p, &self.camera, &self.clusters[c], &self.voxel_list);
+            out.obstacles.push(ObstacleMsg {
+                id: t.id,
+                shape,
+                position_m: position.into(),
+                orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                velocity_m_s: t.velocity_m_s.into(),
+            });
+        }
+        out.cloud_m.clear();
+        out.labels.clear();
+        for (i, v) in self.voxel_list.iter().enumerate() {
+            let c = centroid(v);
+            out.cloud_m.push([c.x as f32, c.y as f32, c.z as f32]);
+            out.labels.push(if v.robot {
+                CloudLabel::Robot
+            } else {
+                match id_of.get(self.cluster_of[i] as usize).copied().flatten() {
+                    Some(id) => CloudLabel::Obstacle(id),
+                    None => CloudLabel::Noise,
+                }
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The shape of a cluster's swept volume, and its position.
+fn shape_of(p: &DepthParams, camera: &Camera, members: &[usize], voxels: &[Voxel]) -> (ShapeMsg, Vector3<f64>) {
+    let eye = camera.pose.position_m;
+    let half_voxel = p.voxel_m / 2.0;
+    let swept = members.iter().flat_map(|&i| {
+        let c = voxels[i].sum / voxels[i].n as f64;
+        let ray = (c - eye).normalize();
+        [c, c + ray * p.hidden_depth_m]
+    });
+    match p.shape {
+        ClusterShape::Box => {
+            let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+            for q in swept {
+                lo = lo.inf(&q);
+                hi = hi.sup(&q);
+            }
+            let half = (hi - lo) / 2.0 + Vector3::repeat(half_voxel);
+            (ShapeMsg::Box { half_extents_m: half.into() }, (lo + hi) / 2.0)
+        }
+        ClusterShape::Sphere => {
+            let pts: Vec<Vector3<f64>> = swept.collect();
+            let c = pts.iter().sum::<Vector3<f64>>() / pts.len().max(1) as f64;
+            let r = pts.iter().map(|q| (q - c).norm()).fold(0.0, f64::max) + half_voxel;
+            (ShapeMsg::Sphere { radius_m: r }, c)
+        }
+        ClusterShape::Hull => {
+            let pts: Vec<Vector3<f64>> = swept.collect();
+            let c = pts.iter().sum::<Vector3<f64>>() / pts.len().max(1) as f64;
+            // Extreme points along 26 directions (cube faces, edges, corners), deduplicated.
+            let mut idx: Vec<usize> = Vec::new();
+            for dx in -1i32..=1 {
+                for dy in -1i32..=1 {
+                    for dz in -1i32..=1 {
+                        if (dx, dy, dz) == (0, 0, 0) {
+                            continue;
+                        }
+                        let d = Vector3::new(dx as f64, dy as f64, dz as f64);
+                        if let Some((i, _)) = pts.iter().enumerate().max_by(|a, b| a.1.dot(&d).total_cmp(&b.1.dot(&d)))
+                        {
+                            idx.push(i);
+                        }
+                    }
+                }
+            }
+            idx.sort_unstable();
+            idx.dedup();
+            let mut hull: Vec<[f64; 3]> = idx.iter().map(|&i| (pts[i] - c).into()).collect();
+            if hull.len() < 4 {
+                // Too few distinct extremes for a solid: a voxel-sized box around them.
+                let h = half_voxel;
+                hull = (0..8)
+                    .map(|b| {
+                        [
+                            if b & 1 == 0 { -h } else { h },
+                            if b & 2 == 0 { -h } else { h },
+                            if b & 4 == 0 { -h } else { h },
+                        ]
+                    })
+                    .collect();
+            }
+            (ShapeMsg::Hull { points_m: hull }, c)
+        }
+    }
+}
+
+/// Why a depth frame was not used.
+#[derive(Debug, thiserror::Error)]
+pub enum DepthError {
+    /// The frame does not fit the camera, or has no reading.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    /// Frames out of order.
+    #[error(transparent)]
+    Order(#[from] OutOfOrder),
+}

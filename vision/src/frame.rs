@@ -1,0 +1,213 @@
+//! Frames in and out: colour (PNG or JPEG, decoded to RGB8) and depth (16-bit grey PNG, one
+//! millimetre per count, 0 = no reading — the Kinect's convention). Every failure says what
+//! was wrong with which input; nothing here panics on bad bytes.
+
+use image::{ImageBuffer, ImageEncoder, ImageFormat, Luma, RgbImage};
+
+/// A depth frame: `mm[v·width + u]` is the range along the optical axis in millimetres, 0
+/// where the sensor has no reading.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DepthFrame {
+    /// Width (px).
+    pub width_px: u32,
+    /// Height (px).
+    pub height_px: u32,
+    /// Depth per pixel (mm), row-major.
+    pub mm: Vec<u16>,
+}
+
+/// What was wrong with a frame.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// The bytes are not an image this build reads.
+    #[error("{what}: cannot decode {len} bytes: {source}")]
+    Decode {
+        /// Which input.
+        what: String,
+        /// Its length.
+        len: usize,
+        /// The decoder's reason.
+        #[source]
+        source: image::ImageError,
+    },
+    /// Another size than the pipeline was configured for.
+    #[error("{what}: frame is {got_w} × {got_h} px, the camera is configured for {want_w} × {want_h} px")]
+    Size {
+        /// Which input.
+        what: String,
+        /// Width found.
+        got_w: u32,
+        /// Height found.
+        got_h: u32,
+        /// Width expected.
+        want_w: u32,
+        /// Height expected.
+        want_h: u32,
+    },
+    /// A depth frame that is not 16-bit grey.
+    #[error("{what}: a depth frame must be a 16-bit grey PNG, this one is {kind:?}")]
+    NotDepth {
+        /// Which input.
+        what: String,
+        /// Its colour type.
+        kind: image::ColorType,
+    },
+    /// A depth frame without a single reading.
+    #[error("{what}: depth frame of {pixels} px has no reading (all zero)")]
+    NoReading {
+        /// Which input.
+        what: String,
+        /// Pixels.
+        pixels: usize,
+    },
+    /// Pixel data of the wrong length.
+    #[error("{what}: {got} values for a {w} × {h} frame")]
+    Length {
+        /// Which input.
+        what: String,
+        /// Values given.
+        got: usize,
+        /// Width.
+        w: u32,
+        /// Height.
+        h: u32,
+    },
+    /// Encoding failed (out of memory, an I/O error).
+    #[error("encoding {what}: {source}")]
+    Encode {
+        /// What was encoded.
+        what: &'static str,
+        /// Cause.
+        #[source]
+        source: image::ImageError,
+    },
+}
+
+impl DepthFrame {
+    /// A frame from its values; the length must be `width × height`.
+    pub fn new(width_px: u32, height_px: u32, mm: Vec<u16>) -> Result<Self, FrameError> {
+        if mm.len() != width_px as usize * height_px as usize {
+            return Err(FrameError::Length { what: "depth frame".into(), got: mm.len(), w: width_px, h: height_px });
+        }
+        Ok(Self { width_px, height_px, mm })
+    }
+
+    /// Pixels with a reading.
+    pub fn valid(&self) -> usize {
+        self.mm.iter().filter(|&&d| d != 0).count()
+    }
+
+    /// Refuse another size, or a frame with no reading at all.
+    pub fn check(&self, what: &str, width_px: u32, height_px: u32) -> Result<(), FrameError> {
+        check_size(what, (self.width_px, self.height_px), (width_px, height_px))?;
+        if self.valid() == 0 {
+            return Err(FrameError::NoReading { what: what.into(), pixels: self.mm.len() });
+        }
+        Ok(())
+    }
+}
+
+/// Refuse a frame of another size than configured.
+pub fn check_size(what: &str, got: (u32, u32), want: (u32, u32)) -> Result<(), FrameError> {
+    if got != want {
+        return Err(FrameError::Size { what: what.into(), got_w: got.0, got_h: got.1, want_w: want.0, want_h: want.1 });
+    }
+    Ok(())
+}
+
+/// Decode a PNG or JPEG colour frame (any colour type, converted to RGB8).
+pub fn decode_color(what: &str, bytes: &[u8]) -> Result<RgbImage, FrameError> {
+    let img = image::load_from_memory(bytes).map_err(|source| FrameError::Decode {
+        what: what.into(),
+        len: bytes.len(),
+        source,
+    })?;
+    Ok(img.to_rgb8())
+}
+
+/// Decode a 16-bit grey PNG depth frame.
+pub fn decode_depth(what: &str, bytes: &[u8]) -> Result<DepthFrame, FrameError> {
+    let img = image::load_from_memory_with_format(bytes, ImageFormat::Png).map_err(|source| FrameError::Decode {
+        what: what.into(),
+        len: bytes.len(),
+        source,
+    })?;
+    let kind = img.color();
+    let image::DynamicImage::ImageLuma16(buf) = img else {
+        return Err(FrameError::NotDepth { what: what.into(), kind });
+    };
+    let (w, h) = buf.dimensions();
+    DepthFrame::new(w, h, buf.into_raw())
+}
+
+/// Encode a colour frame as PNG (lossless: what the tests and recorded folders use).
+pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, FrameError> {
+    let mut out = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut out)
+        .write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
+        .map_err(|source| FrameError::Encode { what: "PNG colour frame", source })?;
+    Ok(out)
+}
+
+/// Encode a colour frame as JPEG of `quality` (1–100).
+pub fn encode_jpeg(img: &RgbImage, quality: u8) -> Result<Vec<u8>, FrameError> {
+    let mut out = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100))
+        .write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
+        .map_err(|source| FrameError::Encode { what: "JPEG colour frame", source })?;
+    Ok(out)
+}
+
+/// Encode a depth frame as a 16-bit grey PNG.
+pub fn encode_depth(frame: &DepthFrame) -> Result<Vec<u8>, FrameError> {
+    let buf: ImageBuffer<Luma<u16>, &[u16]> =
+        ImageBuffer::from_raw(frame.width_px, frame.height_px, frame.mm.as_slice()).ok_or(FrameError::Length {
+            what: "depth frame".into(),
+            got: frame.mm.len(),
+            w: frame.width_px,
+            h: frame.height_px,
+        })?;
+    let mut out = Vec::new();
+    let bytes: Vec<u8> = buf.as_raw().iter().flat_map(|d| d.to_ne_bytes()).collect();
+    image::codecs::png::PngEncoder::new(&mut out)
+        .write_image(&bytes, frame.width_px, frame.height_px, image::ExtendedColorType::L16)
+        .map_err(|source| FrameError::Encode { what: "PNG depth frame", source })?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn depth_round_trips_through_png() {
+        let mm: Vec<u16> = (0..12u16).map(|i| i * 1000 + 7).collect();
+        let f = DepthFrame::new(4, 3, mm).expect("frame");
+        let back = decode_depth("test", &encode_depth(&f).expect("encode")).expect("decode");
+        assert_eq!(back, f);
+    }
+
+    #[test]
+    fn colour_png_is_not_a_depth_frame() {
+        let img = RgbImage::from_pixel(3, 2, image::Rgb([1, 2, 3]));
+        let e = decode_depth("x.png", &encode_png(&img).expect("png")).expect_err("colour");
+        assert!(e.to_string().contains("16-bit grey"), "{e}");
+    }
+
+    #[test]
+    fn corrupt_jpeg_is_a_clear_error() {
+        let img = RgbImage::from_pixel(32, 32, image::Rgb([200, 30, 30]));
+        let mut jpeg = encode_jpeg(&img, 90).expect("jpeg");
+        jpeg.truncate(jpeg.len() / 3);
+        let e = decode_color("frame-0007.jpg", &jpeg).expect_err("truncated");
+        assert!(e.to_string().starts_with("frame-0007.jpg: cannot decode"), "{e}");
+    }
+
+    #[test]
+    fn all_zero_depth_and_wrong_size_are_refused() {
+        let f = DepthFrame::new(4, 3, vec![0; 12]).expect("frame");
+        assert!(matches!(f.check("d", 4, 3), Err(FrameError::NoReading { pixels: 12, .. })));
+        assert!(matches!(f.check("d", 640, 480), Err(FrameError::Size { got_w: 4, want_w: 640, .. })));
+        assert!(DepthFrame::new(4, 3, vec![1; 11]).is_err());
+    }
+}
