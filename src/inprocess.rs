@@ -38,11 +38,14 @@ impl Exchange<SimCore> for InProcess<'_> {
         if let Some(sk) = self.source.play(t) {
             self.observer.skeleton(sk);
         }
-        let obstacles = self.source.obstacles(t);
         self.states.clear();
         self.targets.clear();
         for a in 0..arms {
             self.states.push(sim.state(a));
+            self.source.set_state(a, &self.states[a].q_rad);
+        }
+        let obstacles = self.source.obstacles(t);
+        for a in 0..arms {
             self.targets.push(self.source.target(a, t));
         }
         self.observer.obstacles(&obstacles);
@@ -91,7 +94,9 @@ pub fn run_observed(
     let arms = cores.len();
     let mut ex = InProcess {
         cores,
-        source: ScenarioSource::of(&setup),
+        source: ScenarioSource::of(scenario, &setup).map_err(|message| {
+            scenario::SetupError::from(scenario::ScenarioError::Invalid { scenario: scenario.name.clone(), message })
+        })?,
         observer,
         states: Vec::with_capacity(arms),
         targets: Vec::with_capacity(arms),

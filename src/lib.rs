@@ -8,6 +8,7 @@
 //! in `viewer`. See `ARCHITECTURE.md` for the layers.
 
 pub mod bench_cmd;
+pub mod calibrate_cmd;
 pub mod inprocess;
 pub mod model_cmd;
 pub mod scenario_cmd;

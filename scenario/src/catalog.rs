@@ -21,6 +21,7 @@ builtin![
     "fig10-tf",
     "fig12-vf",
     "fig15-velocity",
+    "fig15-camera",
     "fig17-cf-stiff",
     "fig17-cf-medium",
     "fig17-cf-compliant",
@@ -29,10 +30,12 @@ builtin![
     "fig19-vf-1",
     "fig19-vf-2",
     "fig19-vf-3",
+    "fig19-vf-3-camera",
     "dual-lwr-self-collision",
     "demo-dual-lwr",
     "dual-lwr-imitation",
     "lwr-person",
+    "dual-lwr-depth",
 ];
 
 /// A built-in scenario by name, or a scenario file by path.

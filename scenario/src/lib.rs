@@ -11,6 +11,7 @@
 //! answering side of a run are the traits [`stepper::Plant`] and [`stepper::Exchange`],
 //! which the services implement.
 
+pub mod camera;
 pub mod catalog;
 pub mod cell;
 #[cfg(feature = "report")]

@@ -70,6 +70,10 @@ pub struct Scenario {
     /// it; its limbs can be obstacles).
     #[serde(default)]
     pub human: Option<HumanSpec>,
+    /// A simulated camera the obstacles are perceived through (none: the script is
+    /// reported as is).
+    #[serde(default)]
+    pub camera: Option<crate::camera::CameraSpec>,
     /// Plot settings.
     #[serde(default)]
     pub plot: PlotSpec,
@@ -410,6 +414,11 @@ impl Scenario {
             if o.position_m.iter().chain(o.rpy_rad.iter()).any(|v| !v.is_finite()) {
                 return bad(format!("obstacles[{i}]: position_m / rpy_rad must be finite"));
             }
+        }
+        if let Some(c) = &self.camera
+            && let Err(e) = c.validate()
+        {
+            return bad(format!("[camera] {e}"));
         }
         if let Some(h) = &self.human {
             if let Err(e) = h.imitation.validate() {

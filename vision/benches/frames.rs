@@ -26,6 +26,10 @@ fn colour(c: &mut Criterion) {
         scene.discs.push(Disc { center_m: [x, y], radius_m: 0.025, rgb });
     }
     scene.occluders.push(Capsule { a_m: Vector3::zeros(), b_m: Vector3::new(0.3, -0.2, 0.0), radius_m: 0.03 });
+    c.bench_function("render_table_640x480", |b| b.iter(|| black_box(render_table(&cam, black_box(&scene)))));
+    let mut no_blur = scene.clone();
+    no_blur.effects.blur_sigma_px = 0.0;
+    c.bench_function("render_table_640x480_no_blur", |b| b.iter(|| black_box(render_table(&cam, black_box(&no_blur)))));
     let img = render_table(&cam, &scene);
     let mut pipe = TablePipeline::new(TableParams::default(), cal).expect("pipeline");
     let mut stamp = 0u64;
@@ -65,6 +69,7 @@ fn depth(c: &mut Criterion) {
         noise_mm_at_1m: 1.5,
         seed: 1,
     };
+    c.bench_function("render_depth_640x480", |b| b.iter(|| black_box(render_depth(&cam, black_box(&scene)))));
     let (frame, _) = render_depth(&cam, &scene);
     let mut pipe = DepthPipeline::new(cam, DepthParams::default()).expect("pipeline");
     let mut stamp = 0u64;

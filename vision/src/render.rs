@@ -10,7 +10,7 @@
 //!
 //! Deterministic: the same scene and seed give the same bytes.
 
-use image::{Rgb, RgbImage};
+use image::RgbImage;
 use nalgebra::{Rotation3, Vector3};
 
 use crate::camera::{Camera, Capsule};
@@ -147,57 +147,186 @@ fn hit_box(
     (t0 <= t1 && t1 > 0.0).then_some(if t0 > 0.0 { t0 } else { t1 })
 }
 
-/// Render the table scene.
+/// The pixel box (u0, v0, u1, v1; inclusive) the axis-aligned box `lo`–`hi` can cover: the
+/// whole image when part of it is behind the camera, `None` when it is outside the image.
+fn pixel_box(camera: &Camera, lo: &Vector3<f64>, hi: &Vector3<f64>) -> Option<[u32; 4]> {
+    let k = camera.intrinsics;
+    let (w, h) = (k.width_px as f64, k.height_px as f64);
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for b in 0..8 {
+        let p = Vector3::new(
+            if b & 1 == 0 { lo.x } else { hi.x },
+            if b & 2 == 0 { lo.y } else { hi.y },
+            if b & 4 == 0 { lo.z } else { hi.z },
+        );
+        let Some([u, v]) = camera.project(&p) else { return Some([0, 0, k.width_px - 1, k.height_px - 1]) };
+        (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
+    }
+    if u1 < 0.0 || v1 < 0.0 || u0 >= w || v0 >= h {
+        return None;
+    }
+    let clamp = |x: f64, m: f64| x.floor().clamp(0.0, m - 1.0) as u32;
+    Some([clamp(u0 - 1.0, w), clamp(v0 - 1.0, h), clamp(u1 + 1.0, w), clamp(v1 + 1.0, h)])
+}
+
+/// Render the table scene. Each pixel tests only the discs and occluders whose projected
+/// boxes hold it (at most 64 of each are drawn), 2 × 2 supersampled; the others see the
+/// bare table.
 pub fn render_table(camera: &Camera, scene: &TableScene) -> RgbImage {
     let k = camera.intrinsics;
     let (w, h) = (k.width_px, k.height_px);
     let e = scene.effects;
-    let mut acc = vec![[0.0f64; 3]; (w * h) as usize];
-    const SUB: [f64; 2] = [0.25, 0.75];
-    for v in 0..h {
-        for u in 0..w {
-            let mut sum = [0.0; 3];
-            for sv in SUB {
-                for su in SUB {
-                    let (o, d) = camera.ray(u as f64 + su, v as f64 + sv);
-                    let t_occ =
-                        scene.occluders.iter().filter_map(|c| hit_capsule(&o, &d, c)).fold(f64::INFINITY, f64::min);
-                    let t_tab = hit_plane(&o, &d, scene.table_z_m).unwrap_or(f64::INFINITY);
-                    let rgb = if t_occ < t_tab {
-                        [92, 94, 100]
-                    } else if t_tab.is_finite() {
-                        let p = o + d * t_tab;
-                        scene
-                            .discs
-                            .iter()
-                            .rev()
-                            .find(|dc| {
-                                (p.x - dc.center_m[0]).powi(2) + (p.y - dc.center_m[1]).powi(2)
-                                    <= dc.radius_m * dc.radius_m
-                            })
-                            .map_or(scene.table_rgb, |dc| dc.rgb)
-                    } else {
-                        [40, 40, 40]
-                    };
-                    for c in 0..3 {
-                        sum[c] += rgb[c] as f64 / 4.0;
-                    }
+    let z = scene.table_z_m;
+    let (nd, no) = (scene.discs.len().min(64), scene.occluders.len().min(64));
+    // Per pixel, which discs (bit i) and occluders (bit i) may cover it.
+    let mut disc_bits = vec![0u64; (w * h) as usize];
+    let mut occ_bits = vec![0u64; (w * h) as usize];
+    let mark = |bits: &mut [u64], i: usize, lo: Vector3<f64>, hi: Vector3<f64>| {
+        if let Some([u0, v0, u1, v1]) = pixel_box(camera, &lo, &hi) {
+            for v in v0..=v1 {
+                for x in &mut bits[(v * w + u0) as usize..=(v * w + u1) as usize] {
+                    *x |= 1 << i;
                 }
             }
-            let light = 1.0 - e.lighting_falloff * (u as f64 / w as f64 + v as f64 / h as f64) / 2.0;
-            acc[(v * w + u) as usize] = sum.map(|x| x * light);
         }
+    };
+    for (i, d) in scene.discs.iter().take(nd).enumerate() {
+        let r = d.radius_m;
+        let (lo, hi) = (
+            Vector3::new(d.center_m[0] - r, d.center_m[1] - r, z),
+            Vector3::new(d.center_m[0] + r, d.center_m[1] + r, z),
+        );
+        mark(&mut disc_bits, i, lo, hi);
     }
+    for (i, c) in scene.occluders.iter().take(no).enumerate() {
+        let (lo, hi) = c.bounds(0.0);
+        mark(&mut occ_bits, i, lo, hi);
+    }
+    let sample = |u: f64, v: f64, discs: u64, occluders: u64| -> [f64; 3] {
+        let (o, d) = camera.ray(u, v);
+        let mut t_occ = f64::INFINITY;
+        let mut bits = occluders;
+        while bits != 0 {
+            let i = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            if let Some(t) = hit_capsule(&o, &d, &scene.occluders[i]) {
+                t_occ = t_occ.min(t);
+            }
+        }
+        let t_tab = hit_plane(&o, &d, z).unwrap_or(f64::INFINITY);
+        let rgb = if t_occ < t_tab {
+            [92, 94, 100]
+        } else if t_tab.is_finite() {
+            let p = o + d * t_tab;
+            // The last disc drawn is on top.
+            let mut top = scene.table_rgb;
+            let mut bits = discs;
+            while bits != 0 {
+                let i = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let dc = &scene.discs[i];
+                if (p.x - dc.center_m[0]).powi(2) + (p.y - dc.center_m[1]).powi(2) <= dc.radius_m * dc.radius_m {
+                    top = dc.rgb;
+                }
+            }
+            top
+        } else {
+            [40, 40, 40]
+        };
+        rgb.map(f64::from)
+    };
+    // Whether every ray meets the table (then a pixel of nothing is the table's colour): the
+    // rays that do form a half-plane of the image, so the four corners decide.
+    let all_table = [(0.0, 0.0), (w as f64, 0.0), (0.0, h as f64), (w as f64, h as f64)].iter().all(|&(u, v)| {
+        let (o, d) = camera.ray(u, v);
+        hit_plane(&o, &d, z).is_some()
+    });
+    let table = scene.table_rgb.map(f64::from);
     let mut rng = Rng::new(e.seed);
     let mut img = RgbImage::new(w, h);
-    for (i, px) in img.pixels_mut().enumerate() {
-        let a = acc[i];
-        *px = Rgb([0, 1, 2].map(|c| (a[c] + e.noise_sigma * rng.normal()).round().clamp(0.0, 255.0) as u8));
+    const SUB: [f64; 2] = [0.25, 0.75];
+    let out: &mut [u8] = &mut img;
+    for v in 0..h {
+        for u in 0..w {
+            let i = (v * w + u) as usize;
+            let (db, ob) = (disc_bits[i], occ_bits[i]);
+            let sum = if db != 0 || ob != 0 {
+                let mut sum = [0.0; 3];
+                for sv in SUB {
+                    for su in SUB {
+                        let rgb = sample(u as f64 + su, v as f64 + sv, db, ob);
+                        for c in 0..3 {
+                            sum[c] += rgb[c] * 0.25;
+                        }
+                    }
+                }
+                sum
+            } else if all_table {
+                table
+            } else {
+                sample(u as f64 + 0.5, v as f64 + 0.5, 0, 0)
+            };
+            let light = 1.0 - e.lighting_falloff * (u as f64 / w as f64 + v as f64 / h as f64) / 2.0;
+            for c in 0..3 {
+                out[3 * i + c] = (sum[c] * light + e.noise_sigma * rng.normal() + 0.5).clamp(0.0, 255.0) as u8;
+            }
+        }
     }
     if e.blur_sigma_px > 0.0 {
-        img = imageproc::filter::gaussian_blur_f32(&img, e.blur_sigma_px as f32);
+        blur(&mut img, e.blur_sigma_px);
     }
     img
+}
+
+/// A separable Gaussian blur of standard deviation `sigma_px` (kernel radius ⌈3σ⌉ up to 8,
+/// edges clamped, 16-bit fixed-point weights), in place.
+fn blur(img: &mut RgbImage, sigma_px: f64) {
+    let r = ((3.0 * sigma_px).ceil() as usize).clamp(1, 8);
+    let g: Vec<f64> =
+        (0..=2 * r).map(|i| (-((i as f64 - r as f64).powi(2)) / (2.0 * sigma_px * sigma_px)).exp()).collect();
+    let total: f64 = g.iter().sum();
+    let k: Vec<u32> = g.iter().map(|x| (x / total * 65536.0).round() as u32).collect();
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let pass = |src: &[u8], dst: &mut [u8], n: usize, stride: usize, lines: usize, step: usize| {
+        // `n` samples per line, `stride` bytes between samples, `step` between lines.
+        let clamp: Vec<usize> =
+            (0..n).flat_map(|x| (0..=2 * r).map(move |j| (x + j).saturating_sub(r).min(n - 1))).collect();
+        for line in 0..lines {
+            let base = line * step;
+            for x in 0..n {
+                let taps = &clamp[x * (2 * r + 1)..(x + 1) * (2 * r + 1)];
+                let mut acc = [1u32 << 15; 3];
+                for (kj, &xx) in k.iter().zip(taps) {
+                    let i = base + xx * stride;
+                    acc[0] += kj * src[i] as u32;
+                    acc[1] += kj * src[i + 1] as u32;
+                    acc[2] += kj * src[i + 2] as u32;
+                }
+                let i = base + x * stride;
+                for c in 0..3 {
+                    dst[i + c] = (acc[c] >> 16).min(255) as u8;
+                }
+            }
+        }
+    };
+    let mut tmp = vec![0u8; w * h * 3];
+    pass(img.as_raw(), &mut tmp, w, 3, h, 3 * w);
+    // Vertically, whole rows at a time (cache friendly).
+    let row = 3 * w;
+    let mut acc = vec![0u32; row];
+    let out: &mut [u8] = img;
+    for y in 0..h {
+        acc.fill(1 << 15);
+        for (j, kj) in k.iter().enumerate() {
+            let yy = (y + j).saturating_sub(r).min(h - 1);
+            for (a, &p) in acc.iter_mut().zip(&tmp[yy * row..(yy + 1) * row]) {
+                *a += kj * p as u32;
+            }
+        }
+        for (o, a) in out[y * row..(y + 1) * row].iter_mut().zip(&acc) {
+            *o = (a >> 16).min(255) as u8;
+        }
+    }
 }
 
 /// A solid seen by a depth camera.
@@ -251,50 +380,81 @@ pub mod label {
     pub const SOLID: u16 = 3;
 }
 
-/// Render the depth scene: the frame and the label of every pixel ([`label`]).
+impl Solid {
+    fn hit(&self, o: &Vector3<f64>, d: &Vector3<f64>) -> Option<f64> {
+        match self {
+            Solid::Sphere { center_m, radius_m } => hit_sphere(o, d, center_m, *radius_m),
+            Solid::Box { center_m, half_extents_m, rotation } => hit_box(o, d, center_m, half_extents_m, rotation),
+            Solid::Capsule(c) => hit_capsule(o, d, c),
+        }
+    }
+
+    fn bounds(&self) -> (Vector3<f64>, Vector3<f64>) {
+        match self {
+            Solid::Sphere { center_m, radius_m } => {
+                (center_m - Vector3::repeat(*radius_m), center_m + Vector3::repeat(*radius_m))
+            }
+            Solid::Box { center_m, half_extents_m, .. } => {
+                let r = Vector3::repeat(half_extents_m.norm());
+                (center_m - r, center_m + r)
+            }
+            Solid::Capsule(c) => c.bounds(0.0),
+        }
+    }
+}
+
+/// Render the depth scene: the frame and the label of every pixel ([`label`]). Each solid
+/// and link is ray cast only within its projected box, into a depth buffer.
 pub fn render_depth(camera: &Camera, scene: &DepthScene) -> (DepthFrame, Vec<u16>) {
     let k = camera.intrinsics;
     let (w, h) = (k.width_px, k.height_px);
+    let n = (w * h) as usize;
     let axis = camera.pose.rotation * Vector3::z();
-    let mut rng = Rng::new(scene.seed);
-    let mut mm = vec![0u16; (w * h) as usize];
-    let mut labels = vec![label::NONE; (w * h) as usize];
-    for v in 0..h {
-        for u in 0..w {
-            let (o, d) = camera.ray(u as f64 + 0.5, v as f64 + 0.5);
-            let mut best = (f64::INFINITY, label::NONE);
-            let mut take = |t: Option<f64>, l: u16| {
-                if let Some(t) = t
-                    && t < best.0
-                {
-                    best = (t, l);
-                }
-            };
-            for (i, s) in scene.solids.iter().enumerate() {
-                let t = match s {
-                    Solid::Sphere { center_m, radius_m } => hit_sphere(&o, &d, center_m, *radius_m),
-                    Solid::Box { center_m, half_extents_m, rotation } => {
-                        hit_box(&o, &d, center_m, half_extents_m, rotation)
-                    }
-                    Solid::Capsule(c) => hit_capsule(&o, &d, c),
-                };
-                take(t, label::SOLID + i as u16);
-            }
-            for c in &scene.robot {
-                take(hit_capsule(&o, &d, c), label::ROBOT);
-            }
-            if let Some(f) = scene.floor_z_m {
-                take(hit_plane(&o, &d, f), label::FLOOR);
-            }
-            if best.0.is_finite() {
-                let z = best.0 * d.dot(&axis);
-                let noisy = z * 1e3 + scene.noise_mm_at_1m * z * z * rng.normal();
-                let i = (v * w + u) as usize;
-                mm[i] = noisy.round().clamp(1.0, 65535.0) as u16;
-                labels[i] = best.1;
+    let mut t_best = vec![f64::INFINITY; n];
+    let mut labels = vec![label::NONE; n];
+    let rays: Vec<Vector3<f64>> =
+        (0..n).map(|i| camera.ray((i as u32 % w) as f64 + 0.5, (i as u32 / w) as f64 + 0.5).1).collect();
+    let o = camera.pose.position_m;
+    if let Some(f) = scene.floor_z_m {
+        for i in 0..n {
+            if let Some(t) = hit_plane(&o, &rays[i], f) {
+                t_best[i] = t;
+                labels[i] = label::FLOOR;
             }
         }
     }
+    let items = scene
+        .solids
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (*s, label::SOLID + i as u16))
+        .chain(scene.robot.iter().map(|c| (Solid::Capsule(*c), label::ROBOT)));
+    for (solid, l) in items {
+        let (lo, hi) = solid.bounds();
+        let Some([u0, v0, u1, v1]) = pixel_box(camera, &lo, &hi) else { continue };
+        for v in v0..=v1 {
+            for u in u0..=u1 {
+                let i = (v * w + u) as usize;
+                if let Some(t) = solid.hit(&o, &rays[i])
+                    && t < t_best[i]
+                {
+                    t_best[i] = t;
+                    labels[i] = l;
+                }
+            }
+        }
+    }
+    let mut rng = Rng::new(scene.seed);
+    let mm = (0..n)
+        .map(|i| {
+            if !t_best[i].is_finite() {
+                return 0;
+            }
+            let z = t_best[i] * rays[i].dot(&axis);
+            let noisy = z * 1e3 + scene.noise_mm_at_1m * z * z * rng.normal();
+            noisy.round().clamp(1.0, 65535.0) as u16
+        })
+        .collect();
     (DepthFrame { width_px: w, height_px: h, mm }, labels)
 }
 
@@ -312,6 +472,58 @@ mod tests {
         assert!((hit_capsule(&o, &d, &end).expect("sphere") - 1.8).abs() < 1e-12);
         let miss = Capsule { a_m: Vector3::new(1.0, 1.0, 0.0), b_m: Vector3::new(2.0, 1.0, 0.0), radius_m: 0.1 };
         assert!(hit_capsule(&o, &d, &miss).is_none());
+    }
+
+    #[test]
+    fn culling_by_projected_boxes_changes_no_pixel() {
+        use crate::camera::{CameraPose, Intrinsics};
+        let pose =
+            CameraPose::look_at(Vector3::new(1.8, 0.3, 1.3), Vector3::new(0.3, 0.0, 0.45), Vector3::z()).expect("pose");
+        let cam = Camera { intrinsics: Intrinsics::KINECT_V1, pose };
+        let arm = [
+            Capsule { a_m: Vector3::new(0.0, 0.0, 0.0), b_m: Vector3::new(0.0, 0.0, 0.31), radius_m: 0.09 },
+            Capsule { a_m: Vector3::new(0.0, 0.0, 0.31), b_m: Vector3::new(0.35, 0.1, 0.8), radius_m: 0.07 },
+            Capsule { a_m: Vector3::new(0.35, 0.1, 0.8), b_m: Vector3::new(0.62, 0.0, 0.6), radius_m: 0.05 },
+        ];
+        let solids = vec![
+            Solid::Sphere { center_m: Vector3::new(0.5, 0.45, 0.5), radius_m: 0.1 },
+            Solid::Box {
+                center_m: Vector3::new(0.45, -0.3, 0.35),
+                half_extents_m: Vector3::new(0.06, 0.08, 0.1),
+                rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3),
+            },
+        ];
+        let scene = DepthScene {
+            solids: solids.clone(),
+            robot: arm.to_vec(),
+            floor_z_m: Some(0.0),
+            noise_mm_at_1m: 0.0,
+            seed: 1,
+        };
+        let (_, labels) = render_depth(&cam, &scene);
+        let k = cam.intrinsics;
+        let mut differ = 0;
+        for v in 0..k.height_px {
+            for u in 0..k.width_px {
+                let (o, d) = cam.ray(u as f64 + 0.5, v as f64 + 0.5);
+                let mut best = (hit_plane(&o, &d, 0.0).unwrap_or(f64::INFINITY), label::FLOOR);
+                if !best.0.is_finite() {
+                    best.1 = label::NONE;
+                }
+                for (i, s) in solids.iter().enumerate() {
+                    if let Some(t) = s.hit(&o, &d).filter(|&t| t < best.0) {
+                        best = (t, label::SOLID + i as u16);
+                    }
+                }
+                for c in &arm {
+                    if let Some(t) = hit_capsule(&o, &d, c).filter(|&t| t < best.0) {
+                        best = (t, label::ROBOT);
+                    }
+                }
+                differ += usize::from(labels[(v * k.width_px + u) as usize] != best.1);
+            }
+        }
+        assert_eq!(differ, 0, "{differ} pixels differ from brute-force ray casting");
     }
 
     #[test]

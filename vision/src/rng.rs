@@ -1,4 +1,5 @@
-//! A small deterministic generator for rendered noise (SplitMix64 and Box–Muller): the same
+//! A small deterministic generator for rendered noise (SplitMix64; near-normal deviates as
+//! the sum of four uniforms, Irwin–Hall, cheap enough for a deviate per pixel): the same
 //! seed gives the same frame on every machine, so scenario runs with a simulated camera are
 //! reproducible bit for bit.
 
@@ -19,16 +20,12 @@ impl Rng {
         z ^ (z >> 31)
     }
 
-    /// Uniform in [0, 1).
-    pub(crate) fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Standard normal (Box–Muller).
+    /// Zero mean, unit variance, nearly normal (bounded at ±2√3): four 16-bit uniforms from
+    /// one draw, summed.
     pub(crate) fn normal(&mut self) -> f64 {
-        let u1 = self.uniform().max(1e-300);
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        let x = self.next_u64();
+        let s = (x & 0xFFFF) + ((x >> 16) & 0xFFFF) + ((x >> 32) & 0xFFFF) + (x >> 48);
+        (s as f64 / 65536.0 - 2.0) * 3.0f64.sqrt()
     }
 }
 

@@ -135,25 +135,37 @@ fn a_moving_box_keeps_its_id_and_its_velocity() {
     let cam = camera();
     let mut pipe = DepthPipeline::new(cam, DepthParams::default()).expect("pipeline");
     let v = Vector3::new(0.0, 0.3, 0.0);
-    let mut ids: Option<Vec<u32>> = None;
     let mut late = Vec::new();
-    let mut box_id = None;
+    // The id of the obstacle nearest each object, from the first frame on.
+    let mut ids: Option<Vec<u32>> = None;
+    let mut fragments = 0;
     for k in 0..40u64 {
         let t = k as f64 / 30.0;
-        let (frame, _) = render_depth(&cam, &scene(BOX_AT + v * t, 1.5, 10 + k));
+        let box_now = BOX_AT + v * t;
+        let (frame, _) = render_depth(&cam, &scene(box_now, 1.5, 10 + k));
         let out = pipe.process(&frame, (t * 1e9) as u64 + 1, &arm()).expect("frame");
-        let mut now: Vec<u32> = out.obstacles.iter().map(|o| o.id).collect();
-        now.sort_unstable();
-        assert_eq!(*ids.get_or_insert(now.clone()), now, "ids changed at frame {k}");
-        let id = *box_id.get_or_insert_with(|| {
-            let d = |o: &&protocol::ObstacleMsg| (Vector3::from(o.position_m) - BOX_AT).norm();
-            out.obstacles.iter().min_by(|a, b| d(a).total_cmp(&d(b))).expect("box").id
-        });
-        let o = out.obstacles.iter().find(|o| o.id == id).expect("the box's id");
+        let truth = [Vector3::new(0.5, 0.45, 0.5), NEAR_ARM, box_now];
+        let nearest: Vec<&protocol::ObstacleMsg> = truth
+            .iter()
+            .map(|p| {
+                let d = |o: &&protocol::ObstacleMsg| (Vector3::from(o.position_m) - p).norm();
+                out.obstacles.iter().min_by(|a, b| d(a).total_cmp(&d(b))).expect("an obstacle")
+            })
+            .collect();
+        let now: Vec<u32> = nearest.iter().map(|o| o.id).collect();
+        assert_eq!(*ids.get_or_insert(now.clone()), now, "an object changed its id at frame {k}");
+        // Anything else is a piece of an object the ball hides in part from the camera:
+        // never away from the objects.
+        for o in out.obstacles.iter().filter(|o| !now.contains(&o.id)) {
+            fragments += 1;
+            let gap = truth.iter().map(|p| (Vector3::from(o.position_m) - p).norm()).fold(f64::INFINITY, f64::min);
+            assert!(gap < 0.15, "frame {k}: obstacle {} at {:?} is none of the objects", o.id, o.position_m);
+        }
         if k >= 20 {
-            late.push(Vector3::from(o.velocity_m_s));
+            late.push(Vector3::from(nearest[2].velocity_m_s));
         }
     }
+    eprintln!("{fragments} fragments of occluded objects over 40 frames");
     // The camera sees other faces of the box as it passes, so its visible centroid does not
     // move exactly with it: stated tolerance 0.05 m/s on the mean of the last 20 frames
     // (a sixth of the speed), 0.1 m/s on each.

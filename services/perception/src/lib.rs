@@ -6,6 +6,7 @@
 //! node (`veer perceive`); [`PerceiveParams`] its tunables.
 
 pub mod args;
+pub mod camera_cell;
 mod feed;
 pub mod human_cell;
 mod out;
@@ -14,6 +15,7 @@ pub mod run;
 pub mod scenario_source;
 
 pub use args::{PerceiveArgs, SourceKind};
+pub use camera_cell::{CameraCell, Frame};
 pub use human_cell::HumanCell;
 pub use params::PerceiveParams;
 pub use run::run;

@@ -30,6 +30,7 @@ impl PerceiveOut {
     pub(crate) fn answer(&mut self, state: &ArmState, min_gap_ns: u64) {
         let t = state.stamp_ns as f64 / 1e9;
         self.now_s = t;
+        self.source.set_state(0, &state.q_rad);
         let due =
             self.last_obstacles_ns.is_none_or(|l| state.stamp_ns < l || state.stamp_ns.saturating_sub(l) >= min_gap_ns);
         let mut result = Ok(());

@@ -25,7 +25,7 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
     let s = scenario::catalog::load(&args.common.scenario)?;
     let setup = scenario::build(&s)?;
     let names = setup.arm_names();
-    let mut source = ScenarioSource::of(&setup);
+    let mut source = ScenarioSource::of(&s, &setup).map_err(|e| anyhow!(e))?;
     let feed = feed::choose(&args, &s, &mut source)?;
     let c = bus.cell().to_string();
     let initial = PerceiveParams { obstacle_rate_hz: args.obstacle_rate_hz };
@@ -64,18 +64,51 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
     // token says "alive" once subscribed: whoever waits for it may publish the first state.
     let clock = arm::STATE.topic(&c, &names[0]);
     let kind = args.source.to_possible_value().map_or_else(String::new, |v| v.get_name().to_string());
+    // A camera sees the arms too (its self-filter, the simulated camera's occlusion): it
+    // follows every arm's state, in lockstep the state of the same step as the clock's.
+    let watch_arms = lock(&out).source.camera().is_some();
     if lockstep {
         let mut states = bus.queue_subscriber(&clock, 256).await?;
+        let mut others = Vec::new();
+        if watch_arms {
+            for n in &names[1..] {
+                others.push(bus.queue_subscriber::<ArmState>(&arm::STATE.topic(&c, n), 256).await?);
+            }
+        }
         let _token = bus.liveliness("perceive").await?;
         tracing::info!(scenario = %s.name, source = %kind, lockstep, "perception running");
-        loop {
+        'steps: loop {
             let state = tokio::select! {
                 s = states.next() => match s { Some(s) => s, None => break },
                 _ = wait_stop(stop.clone()) => break,
             };
+            for (i, q) in others.iter_mut().enumerate() {
+                loop {
+                    let other = tokio::select! {
+                        s = q.next() => match s { Some(s) => s, None => break 'steps },
+                        _ = wait_stop(stop.clone()) => break 'steps,
+                    };
+                    if other.seq >= state.seq {
+                        lock(&out).source.set_state(i + 1, &other.q_rad);
+                        break;
+                    }
+                }
+            }
             lock(&out).answer(&state, 0);
         }
     } else {
+        let mut watchers = Vec::new();
+        if watch_arms {
+            for (i, n) in names.iter().enumerate().skip(1) {
+                let o = out.clone();
+                watchers.push(
+                    bus.on_message(&arm::STATE.topic(&c, n), move |st: ArmState, _: &Drops| {
+                        lock(&o).source.set_state(i, &st.q_rad);
+                    })
+                    .await?,
+                );
+            }
+        }
         let answering = out.clone();
         let handler = bus
             .on_message(&clock, move |state: ArmState, _: &Drops| {
@@ -87,8 +120,11 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
         tracing::info!(scenario = %s.name, source = %kind, lockstep, "perception running");
         wait_stop(stop).await;
         drop(handler);
+        drop(watchers);
     }
-    let dropped = lock(&out).source.human().map_or(0, |h| h.dropped());
-    tracing::info!(skeletons_not_followed = dropped, "perception stopped");
+    let mut o = lock(&out);
+    let dropped = o.source.human().map_or(0, |h| h.dropped());
+    let (frames, frames_dropped) = o.source.camera().map_or((0, 0), |c| (c.counts().0, c.counts().1));
+    tracing::info!(skeletons_not_followed = dropped, frames, frames_dropped, "perception stopped");
     Ok(())
 }

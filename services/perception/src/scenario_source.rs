@@ -1,9 +1,11 @@
 //! The scenario source: a scenario's obstacles (static or on scripted paths), its task
 //! paths ([`scenario::path`]) and its person ([`HumanCell`]: a capture, imitation targets,
-//! limbs as obstacles) as perception reports them. Pure: time in, `protocol` messages out.
-//! Called in time order, once per state: [`ScenarioSource::play`], then
+//! limbs as obstacles) as perception reports them — or, with a `[camera]`, what a
+//! simulated camera sees of them ([`CameraCell`]). Pure: time and states in, `protocol`
+//! messages out. Called in time order, once per state: every arm's
+//! [`ScenarioSource::set_state`], [`ScenarioSource::play`], then
 //! [`ScenarioSource::obstacles`], then every arm's [`ScenarioSource::target`] — the order
-//! the in-process run and the perception service share, so both give the same targets.
+//! the in-process run and the perception service share, so both give the same messages.
 
 use nalgebra::{Matrix3, UnitQuaternion};
 use protocol::{ObstacleMsg, ObstacleSet, ShapeMsg, Skeleton, TargetKind, TaskTargetMsg};
@@ -11,7 +13,7 @@ use sim::world::WorldObstacle;
 
 use scenario::{Reference, TaskPath};
 
-use crate::HumanCell;
+use crate::{CameraCell, HumanCell};
 
 /// Nanoseconds in a second.
 pub const NS_PER_S: f64 = 1e9;
@@ -27,6 +29,7 @@ pub struct ScenarioSource {
     obstacles: Vec<WorldObstacle>,
     tasks: Vec<TaskPath>,
     human: Option<HumanCell>,
+    camera: Option<CameraCell>,
 }
 
 /// Quaternion (x, y, z, w) of a rotation matrix.
@@ -38,7 +41,24 @@ pub fn quaternion_xyzw(r: &Matrix3<f64>) -> [f64; 4] {
 impl ScenarioSource {
     /// A source of `obstacles` and one task path per arm.
     pub fn new(obstacles: Vec<WorldObstacle>, tasks: Vec<TaskPath>) -> Self {
-        Self { obstacles, tasks, human: None }
+        Self { obstacles, tasks, human: None, camera: None }
+    }
+
+    /// The camera the obstacles are seen through, if any.
+    pub fn camera(&mut self) -> Option<&mut CameraCell> {
+        self.camera.as_mut()
+    }
+
+    /// See the obstacles through `camera` from now on (`None`: report the script).
+    pub fn set_camera(&mut self, camera: Option<CameraCell>) {
+        self.camera = camera;
+    }
+
+    /// The state of arm `arm` (the camera's robot self-filter and occlusion follow it).
+    pub fn set_state(&mut self, arm: usize, q_rad: &[f64]) {
+        if let Some(c) = &mut self.camera {
+            c.set_state(arm, q_rad);
+        }
     }
 
     /// The person, if the scenario has one (or an arm imitates).
@@ -64,8 +84,9 @@ impl ScenarioSource {
         self.human.as_mut()?.play(t_s)
     }
 
-    /// The obstacles at `t_s` (the person's limbs among them when the scenario asks).
-    pub fn obstacles(&self, t_s: f64) -> ObstacleSet {
+    /// The obstacles at `t_s` (the person's limbs among them when the scenario asks), as
+    /// the camera sees them when there is one.
+    pub fn obstacles(&mut self, t_s: f64) -> ObstacleSet {
         let mut list: Vec<ObstacleMsg> = self
             .obstacles
             .iter()
@@ -82,6 +103,9 @@ impl ScenarioSource {
             .collect();
         if let Some(h) = &self.human {
             h.limbs(&mut list);
+        }
+        if let Some(c) = &mut self.camera {
+            return c.observe_sim(t_s, &list).clone();
         }
         ObstacleSet::new(ns(t_s), "scenario", list)
     }
@@ -103,9 +127,15 @@ impl ScenarioSource {
         TaskTargetMsg::new(ns(t_s), target)
     }
 
-    /// The source of a scenario's set-up.
-    pub fn of(setup: &scenario::Setup) -> Self {
-        Self { human: HumanCell::of(setup), ..Self::new(setup.obstacles.clone(), setup.tasks.clone()) }
+    /// The source of a scenario's set-up (its `[camera]`, if any, watching its arms).
+    pub fn of(scenario: &scenario::Scenario, setup: &scenario::Setup) -> Result<Self, String> {
+        let camera = match &scenario.camera {
+            Some(spec) => {
+                Some(CameraCell::of(spec, &setup.models).map_err(|e| format!("{}: [camera] {e}", scenario.name))?)
+            }
+            None => None,
+        };
+        Ok(Self { human: HumanCell::of(setup), camera, ..Self::new(setup.obstacles.clone(), setup.tasks.clone()) })
     }
 
     /// Number of arms with a task.
