@@ -316,6 +316,7 @@ fn the_bridge_logs_every_scene_element_and_event() {
                     } else {
                         vec![]
                     },
+                    obstacles: 1,
                 },
             )
             .unwrap();

@@ -3,12 +3,12 @@
 //! at run time.
 
 use crate::{
-    ArmCommand, ArmState, Contacts, ControllerStatus, DecodeError, Message, ObstacleSet, Skeleton, TaskTargetMsg,
-    decode,
+    ArmCommand, ArmState, CameraDetections, CameraImage, Contacts, ControllerStatus, DecodeError, Message, ObstacleSet,
+    Skeleton, TaskTargetMsg, decode,
 };
 
 /// Every message type's name (`Message::TYPE_NAME`), the MCAP schema names.
-pub const TYPE_NAMES: [&str; 7] = [
+pub const TYPE_NAMES: [&str; 9] = [
     ObstacleSet::TYPE_NAME,
     Skeleton::TYPE_NAME,
     TaskTargetMsg::TYPE_NAME,
@@ -16,6 +16,8 @@ pub const TYPE_NAMES: [&str; 7] = [
     ArmCommand::TYPE_NAME,
     ControllerStatus::TYPE_NAME,
     Contacts::TYPE_NAME,
+    CameraImage::TYPE_NAME,
+    CameraDetections::TYPE_NAME,
 ];
 
 /// The message type a key `veer/<cell>/<suffix>` carries (the topic table), by name.
@@ -30,6 +32,8 @@ pub fn type_of_key(key: &str) -> Option<&'static str> {
         ["perception", "obstacles"] => ObstacleSet::TYPE_NAME,
         ["perception", "skeleton"] => Skeleton::TYPE_NAME,
         ["sim", "contacts"] => Contacts::TYPE_NAME,
+        ["perception", "camera", "image"] => CameraImage::TYPE_NAME,
+        ["perception", "camera", "detections"] => CameraDetections::TYPE_NAME,
         ["arm", _, "target"] => TaskTargetMsg::TYPE_NAME,
         ["arm", _, "state"] => ArmState::TYPE_NAME,
         ["arm", _, "command"] => ArmCommand::TYPE_NAME,
@@ -52,6 +56,8 @@ pub fn check_named(type_name: &str, bytes: &[u8]) -> Result<u64, DecodeError> {
         n if n == ArmCommand::TYPE_NAME => stamp::<ArmCommand>(bytes, |m| m.stamp_ns),
         n if n == ControllerStatus::TYPE_NAME => stamp::<ControllerStatus>(bytes, |m| m.stamp_ns),
         n if n == Contacts::TYPE_NAME => stamp::<Contacts>(bytes, |m| m.stamp_ns),
+        n if n == CameraImage::TYPE_NAME => stamp::<CameraImage>(bytes, |m| m.stamp_ns),
+        n if n == CameraDetections::TYPE_NAME => stamp::<CameraDetections>(bytes, |m| m.stamp_ns),
         other => Err(DecodeError::UnknownType(other.to_string())),
     }
 }

@@ -11,12 +11,17 @@
 
 pub mod any;
 mod body;
+mod camera;
 mod messages;
 mod shape;
 mod topic;
 mod vocabulary;
 
 pub use body::BodyJoint;
+pub use camera::{
+    BlobMsg, CameraDetections, CameraImage, ImageEncoding, MAX_CAMERA_NAME, MAX_CLOUD_POINTS, MAX_IMAGE_BYTES,
+    PointLabel,
+};
 pub use messages::*;
 pub use shape::ShapeMsg;
 pub use topic::{ArmTopic, CellTopic, Topic, arm, cell};
@@ -25,11 +30,13 @@ pub use vocabulary::{Avoided, Method};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-/// The schema version every message carries first. Version 3: the human is a [`Skeleton`]
+/// The schema version every message carries first. Version 4: cameras
+/// ([`CameraImage`], [`CameraDetections`]), [`ControllerStatus::obstacles`] and
+/// [`ObstacleSet::sent_ns`]. Version 3: the human is a [`Skeleton`]
 /// of [`BodyJoint`]s with source and person id (version 2 had `HumanPose` with free joint
 /// names). Version 2: `ControllerStatus::method` is a [`Method`] and
 /// `CriticalPointMsg::avoided` an [`Avoided`] (version 1 carried a string and an integer).
-pub const SCHEMA_VERSION: u16 = 3;
+pub const SCHEMA_VERSION: u16 = 4;
 
 /// A message type of the protocol.
 pub trait Message: Serialize + DeserializeOwned {

@@ -41,6 +41,7 @@ macro_rules! message {
         }
     };
 }
+pub(crate) use message;
 
 /// One obstacle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,18 +63,22 @@ pub struct ObstacleMsg {
 pub struct ObstacleSet {
     /// Schema version.
     pub version: u16,
-    /// Time of the observation (ns).
+    /// Time of the observation (ns): the frame's for a camera. The controller's
+    /// stale-perception rule measures its age.
     pub stamp_ns: u64,
-    /// Which source produced it (e.g. `scenario`, `webcam`).
+    /// Cell time perception sent the set (ns): the stamp of the state it answered (equal to
+    /// `stamp_ns` for the script, later for a camera between frames). Lockstep waits for it.
+    pub sent_ns: u64,
+    /// Which source produced it (e.g. `scenario`, `camera-table`).
     pub source: String,
     /// The obstacles.
     pub obstacles: Vec<ObstacleMsg>,
 }
 
 impl ObstacleSet {
-    /// A set at `stamp_ns`.
+    /// A set observed and sent at `stamp_ns`.
     pub fn new(stamp_ns: u64, source: &str, obstacles: Vec<ObstacleMsg>) -> Self {
-        Self { version: SCHEMA_VERSION, stamp_ns, source: source.into(), obstacles }
+        Self { version: SCHEMA_VERSION, stamp_ns, sent_ns: stamp_ns, source: source.into(), obstacles }
     }
 
     fn check(&self) -> Result<(), ValidationError> {
@@ -399,6 +404,8 @@ pub struct ControllerStatus {
     pub compute_time_ns: u64,
     /// Bad messages dropped, per topic.
     pub dropped: Vec<DropCount>,
+    /// Obstacles in the set the step avoided (as perception last reported them).
+    pub obstacles: u32,
 }
 
 impl ControllerStatus {

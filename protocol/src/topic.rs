@@ -3,6 +3,7 @@
 use std::marker::PhantomData;
 
 use crate::Message;
+use crate::camera::{CameraDetections, CameraImage};
 use crate::messages::{ArmCommand, ArmState, Contacts, ControllerStatus, ObstacleSet, Skeleton, TaskTargetMsg};
 
 /// A concrete key expression carrying messages of type `M`.
@@ -74,6 +75,10 @@ pub mod cell {
     pub const SKELETON: CellTopic<Skeleton> = CellTopic::new("perception/skeleton");
     /// True contacts of the simulator.
     pub const CONTACTS: CellTopic<Contacts> = CellTopic::new("sim/contacts");
+    /// Frames of perception's camera (decimated, for viewers and recordings).
+    pub const CAMERA_IMAGE: CellTopic<CameraImage> = CellTopic::new("perception/camera/image");
+    /// What perception's camera pipeline found in its frames.
+    pub const CAMERA_DETECTIONS: CellTopic<CameraDetections> = CellTopic::new("perception/camera/detections");
 
     /// Liveliness token key of a service: `veer/<cell>/health/<service>`.
     pub fn health(cell: &str, service: &str) -> String {

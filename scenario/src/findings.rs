@@ -133,6 +133,55 @@ pub fn evaluate(
         holds: cw * 4 < cn && jw < jn,
     });
 
+    // Figs. 15 and 19 with the obstacles from the webcam (colour blobs on the table): the
+    // same findings as with the script.
+    let cam = &get(runs, "fig15-camera")?.metrics;
+    let (cj, sj) = (cam.command_jumps_over_1_rad_s.unwrap_or(usize::MAX), cw);
+    out.push(Finding {
+        figure: "Fig. 15, camera",
+        statement: format!(
+            "obstacles from the webcam: {:.1} mm from the obstacles (script {:.1} mm), {cj} joint-velocity jumps > 1 rad/s (script {sj})",
+            mm(cam.min_distance_m),
+            mm(ws.metrics.min_distance_m)
+        ),
+        holds: cam.min_distance_m.is_some_and(|d| d > 0.0) && !cam.aborted && cj <= sj,
+    });
+    let cam = &get(runs, "fig19-vf-3-camera")?.metrics;
+    out.push(Finding {
+        figure: "Fig. 19, camera",
+        statement: format!(
+            "VF with 3 obstacles from the webcam: max tracking error {:.2} mm vs {:.2} mm without obstacles, {:.1} mm clear",
+            cam.max_tracking_error_m * 1e3,
+            base * 1e3,
+            mm(cam.min_distance_m)
+        ),
+        holds: cam.max_tracking_error_m <= base + 1e-3 && cam.min_distance_m.is_some_and(|d| d > 0.0),
+    });
+    // The dual-LWR cell's depth camera: the box is the only obstacle (the arms are filtered
+    // out of their own view), and PT keeps both arms clear of it.
+    let depth = get(runs, "dual-lwr-depth")?;
+    let mut blind = depth.scenario.clone();
+    blind.duration_s = blind.duration_s.min(1.0);
+    if let Some(c) = &mut blind.camera {
+        c.depth.self_filter = false;
+    }
+    let blind = run(&blind)?;
+    let (lo, hi) = (depth.metrics.perceived_obstacles_min, depth.metrics.perceived_obstacles_max);
+    out.push(Finding {
+        figure: "Kinect, self-filter",
+        statement: format!(
+            "depth camera: {}–{} obstacle(s) perceived for 1 box, {:.1} mm clear of it; without the self-filter the arms see {} obstacles",
+            lo.unwrap_or(0),
+            hi.unwrap_or(0),
+            mm(depth.metrics.min_distance_m),
+            blind.metrics.perceived_obstacles_max.unwrap_or(0)
+        ),
+        holds: lo == Some(1)
+            && hi == Some(1)
+            && depth.metrics.min_distance_m.is_some_and(|d| d > 0.0)
+            && blind.metrics.perceived_obstacles_max.unwrap_or(0) > 1,
+    });
+
     // Fig. 17: stiff CF pushes harder and harder until the task aborts; compliance helps.
     let st = get(runs, "fig17-cf-stiff")?;
     let first_contact = st.series.contact_force_n.iter().position(|f| *f > 0.0);

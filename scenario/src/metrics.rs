@@ -73,6 +73,13 @@ pub struct Metrics {
     /// Imitation: the fraction of control steps at which some arm's avoidance is active.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub avoidance_active_fraction: Option<f64>,
+    /// With a `[camera]`: the fewest obstacles a controller avoided at once (from 0.1 s on,
+    /// after the camera's first frames).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub perceived_obstacles_min: Option<u32>,
+    /// With a `[camera]`: the most obstacles a controller avoided at once.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub perceived_obstacles_max: Option<u32>,
 }
 
 /// One sampled configuration for the plots.

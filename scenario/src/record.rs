@@ -61,7 +61,12 @@ pub struct Recorder {
     /// Per arm, whether its task is to imitate a person.
     imitating: Vec<bool>,
     imitation: Imitation,
+    /// Fewest and most obstacles a controller avoided at once, from `PERCEIVED_AFTER_S` on.
+    perceived: Option<(u32, u32)>,
 }
+
+/// A camera reports its first obstacles after two frames: the perceived counts start here.
+const PERCEIVED_AFTER_S: f64 = 0.1;
 
 /// The imitation metrics' sums.
 #[derive(Debug, Clone, Copy, Default)]
@@ -125,6 +130,7 @@ impl Recorder {
             arms,
             imitating: scenario.arms.iter().map(|a| matches!(a.task, crate::TaskPath::Imitate { .. })).collect(),
             imitation: Imitation::default(),
+            perceived: None,
         }
     }
 
@@ -196,6 +202,10 @@ impl Recorder {
             }
         }
         self.step_us += step_us;
+        if self.scenario.camera.is_some() && t_s >= PERCEIVED_AFTER_S {
+            let n = status.obstacles;
+            self.perceived = Some(self.perceived.map_or((n, n), |(lo, hi)| (lo.min(n), hi.max(n))));
+        }
         if status.aborted && self.abort_time.is_none() {
             self.abort_time = Some(t_s);
         }
@@ -264,6 +274,8 @@ impl Recorder {
             imitation_error_rms_rad: None,
             imitation_error_max_rad: None,
             avoidance_active_fraction: None,
+            perceived_obstacles_min: self.perceived.map(|p| p.0),
+            perceived_obstacles_max: self.perceived.map(|p| p.1),
         };
         let metrics = if self.imitating.iter().any(|&b| b) {
             let im = self.imitation;

@@ -8,7 +8,9 @@
 //! tracker ([`crate::track`]).
 //!
 //! A depth camera sees only the front of an object: each cluster's volume is its visible
-//! surface swept `hidden_depth_m` further along the viewing rays. The obstacle is that
+//! surface swept `hidden_depth_m` further along the viewing rays; clusters whose swept
+//! volumes' boxes overlap are one object seen in pieces (partly hidden by an arm) and are
+//! merged. The obstacle is that
 //! volume's axis-aligned box, bounding sphere, or convex hull (of at most 64 of its
 //! extreme points), as `shape` says.
 
@@ -16,12 +18,15 @@ use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
 use nalgebra::Vector3;
-use protocol::{ObstacleMsg, ShapeMsg};
+use protocol::ObstacleMsg;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::{Camera, Capsule};
 use crate::frame::{DepthFrame, FrameError};
 use crate::track::{Measurement, OutOfOrder, TrackParams, Tracker};
+
+mod volume;
+use volume::shape_of;
 
 /// The shape reported for a cluster.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -49,6 +54,8 @@ pub struct DepthParams {
     pub crop_min_m: [f64; 3],
     /// Workspace crop, upper corner (m). Default (1.5, 1.5, 2).
     pub crop_max_m: [f64; 3],
+    /// Remove the robot's own points. Default true (off only to see what it does).
+    pub self_filter: bool,
     /// Points within this distance of an arm capsule's surface are the robot (m). Default 0.03.
     pub self_margin_m: f64,
     /// Voxel edge (m). Default 0.02.
@@ -77,6 +84,7 @@ impl Default for DepthParams {
             max_range_m: 4.0,
             crop_min_m: [-1.5, -1.5, 0.02],
             crop_max_m: [1.5, 1.5, 2.0],
+            self_filter: true,
             self_margin_m: 0.03,
             voxel_m: 0.02,
             cluster_tolerance_m: 0.045,
@@ -299,10 +307,11 @@ impl DepthPipeline {
                     continue;
                 }
                 in_crop += 1;
-                let is_robot = robot.iter().zip(&bounds).any(|(c, (bl, bh))| {
-                    (0..3).all(|i| pr[i] >= bl[i] && pr[i] <= bh[i])
-                        && c.segment_distance(&pr) <= c.radius_m + p.self_margin_m
-                });
+                let is_robot = p.self_filter
+                    && robot.iter().zip(&bounds).any(|(c, (bl, bh))| {
+                        (0..3).all(|i| pr[i] >= bl[i] && pr[i] <= bh[i])
+                            && c.segment_distance(&pr) <= c.radius_m + p.self_margin_m
+                    });
                 self.pixel_class[idx] = if is_robot { PixelClass::Robot } else { PixelClass::Kept };
                 robot_n += usize::from(is_robot);
                 let kv = key(cell(&pr, p.voxel_m));
@@ -368,6 +377,8 @@ impl DepthPipeline {
             }
             self.clusters.push(members);
         }
+        self.merge_overlapping();
+        let p = &self.params;
         // Largest first; small ones are noise.
         let mut order: Vec<usize> =
             (0..self.clusters.len()).filter(|&c| self.clusters[c].len() >= p.min_cluster_voxels).collect();
@@ -418,71 +429,6 @@ impl DepthPipeline {
             });
         }
         Ok(())
-    }
-}
-
-/// The shape of a cluster's swept volume, and its position.
-fn shape_of(p: &DepthParams, camera: &Camera, members: &[usize], voxels: &[Voxel]) -> (ShapeMsg, Vector3<f64>) {
-    let eye = camera.pose.position_m;
-    let half_voxel = p.voxel_m / 2.0;
-    let swept = members.iter().flat_map(|&i| {
-        let c = voxels[i].sum / voxels[i].n as f64;
-        let ray = (c - eye).normalize();
-        [c, c + ray * p.hidden_depth_m]
-    });
-    match p.shape {
-        ClusterShape::Box => {
-            let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
-            for q in swept {
-                lo = lo.inf(&q);
-                hi = hi.sup(&q);
-            }
-            let half = (hi - lo) / 2.0 + Vector3::repeat(half_voxel);
-            (ShapeMsg::Box { half_extents_m: half.into() }, (lo + hi) / 2.0)
-        }
-        ClusterShape::Sphere => {
-            let pts: Vec<Vector3<f64>> = swept.collect();
-            let c = pts.iter().sum::<Vector3<f64>>() / pts.len().max(1) as f64;
-            let r = pts.iter().map(|q| (q - c).norm()).fold(0.0, f64::max) + half_voxel;
-            (ShapeMsg::Sphere { radius_m: r }, c)
-        }
-        ClusterShape::Hull => {
-            let pts: Vec<Vector3<f64>> = swept.collect();
-            let c = pts.iter().sum::<Vector3<f64>>() / pts.len().max(1) as f64;
-            // Extreme points along 26 directions (cube faces, edges, corners), deduplicated.
-            let mut idx: Vec<usize> = Vec::new();
-            for dx in -1i32..=1 {
-                for dy in -1i32..=1 {
-                    for dz in -1i32..=1 {
-                        if (dx, dy, dz) == (0, 0, 0) {
-                            continue;
-                        }
-                        let d = Vector3::new(dx as f64, dy as f64, dz as f64);
-                        if let Some((i, _)) = pts.iter().enumerate().max_by(|a, b| a.1.dot(&d).total_cmp(&b.1.dot(&d)))
-                        {
-                            idx.push(i);
-                        }
-                    }
-                }
-            }
-            idx.sort_unstable();
-            idx.dedup();
-            let mut hull: Vec<[f64; 3]> = idx.iter().map(|&i| (pts[i] - c).into()).collect();
-            if hull.len() < 4 {
-                // Too few distinct extremes for a solid: a voxel-sized box around them.
-                let h = half_voxel;
-                hull = (0..8)
-                    .map(|b| {
-                        [
-                            if b & 1 == 0 { -h } else { h },
-                            if b & 2 == 0 { -h } else { h },
-                            if b & 4 == 0 { -h } else { h },
-                        ]
-                    })
-                    .collect();
-            }
-            (ShapeMsg::Hull { points_m: hull }, c)
-        }
     }
 }
 

@@ -154,7 +154,7 @@ fn a_moving_box_keeps_its_id_and_its_velocity() {
             .collect();
         let now: Vec<u32> = nearest.iter().map(|o| o.id).collect();
         assert_eq!(*ids.get_or_insert(now.clone()), now, "an object changed its id at frame {k}");
-        // Anything else is a piece of an object the ball hides in part from the camera:
+        // Anything else would be a piece of an object the ball hides in part from the camera:
         // never away from the objects.
         for o in out.obstacles.iter().filter(|o| !now.contains(&o.id)) {
             fragments += 1;
@@ -165,7 +165,8 @@ fn a_moving_box_keeps_its_id_and_its_velocity() {
             late.push(Vector3::from(nearest[2].velocity_m_s));
         }
     }
-    eprintln!("{fragments} fragments of occluded objects over 40 frames");
+    // Pieces of a partly hidden object are merged into it (their swept volumes overlap).
+    assert_eq!(fragments, 0, "an occluded object was reported in pieces");
     // The camera sees other faces of the box as it passes, so its visible centroid does not
     // move exactly with it: stated tolerance 0.05 m/s on the mean of the last 20 frames
     // (a sixth of the speed), 0.1 m/s on each.

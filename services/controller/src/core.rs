@@ -252,6 +252,7 @@ impl ControlCore {
             stale_perception: stale,
             compute_time_ns: 0,
             dropped: self.dropped.clone(),
+            obstacles: self.obstacles.len() as u32,
         };
         Ok((cmd, status))
     }

@@ -89,7 +89,8 @@ struct ArmLoop {
     obstacles: Sub<ObstacleSet>,
     target: Sub<TaskTargetMsg>,
     others: Vec<Sub<ArmState>>,
-    obstacles_stamp_ns: Option<u64>,
+    /// When perception sent the newest obstacles (`ObstacleSet::sent_ns`).
+    obstacles_sent_ns: Option<u64>,
     target_stamp_ns: Option<u64>,
     others_seq: Vec<Option<u64>>,
     params: Arc<Mutex<ControllerParams>>,
@@ -123,7 +124,7 @@ impl ArmLoop {
             target: bus.subscriber(&arm::TARGET.topic(c, &name)).await?,
             others_seq: vec![None; others.len()],
             others,
-            obstacles_stamp_ns: None,
+            obstacles_sent_ns: None,
             target_stamp_ns: None,
             requested: core.controller().params().clone(),
             core,
@@ -141,7 +142,7 @@ impl ArmLoop {
     fn pull(&mut self) {
         let name = &self.name;
         if let Some(m) = self.obstacles.try_next() {
-            self.obstacles_stamp_ns = Some(m.stamp_ns);
+            self.obstacles_sent_ns = Some(m.sent_ns);
             if let Err(e) = self.core.on_obstacles(&m) {
                 self.refused.warn(|n| tracing::warn!(arm = %name, suppressed = n, "obstacles refused: {e}"));
             }
@@ -167,7 +168,7 @@ impl ArmLoop {
     /// other arms at the same `seq`).
     fn ready(&self, state: &ArmState) -> bool {
         let fresh = |s: Option<u64>| s.is_some_and(|s| s >= state.stamp_ns);
-        fresh(self.obstacles_stamp_ns)
+        fresh(self.obstacles_sent_ns)
             && fresh(self.target_stamp_ns)
             && self.others_seq.iter().all(|s| s.is_some_and(|s| s >= state.seq))
     }

@@ -39,7 +39,9 @@ impl PerceiveOut {
             if let Some(sk) = &skeleton {
                 result = self.skeleton_pub.put_blocking(sk);
             }
-            result = result.and(self.obstacles_pub.put_blocking(&self.source.obstacles(t)));
+            let mut set = self.source.obstacles(t);
+            set.sent_ns = state.stamp_ns;
+            result = result.and(self.obstacles_pub.put_blocking(&set));
             self.last_obstacles_ns = Some(state.stamp_ns);
         }
         for (a, p) in self.target_pubs.iter().enumerate() {

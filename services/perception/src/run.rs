@@ -75,6 +75,7 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
                 others.push(bus.queue_subscriber::<ArmState>(&arm::STATE.topic(&c, n), 256).await?);
             }
         }
+        let mut newest: Vec<Option<u64>> = vec![None; others.len()];
         let _token = bus.liveliness("perceive").await?;
         tracing::info!(scenario = %s.name, source = %kind, lockstep, "perception running");
         'steps: loop {
@@ -82,16 +83,16 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
                 s = states.next() => match s { Some(s) => s, None => break },
                 _ = wait_stop(stop.clone()) => break,
             };
+            // The other arms' states of this step: the newest taken so far may already be
+            // it (the simulator publishes a waiting state again, so states come twice).
             for (i, q) in others.iter_mut().enumerate() {
-                loop {
+                while newest[i].is_none_or(|s| s < state.seq) {
                     let other = tokio::select! {
                         s = q.next() => match s { Some(s) => s, None => break 'steps },
                         _ = wait_stop(stop.clone()) => break 'steps,
                     };
-                    if other.seq >= state.seq {
-                        lock(&out).source.set_state(i + 1, &other.q_rad);
-                        break;
-                    }
+                    newest[i] = Some(other.seq);
+                    lock(&out).source.set_state(i + 1, &other.q_rad);
                 }
             }
             lock(&out).answer(&state, 0);

@@ -132,6 +132,7 @@ impl Bridge {
             stale_perception: false,
             compute_time_ns: 0,
             dropped: Vec::new(),
+            obstacles: 0,
         };
         {
             let s = a.status.as_ref().unwrap_or(&none);
