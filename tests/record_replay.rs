@@ -106,7 +106,7 @@ fn a_recorded_perception_stream_replays_to_the_same_metrics() {
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         assert_eq!(m.channel.message_encoding, "postcard");
-        assert_eq!(m.channel.metadata.get("schema_version").map(String::as_str), Some("3"));
+        assert_eq!(m.channel.metadata.get("schema_version"), Some(&protocol::SCHEMA_VERSION.to_string()));
         *per_topic.entry(format!("{} {}", m.channel.topic, m.channel.schema.as_ref().unwrap().name)).or_default() += 1;
     }
     for want in [
@@ -148,7 +148,9 @@ fn bad_recordings_are_refused_before_anything_is_published() {
     ));
     // A good file, for contrast: it is accepted (and replays its one message).
     let good = dir.join("good.mcap");
-    write_mcap(&good, "veer.TaskTarget", "3", &target);
+    let now = protocol::SCHEMA_VERSION.to_string();
+    let old = (protocol::SCHEMA_VERSION - 1).to_string();
+    write_mcap(&good, "veer.TaskTarget", &now, &target);
     assert_eq!(recorder::read(&good).unwrap().len(), 1);
 
     // Cut short: no summary, no end magic.
@@ -166,18 +168,18 @@ fn bad_recordings_are_refused_before_anything_is_published() {
 
     // Another schema version, another program's schema, an invalid message.
     let other = dir.join("other.mcap");
-    write_mcap(&other, "veer.TaskTarget", "2", &target);
+    write_mcap(&other, "veer.TaskTarget", &old, &target);
     let (code, err) = replay(&other);
     assert_eq!(code, Some(2));
-    assert!(err.contains("schema version 2, this build reads version 3"), "{err}");
-    write_mcap(&other, "geometry_msgs/Pose", "3", &target);
+    assert!(err.contains(&format!("schema version {old}, this build reads version {now}")), "{err}");
+    write_mcap(&other, "geometry_msgs/Pose", &now, &target);
     let (_, err) = replay(&other);
     assert!(err.contains("\"geometry_msgs/Pose\" is not one of veer's types"), "{err}");
     let nan = protocol::encode(&protocol::TaskTargetMsg::new(
         1,
         protocol::TargetKind::Joint { q_rad: vec![f64::NAN; 7], qd_rad_s: vec![0.0; 7] },
     ));
-    write_mcap(&other, "veer.TaskTarget", "3", &nan);
+    write_mcap(&other, "veer.TaskTarget", &now, &nan);
     let (code, err) = replay(&other);
     assert_eq!(code, Some(2));
     assert!(err.contains("message 0") && err.contains("not finite"), "{err}");

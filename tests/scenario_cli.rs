@@ -77,7 +77,7 @@ fn run_all_prints_one_table_and_every_finding() {
         assert!(text.lines().any(|l| l.starts_with(name)), "{name} not in the table");
     }
     assert!(!text.contains("[NO]"), "a finding failed:\n{text}");
-    assert!(text.contains("13 of 13 findings reproduced"), "{text}");
+    assert!(text.contains("16 of 16 findings reproduced"), "{text}");
 }
 
 #[test]

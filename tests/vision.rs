@@ -76,3 +76,144 @@ fn a_depth_camera_scenario_runs_the_same_across_the_bus() {
     assert_eq!(bus, inproc, "lockstep over the bus and the in-process run differ");
     assert_eq!(inproc["perceived_obstacles_max"], 1, "{inproc}");
 }
+
+/// Strip the ANSI colour codes of a log.
+fn plain(log: &std::path::Path) -> String {
+    let raw = std::fs::read_to_string(log).unwrap();
+    let mut out = String::new();
+    let mut esc = false;
+    for ch in raw.chars() {
+        match (esc, ch) {
+            (false, '\u{1b}') => esc = true,
+            (true, 'm') => esc = false,
+            (true, _) => {}
+            (false, c) => out.push(c),
+        }
+    }
+    out
+}
+
+#[test]
+fn recorded_frames_with_bad_files_drive_the_cell_and_their_end_stops_the_task() {
+    let dir = common::tmp("vision", "frames");
+    let frames = dir.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    // Forty frames of the Fig. 19 table (1.33 s at 30 frames/s), as the simulated camera
+    // renders them; frame 5 is a truncated JPEG, frame 8 of the wrong size.
+    let name = "fig19-vf-3-camera";
+    let s = scenario::catalog::load(name).unwrap();
+    let setup = scenario::build(&s).unwrap();
+    let cam = perception::CameraCell::of(s.camera.as_ref().unwrap(), &setup.models).unwrap();
+    let truth = perception::ScenarioSource::of(&s, &setup).unwrap().script(0.0);
+    let perception::Frame::Color(img) = cam.render(&truth) else { panic!("a colour camera") };
+    for k in 0..40 {
+        match k {
+            5 => {
+                let jpeg = vision::frame::encode_jpeg(&img, 90).unwrap();
+                std::fs::write(frames.join("frame-0005.jpg"), &jpeg[..jpeg.len() / 2]).unwrap();
+            }
+            8 => image::RgbImage::new(320, 240).save(frames.join("frame-0008.png")).unwrap(),
+            _ => img.save(frames.join(format!("frame-{k:04}.png"))).unwrap(),
+        }
+    }
+    let ep = format!("tcp/127.0.0.1:{}", common::free_port());
+    let fr = frames.to_str().unwrap();
+    let _c = common::spawn(&["control", "--scenario", name, "--lockstep", "--connect", &ep], &dir.join("control.log"));
+    let mut p = common::spawn(
+        &["perceive", "--scenario", name, "--lockstep", "--connect", &ep, "--frames", fr],
+        &dir.join("perceive.log"),
+    );
+    let st = common::veer()
+        .args(["sim", "--scenario", name, "--lockstep", "--listen", &ep, "--out"])
+        .arg(dir.join("out"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success(), "the simulator failed");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/metrics.json")).unwrap()).unwrap();
+    assert!(m["min_distance_m"].as_f64().unwrap() > 0.0, "{m}");
+    assert_eq!(m["perceived_obstacles_max"], 3, "{m}");
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    common::interrupt(&mut p, std::time::Duration::from_secs(10));
+    let plog = plain(&dir.join("perceive.log"));
+    assert!(plog.contains("frame-0005.jpg: JPEG of") && plog.contains("is truncated"), "{plog}");
+    assert!(plog.contains("frames ended"), "{plog}");
+    assert!(plog.contains("frames=38 frames_dropped=2"), "{plog}");
+    let clog = plain(&dir.join("control.log"));
+    assert!(clog.contains("perception is stale: task stopped"), "{clog}");
+}
+
+#[test]
+fn the_camera_stream_is_on_the_bus_and_recorded() {
+    use common::{connect, free_port, interrupt, runtime, spawn, wait_alive};
+    let dir = common::tmp("vision", "record");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let file = dir.join("camera.mcap");
+    let name = "fig19-vf-3-camera";
+    let cell = format!("v{port}");
+    let _router = spawn(&["router", "--listen", &ep], &dir.join("router.log"));
+    let mut rec = spawn(
+        &["record", "perception/camera/**", "-o", file.to_str().unwrap(), "--connect", &ep, "--cell", &cell],
+        &dir.join("record.log"),
+    );
+    let _c = spawn(
+        &["control", "--scenario", name, "--lockstep", "--connect", &ep, "--cell", &cell],
+        &dir.join("control.log"),
+    );
+    let _p = spawn(
+        &["perceive", "--scenario", name, "--lockstep", "--connect", &ep, "--cell", &cell],
+        &dir.join("perceive.log"),
+    );
+    runtime().block_on(async {
+        let bus = connect(port, &cell).await;
+        for s in ["record", "control", "perceive"] {
+            wait_alive(&bus, s).await;
+        }
+    });
+    let st = common::veer()
+        .args([
+            "sim",
+            "--scenario",
+            name,
+            "--lockstep",
+            "--duration-s",
+            "1",
+            "--connect",
+            &ep,
+            "--cell",
+            &cell,
+            "--out",
+        ])
+        .arg(dir.join("out"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    assert!(interrupt(&mut rec, std::time::Duration::from_secs(10)).success());
+    let bytes = std::fs::read(&file).unwrap();
+    let (mut images, mut detections) = (Vec::new(), Vec::new());
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        match m.channel.topic.rsplit('/').next() {
+            Some("image") => images.push(protocol::decode::<protocol::CameraImage>(&m.data).unwrap()),
+            Some("detections") => detections.push(protocol::decode::<protocol::CameraDetections>(&m.data).unwrap()),
+            other => panic!("unexpected channel {other:?}"),
+        }
+    }
+    // One second of cell time: 30 frames; images at most 5 a second.
+    assert!((29..=31).contains(&detections.len()), "{} detections", detections.len());
+    assert!((4..=6).contains(&images.len()), "{} images", images.len());
+    let img = &images[images.len() - 1];
+    assert_eq!(img.encoding, protocol::ImageEncoding::Jpeg);
+    let decoded = vision::frame::decode_color("recorded", &img.data).unwrap();
+    assert_eq!(decoded.dimensions(), (640, 480));
+    let last = detections.last().unwrap();
+    assert_eq!(last.blobs.len(), 3, "{:?}", last.blobs);
+    assert!(last.blobs.iter().all(|b| b.id.is_some()), "every blob is a reported obstacle: {:?}", last.blobs);
+    assert_eq!(last.dropped, 0);
+}

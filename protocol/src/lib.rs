@@ -19,8 +19,8 @@ mod vocabulary;
 
 pub use body::BodyJoint;
 pub use camera::{
-    BlobMsg, CameraDetections, CameraImage, ImageEncoding, MAX_CAMERA_NAME, MAX_CLOUD_POINTS, MAX_IMAGE_BYTES,
-    PointLabel,
+    BlobMsg, CameraDetections, CameraImage, ImageEncoding, MAX_BLOBS, MAX_CAMERA_NAME, MAX_CLOUD_POINTS,
+    MAX_IMAGE_BYTES, PointLabel,
 };
 pub use messages::*;
 pub use shape::ShapeMsg;

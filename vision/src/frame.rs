@@ -52,6 +52,14 @@ pub enum FrameError {
         /// Its colour type.
         kind: image::ColorType,
     },
+    /// A JPEG cut short (decoders fill the missing part in; the frame would be garbage).
+    #[error("{what}: JPEG of {len} bytes is truncated (no end-of-image marker)")]
+    Truncated {
+        /// Which input.
+        what: String,
+        /// Its length.
+        len: usize,
+    },
     /// A depth frame without a single reading.
     #[error("{what}: depth frame of {pixels} px has no reading (all zero)")]
     NoReading {
@@ -115,8 +123,16 @@ pub fn check_size(what: &str, got: (u32, u32), want: (u32, u32)) -> Result<(), F
     Ok(())
 }
 
-/// Decode a PNG or JPEG colour frame (any colour type, converted to RGB8).
+/// Decode a PNG or JPEG colour frame (any colour type, converted to RGB8). A JPEG must end
+/// with its end-of-image marker (trailing zero padding, as V4L2 MJPEG buffers have, is
+/// allowed): a truncated one is refused rather than decoded half grey.
 pub fn decode_color(what: &str, bytes: &[u8]) -> Result<RgbImage, FrameError> {
+    if bytes.starts_with(&[0xFF, 0xD8]) {
+        let end = bytes.iter().rposition(|&b| b != 0).map_or(0, |i| i + 1);
+        if end < 4 || bytes[end - 2..end] != [0xFF, 0xD9] {
+            return Err(FrameError::Truncated { what: what.into(), len: bytes.len() });
+        }
+    }
     let img = image::load_from_memory(bytes).map_err(|source| FrameError::Decode {
         what: what.into(),
         len: bytes.len(),
@@ -195,12 +211,21 @@ mod tests {
     }
 
     #[test]
-    fn corrupt_jpeg_is_a_clear_error() {
+    fn corrupt_and_truncated_jpegs_are_clear_errors() {
         let img = RgbImage::from_pixel(32, 32, image::Rgb([200, 30, 30]));
-        let mut jpeg = encode_jpeg(&img, 90).expect("jpeg");
-        jpeg.truncate(jpeg.len() / 3);
-        let e = decode_color("frame-0007.jpg", &jpeg).expect_err("truncated");
-        assert!(e.to_string().starts_with("frame-0007.jpg: cannot decode"), "{e}");
+        let jpeg = encode_jpeg(&img, 90).expect("jpeg");
+        let e = decode_color("frame-0007.jpg", &jpeg[..jpeg.len() / 2]).expect_err("truncated");
+        assert!(e.to_string().starts_with("frame-0007.jpg: JPEG of"), "{e}");
+        let mut garbled = jpeg.clone();
+        for b in &mut garbled[2..40] {
+            *b = 0x5A;
+        }
+        let e = decode_color("frame-0008.jpg", &garbled).expect_err("garbled");
+        assert!(e.to_string().starts_with("frame-0008.jpg: cannot decode"), "{e}");
+        // Zero padding after the end marker (V4L2 buffers) is fine.
+        let mut padded = jpeg;
+        padded.extend([0u8; 64]);
+        assert_eq!(decode_color("ok.jpg", &padded).expect("padded").dimensions(), (32, 32));
     }
 
     #[test]

@@ -61,6 +61,58 @@ pub struct PerceiveArgs {
     /// `$VEER_CAMERA_PYTHON`, else `python3`. `tools/test` makes one in `.venv-camera/`.
     #[arg(long, value_name = "PYTHON")]
     pub camera_python: Option<PathBuf>,
+    /// The obstacle camera's frames from a folder instead of rendered (the scenario's
+    /// `[camera]` sets the pipeline): PNG/JPEG colour or 16-bit PNG depth files, in name
+    /// order, one every 1/--fps s of cell time.
+    #[arg(long, value_name = "DIR")]
+    pub frames: Option<PathBuf>,
+    /// Frames per second of `--frames` (default the camera's `rate_hz`).
+    #[arg(long, value_name = "HZ")]
+    pub fps: Option<f64>,
+    /// Start `--frames` over after the last one (by default the camera stops there: the
+    /// obstacles age and the controllers stop the task).
+    #[arg(long)]
+    pub loop_frames: bool,
+    /// The table calibration of a real webcam (`veer calibrate`), for the scenario's table
+    /// camera.
+    #[arg(long, value_name = "FILE")]
+    pub calibration: Option<PathBuf>,
+    /// Publish the obstacle camera's frames (for the viewer and recordings) at most this
+    /// often (Hz of cell time; 0: never). What the pipeline found goes with every frame.
+    #[arg(long, default_value_t = 5.0)]
+    pub image_rate_hz: f64,
+}
+
+/// The obstacle camera of `--frames` and `--calibration`, set up on the scenario's.
+pub(crate) fn camera_flags(
+    args: &PerceiveArgs,
+    s: &scenario::Scenario,
+    source: &mut crate::ScenarioSource,
+) -> anyhow::Result<()> {
+    if args.frames.is_none() && (args.fps.is_some() || args.loop_frames) {
+        return Err(anyhow!("--fps and --loop-frames belong to --frames DIR"));
+    }
+    if args.frames.is_none() && args.calibration.is_none() {
+        return Ok(());
+    }
+    let Some(cam) = source.camera() else {
+        return Err(anyhow!(
+            "--frames and --calibration need a scenario with a [camera] (its pipeline); {} has none",
+            s.name
+        ));
+    };
+    if let Some(path) = &args.calibration {
+        let cal = vision::Calibration::load(path).with_context(|| format!("--calibration {}", path.display()))?;
+        cam.set_calibration(cal).map_err(|e| anyhow!("--calibration {}: {e}", path.display()))?;
+    }
+    if let Some(dir) = &args.frames {
+        let rate = s.camera.as_ref().map_or(30.0, |c| c.rate_hz);
+        let frames = crate::frames::FolderFrames::open(dir, args.fps.unwrap_or(rate), args.loop_frames)
+            .map_err(|e| anyhow!(e))?;
+        tracing::info!(dir = %dir.display(), frames = frames.len(), fps = frames.fps(), "obstacle camera plays recorded frames");
+        cam.play_folder(frames);
+    }
+    Ok(())
 }
 
 /// `--speed` etc. without `--source bvh` are mistakes, said so.

@@ -9,25 +9,18 @@
 //! without a reading, out of order) is dropped and counted; the last obstacles stay, and
 //! age.
 
-use image::RgbImage;
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
-use protocol::{ObstacleMsg, ObstacleSet, ShapeMsg};
+use protocol::{CameraDetections, CameraImage, ObstacleMsg, ObstacleSet, ShapeMsg};
 use scenario::camera::{CameraKind, CameraSpec, RenderSpec};
 use sim::distance::ArmGeometry;
 use sim::{ArmData, ArmModel};
 use vision::render::{DepthScene, Disc, Solid, TableScene, render_depth, render_table};
-use vision::{Calibration, Camera, Capsule, DepthFrame, DepthPipeline, TablePipeline};
+use vision::{Calibration, Camera, Capsule, DepthPipeline, TablePipeline};
 
+use crate::camera_view;
+pub use crate::frames::Frame;
+use crate::frames::{FolderFrames, FrameKind};
 use crate::scenario_source::ns;
-
-/// A frame from a camera.
-#[derive(Debug, Clone)]
-pub enum Frame {
-    /// A colour frame (the table camera).
-    Color(RgbImage),
-    /// A depth frame.
-    Depth(DepthFrame),
-}
 
 /// The pipeline behind a camera.
 #[derive(Debug, Clone)]
@@ -35,6 +28,15 @@ pub enum Frame {
 enum Pipeline {
     Table(TablePipeline),
     Depth(DepthPipeline),
+}
+
+/// Where the camera's frames come from.
+#[derive(Debug, Clone)]
+enum Feed {
+    /// Rendered from the script and the arms.
+    Sim,
+    /// Files of a folder.
+    Folder(FolderFrames),
 }
 
 #[derive(Debug, Clone)]
@@ -49,6 +51,7 @@ struct Arm {
 pub struct CameraCell {
     spec: CameraSpec,
     pipeline: Pipeline,
+    feed: Feed,
     arms: Vec<Arm>,
     capsules: Vec<Capsule>,
     class_rgb: Vec<[u8; 3]>,
@@ -57,6 +60,8 @@ pub struct CameraCell {
     dropped: u64,
     last_error: Option<String>,
     last: ObstacleSet,
+    last_frame: Option<Frame>,
+    view: CameraDetections,
 }
 
 /// The RGB of a class's hue range, fully saturated and fairly bright.
@@ -122,6 +127,7 @@ impl CameraCell {
         let mut cell = Self {
             spec,
             pipeline,
+            feed: Feed::Sim,
             arms,
             capsules: Vec::new(),
             class_rgb,
@@ -130,9 +136,26 @@ impl CameraCell {
             dropped: 0,
             last_error: None,
             last: ObstacleSet::new(0, source, Vec::new()),
+            last_frame: None,
+            view: camera_view::empty(source),
         };
         cell.update_capsules();
         Ok(cell)
+    }
+
+    /// Take the frames from a folder instead of rendering them (at the folder's rate).
+    pub fn play_folder(&mut self, frames: FolderFrames) {
+        self.spec.rate_hz = frames.fps();
+        self.feed = Feed::Folder(frames);
+    }
+
+    /// A table camera's calibration replaced (a real camera over the table).
+    pub fn set_calibration(&mut self, calibration: Calibration) -> Result<(), String> {
+        if self.spec.kind != CameraKind::Table {
+            return Err("a calibration is for a table (colour) camera; this scenario's camera is a depth camera".into());
+        }
+        self.pipeline = Pipeline::Table(TablePipeline::new(self.spec.table.clone(), calibration)?);
+        Ok(())
     }
 
     /// The latest joint positions of arm `arm` (states of other lengths are ignored: the
@@ -173,14 +196,37 @@ impl CameraCell {
         (t_s * self.spec.rate_hz + 1e-9).floor() as u64 >= self.next_frame
     }
 
-    /// The simulated camera at `t_s`: when a frame is due, render `truth` (the scripted
-    /// obstacles) and the arms and run the pipeline on it. Returns the obstacles perceived.
-    pub fn observe_sim(&mut self, t_s: f64, truth: &[ObstacleMsg]) -> &ObstacleSet {
-        if self.due(t_s) {
-            let frame = self.render(truth);
-            self.on_frame(&frame, ns(t_s));
+    /// The camera at `t_s`: when a frame is due, render `truth` (the scripted obstacles) and
+    /// the arms — or read the folder's frame of that time — and run the pipeline on it.
+    /// Returns the obstacles perceived.
+    pub fn observe(&mut self, t_s: f64, truth: &[ObstacleMsg]) -> &ObstacleSet {
+        if !self.due(t_s) {
+            return &self.last;
+        }
+        match &self.feed {
+            Feed::Sim => {
+                let frame = self.render(truth);
+                self.on_frame(&frame, ns(t_s));
+            }
+            Feed::Folder(f) => match f.index_at(t_s) {
+                Some(i) => {
+                    let kind = if self.spec.kind == CameraKind::Table { FrameKind::Color } else { FrameKind::Depth };
+                    match f.read(i, kind) {
+                        Ok(frame) => self.on_frame(&frame, ns(t_s)),
+                        Err(e) => self.drop_frame(t_s, e),
+                    }
+                }
+                // After the last frame: nothing new, the obstacles age.
+                None => self.next_frame = u64::MAX,
+            },
         }
         &self.last
+    }
+
+    fn drop_frame(&mut self, t_s: f64, reason: String) {
+        self.next_frame = (t_s * self.spec.rate_hz + 1e-9).floor() as u64 + 1;
+        self.dropped += 1;
+        self.last_error = Some(reason);
     }
 
     /// The frame the simulated camera takes of `truth` now.
@@ -226,13 +272,23 @@ impl CameraCell {
     /// dropped and counted (the last obstacles stay).
     pub fn on_frame(&mut self, frame: &Frame, stamp_ns: u64) {
         self.next_frame = (stamp_ns as f64 * 1e-9 * self.spec.rate_hz + 1e-9).floor() as u64 + 1;
+        let v = &mut self.view;
         let result = match (&mut self.pipeline, frame) {
-            (Pipeline::Table(p), Frame::Color(img)) => {
-                p.process(img, stamp_ns).map(|o| o.obstacles.clone()).map_err(|e| e.to_string())
-            }
-            (Pipeline::Depth(p), Frame::Depth(d)) => {
-                p.process(d, stamp_ns, &self.capsules).map(|o| o.obstacles.clone()).map_err(|e| e.to_string())
-            }
+            (Pipeline::Table(p), Frame::Color(img)) => match p.process(img, stamp_ns) {
+                Ok(o) => {
+                    let names: Vec<String> = self.spec.table.classes.iter().map(|c| c.name.clone()).collect();
+                    v.blobs = camera_view::of_table(o, |c| names.get(c).cloned().unwrap_or_default());
+                    Ok(o.obstacles.clone())
+                }
+                Err(e) => Err(e.to_string()),
+            },
+            (Pipeline::Depth(p), Frame::Depth(d)) => match p.process(d, stamp_ns, &self.capsules) {
+                Ok(o) => {
+                    (v.cloud_m, v.labels) = camera_view::of_depth(o);
+                    Ok(o.obstacles.clone())
+                }
+                Err(e) => Err(e.to_string()),
+            },
             (Pipeline::Table(_), Frame::Depth(_)) => Err("a depth frame for the table (colour) camera".into()),
             (Pipeline::Depth(_), Frame::Color(_)) => Err("a colour frame for the depth camera".into()),
         };
@@ -241,12 +297,33 @@ impl CameraCell {
                 self.frames += 1;
                 self.last.stamp_ns = stamp_ns;
                 self.last.obstacles = list;
+                self.last_frame = Some(frame.clone());
+                self.view.stamp_ns = stamp_ns;
             }
             Err(e) => {
                 self.dropped += 1;
                 self.last_error = Some(e);
             }
         }
+        self.view.frames = self.frames;
+        self.view.dropped = self.dropped;
+        self.view.last_drop = self.last_error.clone().unwrap_or_default();
+    }
+
+    /// What the pipeline found in the last frame used, with the counts.
+    pub fn detections(&self) -> &CameraDetections {
+        &self.view
+    }
+
+    /// The last frame used, as an image message (JPEG colour, 16-bit PNG depth).
+    pub fn image(&self) -> Option<Result<CameraImage, String>> {
+        let f = self.last_frame.as_ref()?;
+        Some(camera_view::image(f, self.last.stamp_ns, &self.view.camera))
+    }
+
+    /// Whether frames still come (a folder that ended does not).
+    pub fn live(&self) -> bool {
+        self.next_frame != u64::MAX
     }
 
     /// The camera.

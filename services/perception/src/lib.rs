@@ -7,7 +7,9 @@
 
 pub mod args;
 pub mod camera_cell;
+mod camera_view;
 mod feed;
+pub mod frames;
 pub mod human_cell;
 mod out;
 pub mod params;

@@ -3,7 +3,7 @@
 use std::sync::Mutex;
 
 use bus::{Pub, Throttled};
-use protocol::{ArmState, ObstacleSet, Skeleton, TaskTargetMsg};
+use protocol::{ArmState, CameraDetections, CameraImage, ObstacleSet, Skeleton, TaskTargetMsg};
 
 use crate::ScenarioSource;
 
@@ -22,6 +22,17 @@ pub(crate) struct PerceiveOut {
     /// Cell time of the newest state (s): the stamp of skeletons from a live feed.
     pub(crate) now_s: f64,
     pub(crate) failed: Throttled,
+    pub(crate) image_pub: Pub<CameraImage>,
+    pub(crate) detections_pub: Pub<CameraDetections>,
+    /// Shortest gap between published camera frames (ns; `None`: never).
+    pub(crate) image_gap_ns: Option<u64>,
+    pub(crate) last_image_ns: Option<u64>,
+    /// Camera frames whose detections are published.
+    pub(crate) frames_published: u64,
+    /// Camera frames dropped so far (reported).
+    pub(crate) frames_dropped: u64,
+    pub(crate) frame_drops: Throttled,
+    pub(crate) camera_ended: bool,
 }
 
 impl PerceiveOut {
@@ -42,6 +53,7 @@ impl PerceiveOut {
             let mut set = self.source.obstacles(t);
             set.sent_ns = state.stamp_ns;
             result = result.and(self.obstacles_pub.put_blocking(&set));
+            self.report_camera();
             self.last_obstacles_ns = Some(state.stamp_ns);
         }
         for (a, p) in self.target_pubs.iter().enumerate() {
@@ -54,6 +66,49 @@ impl PerceiveOut {
     pub(crate) fn publish_skeleton(&mut self, sk: &Skeleton) {
         let r = self.skeleton_pub.put_blocking(sk);
         self.warn_if_failed(r);
+    }
+
+    /// Publish what the camera saw in a new frame (its image at most every `image_gap_ns`);
+    /// say when it drops a frame (at most once a second, with the count) or ends.
+    fn report_camera(&mut self) {
+        let Some(cam) = self.source.camera() else { return };
+        let (frames, dropped) = (cam.counts().0, cam.counts().1);
+        let why = cam.counts().2.unwrap_or("").to_string();
+        let live = cam.live();
+        let mut publish = None;
+        if frames + dropped > self.frames_published {
+            self.frames_published = frames + dropped;
+            let stamp = cam.detections().stamp_ns;
+            let due = self
+                .image_gap_ns
+                .is_some_and(|gap| self.last_image_ns.is_none_or(|l| stamp < l || stamp.saturating_sub(l) >= gap));
+            let image = if due { cam.image() } else { None };
+            if image.is_some() {
+                self.last_image_ns = Some(stamp);
+            }
+            publish = Some((cam.detections().clone(), image));
+        }
+        if let Some((detections, image)) = publish {
+            let mut result = self.detections_pub.put_blocking(&detections);
+            match image {
+                Some(Ok(img)) => result = result.and(self.image_pub.put_blocking(&img)),
+                Some(Err(e)) => tracing::warn!("cannot encode the camera frame: {e}"),
+                None => {}
+            }
+            self.warn_if_failed(result);
+        }
+        if dropped > self.frames_dropped {
+            self.frames_dropped = dropped;
+            self.frame_drops.warn(|n| tracing::warn!(dropped, frames, suppressed = n, "camera frame dropped: {why}"));
+        }
+        if !live && !self.camera_ended {
+            self.camera_ended = true;
+            tracing::warn!(
+                frames,
+                dropped,
+                "the camera's frames ended: the obstacles age, the controllers will stop the task"
+            );
+        }
     }
 
     fn warn_if_failed(&mut self, result: Result<(), bus::BusError>) {

@@ -26,8 +26,12 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
     let setup = scenario::build(&s)?;
     let names = setup.arm_names();
     let mut source = ScenarioSource::of(&s, &setup).map_err(|e| anyhow!(e))?;
+    crate::args::camera_flags(&args, &s, &mut source)?;
     let feed = feed::choose(&args, &s, &mut source)?;
     let c = bus.cell().to_string();
+    if !(args.image_rate_hz.is_finite() && args.image_rate_hz >= 0.0) {
+        return Err(anyhow!("--image-rate-hz {} must be a rate in Hz (0: never)", args.image_rate_hz));
+    }
     let initial = PerceiveParams { obstacle_rate_hz: args.obstacle_rate_hz };
     initial.validate().map_err(|e| anyhow!("--obstacle-rate-hz: {e}"))?;
     let params = Arc::new(Mutex::new(initial));
@@ -55,6 +59,14 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
         last_obstacles_ns: None,
         now_s: 0.0,
         failed: Throttled::new(),
+        image_pub: bus.publisher(&cell::CAMERA_IMAGE.topic(&c)).await?,
+        detections_pub: bus.publisher(&cell::CAMERA_DETECTIONS.topic(&c)).await?,
+        image_gap_ns: (args.image_rate_hz > 0.0).then(|| (1e9 / args.image_rate_hz) as u64),
+        last_image_ns: None,
+        frames_published: 0,
+        frames_dropped: 0,
+        frame_drops: Throttled::new(),
+        camera_ended: false,
     }));
     let _feed_task = match feed {
         Feed::Lines(lines, placement) => Some(feed::spawn(lines, placement, out.clone(), stop.clone())),

@@ -84,11 +84,9 @@ impl ScenarioSource {
         self.human.as_mut()?.play(t_s)
     }
 
-    /// The obstacles at `t_s` (the person's limbs among them when the scenario asks), as
-    /// the camera sees them when there is one.
-    pub fn obstacles(&mut self, t_s: f64) -> ObstacleSet {
-        let mut list: Vec<ObstacleMsg> = self
-            .obstacles
+    /// The scripted obstacles at `t_s` (the truth a camera sees), without the person's limbs.
+    pub fn script(&self, t_s: f64) -> Vec<ObstacleMsg> {
+        self.obstacles
             .iter()
             .map(|o| {
                 let (pose, vel) = o.path.pose(&o.obstacle.pose, t_s);
@@ -100,12 +98,18 @@ impl ScenarioSource {
                     velocity_m_s: vel.into(),
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    /// The obstacles at `t_s` (the person's limbs among them when the scenario asks), as
+    /// the camera sees them when there is one.
+    pub fn obstacles(&mut self, t_s: f64) -> ObstacleSet {
+        let mut list = self.script(t_s);
         if let Some(h) = &self.human {
             h.limbs(&mut list);
         }
         if let Some(c) = &mut self.camera {
-            return c.observe_sim(t_s, &list).clone();
+            return c.observe(t_s, &list).clone();
         }
         ObstacleSet::new(ns(t_s), "scenario", list)
     }

@@ -64,17 +64,7 @@ fn the_depth_camera_of_the_dual_lwr_cell_sees_the_box_and_not_the_arms() {
 fn a_bad_frame_is_dropped_and_counted_and_the_obstacles_age() {
     let (s, setup, _) = source("fig15-camera");
     let mut cam = CameraCell::of(s.camera.as_ref().unwrap(), &setup.models).unwrap();
-    let truth: Vec<protocol::ObstacleMsg> = s
-        .obstacles
-        .iter()
-        .map(|o| protocol::ObstacleMsg {
-            id: 0,
-            shape: o.shape.clone(),
-            position_m: o.position_m,
-            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
-            velocity_m_s: [0.0; 3],
-        })
-        .collect();
+    let truth = perception::ScenarioSource::of(&s, &setup).unwrap().script(0.0);
     let f0 = cam.render(&truth);
     cam.on_frame(&f0, 1);
     let f1 = cam.render(&truth);
