@@ -28,6 +28,9 @@ struct InProcess<'a> {
     observer: &'a mut dyn Observer,
     states: Vec<ArmState>,
     targets: Vec<TaskTargetMsg>,
+    /// Camera frames shown to the observer (used and dropped).
+    camera_frames: u64,
+    last_image_ns: Option<u64>,
 }
 
 impl Exchange<SimCore> for InProcess<'_> {
@@ -49,6 +52,7 @@ impl Exchange<SimCore> for InProcess<'_> {
             self.targets.push(self.source.target(a, t));
         }
         self.observer.obstacles(&obstacles);
+        self.show_camera();
         for a in 0..arms {
             self.observer.target(a, &self.targets[a]);
             self.observer.state(a, &self.states[a]);
@@ -70,6 +74,29 @@ impl Exchange<SimCore> for InProcess<'_> {
         }
         self.observer.contacts(&sim.contacts());
         Ok(true)
+    }
+}
+
+impl InProcess<'_> {
+    /// Show the observer what the camera found in a new frame, and the frame when one is due.
+    fn show_camera(&mut self) {
+        let Some(cam) = self.source.camera() else { return };
+        let (frames, dropped, _) = cam.counts();
+        if frames + dropped == self.camera_frames {
+            return;
+        }
+        self.camera_frames = frames + dropped;
+        let stamp = cam.detections().stamp_ns;
+        let due = self
+            .observer
+            .camera_image_gap_ns()
+            .is_some_and(|gap| self.last_image_ns.is_none_or(|l| stamp < l || stamp.saturating_sub(l) >= gap));
+        let image = if due { cam.image().and_then(Result::ok) } else { None };
+        if image.is_some() {
+            self.last_image_ns = Some(stamp);
+        }
+        let detections = cam.detections().clone();
+        self.observer.camera(&detections, image.as_ref());
     }
 }
 
@@ -100,6 +127,8 @@ pub fn run_observed(
         observer,
         states: Vec::with_capacity(arms),
         targets: Vec::with_capacity(arms),
+        camera_frames: 0,
+        last_image_ns: None,
     };
     let plant = SimCore::new(setup.world, scenario.control_rate_hz, scenario.substeps);
     let mut stepper = Stepper::new(scenario, setup.tasks, plant);

@@ -229,6 +229,7 @@ fn the_bridge_logs_every_scene_element_and_event() {
             .map(|(m, n)| viewer::ArmView { name: n.into(), model: m.clone(), thresholds: th })
             .collect(),
         sensor_obstacles: vec![3],
+        camera: None,
     };
     let sinks = viewer::sink::Sinks { save: Some(path.clone()), ..Default::default() };
     let rec = viewer::sink::open("veer-test", None, &sinks).unwrap();
@@ -396,4 +397,37 @@ fn the_bridge_logs_every_scene_element_and_event() {
     }
     // Two arms × (hold, resume, stale, fresh, params, drop, abort).
     assert_eq!(rows.get("/events").copied(), Some(14), "{rows:?}");
+}
+
+#[test]
+fn the_viewer_shows_the_cameras_frames_blobs_and_cloud() {
+    if !have_rerun() {
+        return;
+    }
+    // In process: the webcam of Fig. 19 (frames and blobs in the camera tab).
+    let dir = common::tmp("viewer", "camera-table");
+    let out = veer().args(["scenario", "run", "fig19-vf-3-camera", "--no-plots", "--out"]).arg(&dir).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (rows, _) = rrd(&dir.join("recording.rrd"));
+    // 2 s: 60 frames found, frames shown 5 a second.
+    let (images, blobs) =
+        (rows.get("/camera/image").copied().unwrap_or(0), rows.get("/camera/image/blobs").copied().unwrap_or(0));
+    assert!((9..=11).contains(&images), "{images} camera frames logged");
+    assert!(blobs >= 55, "{blobs} blob sets logged");
+    // Over the bus: the depth camera of the dual-LWR cell (its cloud in the 3D scene).
+    let dir = common::tmp("viewer", "camera-depth");
+    let rrd_path = dir.join("up.rrd");
+    let out = veer()
+        .args(["up", "dual-lwr-depth", "--lockstep", "--duration-s", "1", "--out"])
+        .arg(&dir)
+        .arg("--save")
+        .arg(&rrd_path)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (rows, _) = rrd(&rrd_path);
+    let cloud = rows.get("/world/camera/cloud").copied().unwrap_or(0);
+    let images = rows.get("/camera/image").copied().unwrap_or(0);
+    assert!(cloud >= 25, "{cloud} clouds logged for 30 frames");
+    assert!(images >= 3, "{images} depth frames logged");
 }

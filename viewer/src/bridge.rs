@@ -15,6 +15,7 @@ use sim::{ArmData, ArmModel};
 use crate::layout::{self, ArmPaths};
 use crate::{TIMELINE, ViewerError};
 
+mod camera;
 mod config;
 mod palette;
 mod rate;
@@ -70,6 +71,10 @@ pub struct Bridge {
     scene_period_ns: u64,
     /// Scene frames logged so far.
     scenes: u64,
+    /// The scenario's camera is a depth camera (its PNG frames are depth).
+    depth_camera: bool,
+    /// Camera frames dropped, as last reported.
+    camera_dropped: u64,
 }
 
 impl std::fmt::Debug for Bridge {
@@ -84,7 +89,7 @@ impl Bridge {
     pub fn new(rec: RecordingStream, cell: &CellView, params: BridgeParams) -> Result<Self, ViewerError> {
         params.validate()?;
         let names: Vec<String> = cell.arms.iter().map(|a| a.name.clone()).collect();
-        layout::blueprint(&names)
+        layout::blueprint(&names, cell.camera.is_some())
             .send(&rec, rerun::blueprint::BlueprintActivation { make_active: true, make_default: true })?;
         rec.log_static(layout::WORLD, &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         let arms = cell
@@ -123,6 +128,8 @@ impl Bridge {
             scene_ns: None,
             pending_scene: None,
             scenes: 0,
+            depth_camera: cell.camera == Some(scenario::camera::CameraKind::Depth),
+            camera_dropped: 0,
         };
         b.log_styles()?;
         Ok(b)

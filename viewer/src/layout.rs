@@ -4,8 +4,8 @@
 
 use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
-    Blueprint, BlueprintPanel, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial3DView, Tabs, TextLogView,
-    TimePanel, TimeSeriesView, Vertical,
+    Blueprint, BlueprintPanel, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial2DView, Spatial3DView, Tabs,
+    TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 
 /// Root of the 3D scene.
@@ -119,6 +119,16 @@ pub fn obstacles(kind: &str) -> String {
     format!("{WORLD}/obstacles/{kind}")
 }
 
+/// The obstacle camera's frames (a 2-D space of their own).
+pub const CAMERA_IMAGE: &str = "camera/image";
+/// The blobs found in them.
+pub const CAMERA_BLOBS: &str = "camera/image/blobs";
+
+/// The depth camera's voxel cloud, in the 3-D scene.
+pub fn camera_cloud() -> String {
+    format!("{WORLD}/camera/cloud")
+}
+
 /// Human skeleton parts (`joints`, `bones`).
 pub fn human(part: &str) -> String {
     format!("{WORLD}/human/{part}")
@@ -151,8 +161,11 @@ fn sanitize(topic: &str) -> String {
 
 /// The viewer layout: one tab per arm, each with the 3D scene and the event log on the
 /// left and a grid of that arm's plots on the right.
-pub fn blueprint(arm_names: &[String]) -> Blueprint {
-    let tabs: Vec<ContainerLike> = arm_names.iter().map(|n| arm_tab(n).into()).collect();
+pub fn blueprint(arm_names: &[String], camera: bool) -> Blueprint {
+    let mut tabs: Vec<ContainerLike> = arm_names.iter().map(|n| arm_tab(n).into()).collect();
+    if camera {
+        tabs.push(Spatial2DView::new("camera").with_origin("camera").into());
+    }
     Blueprint::new(Tabs::new(tabs))
         .with_auto_views(false)
         .with_auto_layout(false)

@@ -108,6 +108,7 @@ pub fn cell_view(s: &Scenario) -> anyhow::Result<CellView> {
             .map(|model| ArmView { name: model.name.clone(), model: model.clone(), thresholds })
             .collect(),
         sensor_obstacles: setup.obstacles.iter().filter(|o| o.force_sensor).map(|o| o.obstacle.id).collect(),
+        camera: s.camera.as_ref().map(|c| c.kind),
     })
 }
 
@@ -166,6 +167,17 @@ impl scenario::Observer for RunObserver {
         let r = self.bridge.contacts(msg);
         self.keep(r);
     }
+    fn camera(&mut self, detections: &protocol::CameraDetections, image: Option<&protocol::CameraImage>) {
+        if let Some(img) = image {
+            let r = self.bridge.camera_image(img);
+            self.keep(r);
+        }
+        let r = self.bridge.camera_detections(detections);
+        self.keep(r);
+    }
+    fn camera_image_gap_ns(&self) -> Option<u64> {
+        Some(self.bridge.camera_image_gap_ns())
+    }
 }
 
 struct ArmSubs {
@@ -206,6 +218,9 @@ pub async fn run_bridge(s: &Scenario, bus: Bus, mut bridge: Bridge, stop: Stop) 
     let mut obstacles = bus.subscriber(&cell::OBSTACLES.topic(&c)).await?;
     let mut human = bus.queue_subscriber(&cell::SKELETON.topic(&c), QUEUE).await?;
     let mut contacts = bus.queue_subscriber(&cell::CONTACTS.topic(&c), QUEUE).await?;
+    // The camera: the newest frame and what was found in it are enough.
+    let mut camera_image = bus.subscriber(&cell::CAMERA_IMAGE.topic(&c)).await?;
+    let mut camera_found = bus.subscriber(&cell::CAMERA_DETECTIONS.topic(&c)).await?;
     let _token = bus.liveliness("view").await?;
     tracing::info!(scenario = %s.name, arms = ?names, "viewer bridge running");
     let result = tokio::task::spawn_blocking(move || -> anyhow::Result<u64> {
@@ -267,8 +282,17 @@ pub async fn run_bridge(s: &Scenario, bus: Bus, mut bridge: Bridge, stop: Stop) 
                 note(bridge.contacts(&m), &mut logged);
                 any = true;
             }
+            while let Some(m) = camera_image.try_next() {
+                note(bridge.camera_image(&m), &mut logged);
+                any = true;
+            }
+            while let Some(m) = camera_found.try_next() {
+                note(bridge.camera_detections(&m), &mut logged);
+                any = true;
+            }
             // Bad messages the bridge itself received.
-            let mut drops = vec![obstacles.drops(), human.drops(), contacts.drops()];
+            let mut drops =
+                vec![obstacles.drops(), human.drops(), contacts.drops(), camera_image.drops(), camera_found.drops()];
             for subs in &arms {
                 drops.extend([subs.state.drops(), subs.status.drops(), subs.command.drops(), subs.target.drops()]);
             }

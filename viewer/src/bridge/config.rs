@@ -38,6 +38,8 @@ pub struct CellView {
     /// Ids of the obstacles standing on the force sensor (the rod): the sensor reading is
     /// drawn at them.
     pub sensor_obstacles: Vec<u32>,
+    /// The scenario's obstacle camera, if any (a `camera` tab shows its frames).
+    pub camera: Option<scenario::camera::CameraKind>,
 }
 
 /// Tunables of the bridge.
