@@ -94,6 +94,17 @@ fn perceive_runs_the_sidecar_and_survives_its_end_and_a_missing_camera() {
     let cellname = format!("c{port}");
     let py = camera_python().unwrap();
     let photo = common::repo().join("data/images/astronaut.png");
+    // The test's session listens and subscribes first: the sidecar's one skeleton (a photo)
+    // comes about a second after perception starts, and must not be published to nobody.
+    let rt = runtime();
+    let (bus, mut skeletons) = rt.block_on(async {
+        let bus =
+            bus::open(&bus::BusArgs { listen: vec![ep.clone()], cell: cellname.clone(), ..bus::BusArgs::default() })
+                .await
+                .unwrap();
+        let skeletons = bus.queue_subscriber(&cell::SKELETON.topic(&cellname), 8).await.unwrap();
+        (bus, skeletons)
+    });
     let mut perceive = spawn(
         &[
             "perceive",
@@ -105,7 +116,7 @@ fn perceive_runs_the_sidecar_and_survives_its_end_and_a_missing_camera() {
             photo.to_str().unwrap(),
             "--camera-python",
             py.to_str().unwrap(),
-            "--listen",
+            "--connect",
             &ep,
             "--cell",
             &cellname,
@@ -113,10 +124,7 @@ fn perceive_runs_the_sidecar_and_survives_its_end_and_a_missing_camera() {
         ],
         &dir.join("perceive.log"),
     );
-    let rt = runtime();
     rt.block_on(async {
-        let bus = connect(port, &cellname).await;
-        let mut skeletons = bus.queue_subscriber(&cell::SKELETON.topic(&cellname), 8).await.unwrap();
         wait_alive(&bus, "perceive").await;
         let sk = skeletons.next_timeout(Duration::from_secs(60)).await.expect("a skeleton from the photo");
         assert_eq!(sk.source, "mediapipe");
