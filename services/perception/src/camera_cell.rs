@@ -55,6 +55,7 @@ pub struct CameraCell {
     arms: Vec<Arm>,
     capsules: Vec<Capsule>,
     class_rgb: Vec<[u8; 3]>,
+    class_names: Vec<String>,
     next_frame: u64,
     frames: u64,
     dropped: u64,
@@ -120,6 +121,7 @@ impl CameraCell {
             })
             .collect();
         let class_rgb = spec.table.classes.iter().map(class_rgb).collect();
+        let class_names = spec.table.classes.iter().map(|c| c.name.clone()).collect();
         let source = match spec.kind {
             CameraKind::Table => "camera-table",
             CameraKind::Depth => "camera-depth",
@@ -130,6 +132,7 @@ impl CameraCell {
             feed: Feed::Sim,
             arms,
             capsules: Vec::new(),
+            class_names,
             class_rgb,
             next_frame: 0,
             frames: 0,
@@ -276,7 +279,7 @@ impl CameraCell {
         let result = match (&mut self.pipeline, frame) {
             (Pipeline::Table(p), Frame::Color(img)) => match p.process(img, stamp_ns) {
                 Ok(o) => {
-                    let names: Vec<String> = self.spec.table.classes.iter().map(|c| c.name.clone()).collect();
+                    let names = &self.class_names;
                     v.blobs = camera_view::of_table(o, |c| names.get(c).cloned().unwrap_or_default());
                     Ok(o.obstacles.clone())
                 }
