@@ -75,7 +75,43 @@ impl From<anyhow::Error> for CliError {
 }
 
 impl std::fmt::Display for CliError {
+    /// `{:#}`: the error and its causes, `a: b: c` — a cause that the message before it
+    /// already quotes (a library error that names its source) is not said twice.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if f.alternate() { write!(f, "{:#}", self.inner) } else { write!(f, "{}", self.inner) }
+        if !f.alternate() {
+            return write!(f, "{}", self.inner);
+        }
+        let mut said = String::new();
+        for cause in self.inner.chain() {
+            let text = cause.to_string();
+            if said.is_empty() {
+                said = text;
+            } else if !said.contains(&text) {
+                said = format!("{said}: {text}");
+            }
+        }
+        f.write_str(&said)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CliError;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("{path}: {source}")]
+    struct Quoting {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn a_cause_already_quoted_is_said_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(Quoting { path: "cal.toml".into(), source: io }).context("--calibration cal.toml");
+        assert_eq!(format!("{:#}", CliError::from(e)), "--calibration cal.toml: cal.toml: no such file");
+        let plain = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(format!("{:#}", CliError::from(plain)), "outer: inner");
     }
 }

@@ -108,6 +108,8 @@ pub async fn run(
             frames: None,
             fps: None,
             loop_frames: false,
+            webcam: None,
+            kinect: None,
             calibration: None,
             image_rate_hz: 5.0,
         },

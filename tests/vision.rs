@@ -217,3 +217,50 @@ fn the_camera_stream_is_on_the_bus_and_recorded() {
     assert!(last.blobs.iter().all(|b| b.id.is_some()), "every blob is a reported obstacle: {:?}", last.blobs);
     assert_eq!(last.dropped, 0);
 }
+
+/// A table calibration of the scenario's own camera, saved where the test wants it.
+fn calibration_of(name: &str, path: &std::path::Path) {
+    let s = scenario::catalog::load(name).unwrap();
+    let spec = s.camera.unwrap();
+    let corners = [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]];
+    let cal = Calibration::of_camera(&spec.camera, spec.table_z_m, corners).unwrap();
+    std::fs::write(path, cal.to_toml()).unwrap();
+}
+
+/// `veer perceive` with a live camera flag: its failure (there is no device here), plainly.
+fn perceive_fails(args: &[&str]) -> String {
+    let out = common::veer().arg("perceive").args(args).output().unwrap();
+    assert!(!out.status.success(), "{args:?} should fail without a device");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn a_live_camera_that_is_not_there_is_named() {
+    let dir = common::tmp("vision", "live");
+    let cal = dir.join("cal.toml");
+    calibration_of("fig15-camera", &cal);
+    let cal = cal.to_str().unwrap();
+    let missing = perceive_fails(&["--scenario", "fig15-camera", "--webcam", "/dev/video-veer-none", "--calibration", cal]);
+    let depth = perceive_fails(&["--scenario", "dual-lwr-depth", "--kinect", "0"]);
+    if cfg!(feature = "webcam") {
+        assert!(missing.contains("cannot open the webcam /dev/video-veer-none: No such file"), "{missing}");
+        // A device file that is no camera.
+        let null = perceive_fails(&["--scenario", "fig15-camera", "--webcam", "/dev/null", "--calibration", cal]);
+        assert!(null.contains("/dev/null is no V4L2 video device"), "{null}");
+    } else {
+        assert!(missing.contains("built without webcams"), "{missing}");
+    }
+    if cfg!(feature = "kinect") {
+        assert!(depth.contains("--kinect 0: "), "{depth}");
+        assert!(depth.contains("no Kinect #0") || depth.contains("libfreenect cannot start"), "{depth}");
+    } else {
+        assert!(depth.contains("built without the Kinect"), "{depth}");
+    }
+    // The flags' own mistakes, before any device is tried.
+    let no_cal = perceive_fails(&["--scenario", "fig15-camera", "--webcam", "/dev/video0"]);
+    assert!(no_cal.contains("needs --calibration"), "{no_cal}");
+    let kind = perceive_fails(&["--scenario", "fig15-camera", "--kinect", "0"]);
+    assert!(kind.contains("--kinect is a depth camera"), "{kind}");
+    let two = perceive_fails(&["--scenario", "fig15-camera", "--kinect", "0", "--webcam", "/dev/video0"]);
+    assert!(two.contains("give one"), "{two}");
+}

@@ -12,6 +12,7 @@
 pub mod any;
 mod body;
 mod camera;
+pub mod foxglove;
 mod messages;
 mod shape;
 mod topic;

@@ -19,7 +19,8 @@ use vision::{Calibration, Camera, Capsule, DepthPipeline, TablePipeline};
 
 use crate::camera_view;
 pub use crate::frames::Frame;
-use crate::frames::{FolderFrames, FrameKind};
+use crate::frames::{Due, FolderFrames, FrameKind, RecordedFrames};
+use crate::live::LiveFrames;
 use crate::scenario_source::ns;
 
 /// The pipeline behind a camera.
@@ -31,12 +32,16 @@ enum Pipeline {
 }
 
 /// Where the camera's frames come from.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 enum Feed {
     /// Rendered from the script and the arms.
     Sim,
     /// Files of a folder.
     Folder(FolderFrames),
+    /// The frames of a recording.
+    Recorded(RecordedFrames),
+    /// A device.
+    Live(LiveFrames),
 }
 
 #[derive(Debug, Clone)]
@@ -47,7 +52,7 @@ struct Arm {
 }
 
 /// A camera and its pipeline, with the robot it must not take for an obstacle.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct CameraCell {
     spec: CameraSpec,
     pipeline: Pipeline,
@@ -60,6 +65,7 @@ pub struct CameraCell {
     frames: u64,
     dropped: u64,
     last_error: Option<String>,
+    ended: Option<String>,
     last: ObstacleSet,
     last_frame: Option<Frame>,
     view: CameraDetections,
@@ -138,6 +144,7 @@ impl CameraCell {
             frames: 0,
             dropped: 0,
             last_error: None,
+            ended: None,
             last: ObstacleSet::new(0, source, Vec::new()),
             last_frame: None,
             view: camera_view::empty(source),
@@ -150,6 +157,16 @@ impl CameraCell {
     pub fn play_folder(&mut self, frames: FolderFrames) {
         self.spec.rate_hz = frames.fps();
         self.feed = Feed::Folder(frames);
+    }
+
+    /// Take the frames of a recording instead of rendering them (at their recorded times).
+    pub fn play_recording(&mut self, frames: RecordedFrames) {
+        self.feed = Feed::Recorded(frames);
+    }
+
+    /// Take the frames of a live device (the newest at each observation).
+    pub fn play_live(&mut self, frames: LiveFrames) {
+        self.feed = Feed::Live(frames);
     }
 
     /// A table camera's calibration replaced (a real camera over the table).
@@ -200,30 +217,67 @@ impl CameraCell {
     }
 
     /// The camera at `t_s`: when a frame is due, render `truth` (the scripted obstacles) and
-    /// the arms — or read the folder's frame of that time — and run the pipeline on it.
-    /// Returns the obstacles perceived.
+    /// the arms — or take the recording's or the device's frame of that time — and run the
+    /// pipeline on it. Returns the obstacles perceived.
     pub fn observe(&mut self, t_s: f64, truth: &[ObstacleMsg]) -> &ObstacleSet {
-        if !self.due(t_s) {
-            return &self.last;
-        }
-        match &self.feed {
-            Feed::Sim => {
+        let kind = if self.spec.kind == CameraKind::Table { FrameKind::Color } else { FrameKind::Depth };
+        // The feed is taken out while the frame goes through the pipeline (which needs the
+        // cell), and put back.
+        let mut feed = std::mem::replace(&mut self.feed, Feed::Sim);
+        match &mut feed {
+            Feed::Sim if self.due(t_s) => {
                 let frame = self.render(truth);
                 self.on_frame(&frame, ns(t_s));
             }
-            Feed::Folder(f) => match f.index_at(t_s) {
-                Some(i) => {
-                    let kind = if self.spec.kind == CameraKind::Table { FrameKind::Color } else { FrameKind::Depth };
-                    match f.read(i, kind) {
-                        Ok(frame) => self.on_frame(&frame, ns(t_s)),
+            Feed::Folder(f) if self.due(t_s) => match f.index_at(t_s) {
+                Some(i) => match f.read(i, kind) {
+                    Ok(frame) => self.on_frame(&frame, ns(t_s)),
+                    Err(e) => self.drop_frame(t_s, e),
+                },
+                // After the last frame: nothing new, the obstacles age.
+                None => self.end(format!("the last of the folder's {} frames was shown", f.len())),
+            },
+            Feed::Sim | Feed::Folder(_) => {}
+            Feed::Recorded(r) => match r.take(t_s) {
+                Due::Frame(at_s, img) => {
+                    let what = format!("frame of {:.3} s", at_s);
+                    match crate::frames::of_image(&what, img, kind) {
+                        Ok(frame) => self.on_frame(&frame, ns(at_s)),
                         Err(e) => self.drop_frame(t_s, e),
                     }
                 }
-                // After the last frame: nothing new, the obstacles age.
-                None => self.next_frame = u64::MAX,
+                Due::Nothing => {}
+                Due::Ended => self.end(format!("the last of the recording's {} frames was shown", r.len())),
             },
+            Feed::Live(l) => {
+                let polled = l.poll();
+                for why in polled.lost {
+                    self.drop_frame(t_s, why);
+                }
+                if let Some(frame) = polled.frame {
+                    self.on_frame(&frame, ns(t_s));
+                }
+                if let Some(why) = polled.ended {
+                    self.end(why);
+                }
+            }
         }
+        self.feed = feed;
         &self.last
+    }
+
+    /// No frame any more, and why.
+    fn end(&mut self, why: String) {
+        if self.next_frame != u64::MAX {
+            self.next_frame = u64::MAX;
+            self.ended = Some(why);
+        }
+    }
+
+    /// Why the camera sends no frame any more (a folder or recording at its end, a device
+    /// gone), once it does not.
+    pub fn ended(&self) -> Option<&str> {
+        self.ended.as_deref()
     }
 
     fn drop_frame(&mut self, t_s: f64, reason: String) {
@@ -324,9 +378,14 @@ impl CameraCell {
         Some(camera_view::image(f, self.last.stamp_ns, &self.view.camera))
     }
 
-    /// Whether frames still come (a folder that ended does not).
+    /// Whether frames still come (a folder that ended or a device gone does not).
     pub fn live(&self) -> bool {
         self.next_frame != u64::MAX
+    }
+
+    /// Table (colour) or depth camera.
+    pub fn kind(&self) -> CameraKind {
+        self.spec.kind
     }
 
     /// The camera.

@@ -1,14 +1,21 @@
-//! Recorded frames: a folder of image files played as a camera (`veer perceive --frames
-//! DIR`). The files are taken in name order (`frame-0000.png`, `frame-0001.jpg`, …), PNG
-//! or JPEG colour frames for a table camera, 16-bit grey PNG depth frames (mm) for a depth
-//! camera, one every 1/fps of cell time from t = 0. A file that cannot be read or decoded
-//! is dropped and counted by the camera ([`crate::CameraCell`]); after the last file the
-//! camera sends nothing more (unless it loops), so the obstacles age and the controllers'
-//! stale-perception rule stops the task — as when a device vanishes.
+//! Recorded frames played as a camera (`veer perceive --frames DIR|FILE.mcap`):
+//!
+//! - [`FolderFrames`]: image files in name order (`frame-0000.png`, `frame-0001.jpg`, …),
+//!   PNG or JPEG colour frames for a table camera, 16-bit grey PNG depth frames (mm) for a
+//!   depth camera, one every 1/fps of cell time from t = 0;
+//! - [`RecordedFrames`]: the camera frames of an MCAP recording (`veer record`'s, written in
+//!   the Foxglove schemas; or any recording with `foxglove.CompressedImage` /
+//!   `foxglove.RawImage` frames of one topic), each at its own stamp less the first's.
+//!
+//! A frame that cannot be read or decoded is dropped and counted by the camera
+//! ([`crate::CameraCell`]); after the last frame the camera sends nothing more (unless it
+//! loops), so the obstacles age and the controllers' stale-perception rule stops the task —
+//! as when a device vanishes ([`crate::live`]).
 
 use std::path::{Path, PathBuf};
 
 use image::RgbImage;
+use protocol::{CameraImage, ImageEncoding, Message, foxglove};
 use vision::DepthFrame;
 
 /// A frame from a camera.
@@ -91,4 +98,134 @@ impl FolderFrames {
             FrameKind::Depth => vision::frame::decode_depth(&name, &bytes).map(Frame::Depth).map_err(|e| e.to_string()),
         }
     }
+}
+
+/// A frame of `kind` from an image message (`what` names it in errors).
+pub fn of_image(what: &str, img: &CameraImage, kind: FrameKind) -> Result<Frame, String> {
+    let size = (img.width_px, img.height_px);
+    match (img.encoding, kind) {
+        (ImageEncoding::Jpeg | ImageEncoding::Png, FrameKind::Color) => {
+            vision::frame::decode_color(what, &img.data).map(Frame::Color).map_err(|e| e.to_string())
+        }
+        (ImageEncoding::Png, FrameKind::Depth) => {
+            vision::frame::decode_depth(what, &img.data).map(Frame::Depth).map_err(|e| e.to_string())
+        }
+        (ImageEncoding::Rgb8, FrameKind::Color) => RgbImage::from_raw(size.0, size.1, img.data.clone())
+            .map(Frame::Color)
+            .ok_or_else(|| format!("{what}: {} bytes for a {} × {} rgb8 image", img.data.len(), size.0, size.1)),
+        (ImageEncoding::Mono16, FrameKind::Depth) => {
+            let mm = img.data.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
+            DepthFrame::new(size.0, size.1, mm).map(Frame::Depth).map_err(|e| format!("{what}: {e}"))
+        }
+        (e, k) => Err(format!("{what}: a {e:?} image is no {} frame", if k == FrameKind::Color { "colour" } else { "depth" })),
+    }
+}
+
+/// The camera frames of an MCAP recording, in stamp order.
+#[derive(Debug, Clone)]
+pub struct RecordedFrames {
+    topic: String,
+    /// Cell time of each frame from the first (s), and the frame.
+    frames: Vec<(f64, CameraImage)>,
+    next: usize,
+    looping: bool,
+    lap: u64,
+}
+
+impl RecordedFrames {
+    /// The frames of `path`: every message in a Foxglove image schema (or veer's
+    /// `CameraImage`) of one topic; other channels are ignored. Errors name the file and, for
+    /// a bad frame, its index and topic.
+    pub fn open(path: &Path, looping: bool) -> Result<Self, String> {
+        let name = path.display();
+        let bytes = std::fs::read(path).map_err(|e| format!("--frames {name}: {e}"))?;
+        let stream = mcap::MessageStream::new(&bytes).map_err(|e| format!("--frames {name}: not MCAP ({e})"))?;
+        let mut frames = Vec::new();
+        let mut topics = std::collections::BTreeSet::new();
+        for (i, m) in stream.enumerate() {
+            let m = m.map_err(|e| format!("--frames {name}: message {i}: {e} (a recording cut short?)"))?;
+            let Some(schema) = &m.channel.schema else { continue };
+            let img = if m.channel.message_encoding == foxglove::ENCODING
+                && [foxglove::COMPRESSED_IMAGE, foxglove::RAW_IMAGE].contains(&schema.name.as_str())
+            {
+                foxglove::decode_image(&schema.name, &m.data).map_err(|e| e.to_string())
+            } else if schema.name == CameraImage::TYPE_NAME {
+                protocol::decode::<CameraImage>(&m.data).map_err(|e| e.to_string())
+            } else {
+                continue;
+            };
+            let img = img.map_err(|e| format!("--frames {name}: message {i} on {:?}: {e}", m.channel.topic))?;
+            topics.insert(m.channel.topic.clone());
+            frames.push(img);
+        }
+        if topics.len() > 1 {
+            let list: Vec<&str> = topics.iter().map(String::as_str).collect();
+            return Err(format!("--frames {name}: camera frames on {} topics ({}); veer plays one camera", list.len(), list.join(", ")));
+        }
+        let Some(topic) = topics.pop_first() else {
+            return Err(format!(
+                "--frames {name}: no camera frames ({} or {} on any channel)",
+                foxglove::COMPRESSED_IMAGE,
+                foxglove::RAW_IMAGE
+            ));
+        };
+        frames.sort_by_key(|f| f.stamp_ns);
+        let t0 = frames[0].stamp_ns;
+        let frames = frames.into_iter().map(|f| ((f.stamp_ns - t0) as f64 * 1e-9, f)).collect();
+        Ok(Self { topic, frames, next: 0, looping, lap: 0 })
+    }
+
+    /// Frames in the recording.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Whether there is none (never: `open` refuses it).
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// The topic they were recorded on.
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// One lap (s): the span plus one mean gap.
+    fn period_s(&self) -> f64 {
+        let span = self.frames.last().map_or(0.0, |f| f.0);
+        span + if self.frames.len() > 1 { span / (self.frames.len() - 1) as f64 } else { 1.0 }
+    }
+
+    /// The newest frame due by `t_s` that was not taken yet (frames overtaken by a later one
+    /// are skipped), with its time.
+    pub fn take(&mut self, t_s: f64) -> Due<'_> {
+        if self.next >= self.frames.len() {
+            if !self.looping {
+                return Due::Ended;
+            }
+            self.next = 0;
+            self.lap += 1;
+        }
+        let offset = self.lap as f64 * self.period_s();
+        let mut due = None;
+        while self.next < self.frames.len() && self.frames[self.next].0 + offset <= t_s + 1e-9 {
+            due = Some(self.next);
+            self.next += 1;
+        }
+        match due {
+            Some(i) => Due::Frame(self.frames[i].0 + offset, &self.frames[i].1),
+            None => Due::Nothing,
+        }
+    }
+}
+
+/// What a recording has for a time.
+#[derive(Debug)]
+pub enum Due<'a> {
+    /// A frame, at its time (s).
+    Frame(f64, &'a CameraImage),
+    /// Nothing new yet.
+    Nothing,
+    /// No frame any more.
+    Ended,
 }

@@ -11,6 +11,7 @@ mod camera_view;
 mod feed;
 pub mod frames;
 pub mod human_cell;
+pub mod live;
 mod out;
 pub mod params;
 pub mod run;

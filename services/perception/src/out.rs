@@ -75,6 +75,7 @@ impl PerceiveOut {
         let (frames, dropped) = (cam.counts().0, cam.counts().1);
         let why = cam.counts().2.unwrap_or("").to_string();
         let live = cam.live();
+        let ended = cam.ended().unwrap_or("").to_string();
         let mut publish = None;
         if frames + dropped > self.frames_published {
             self.frames_published = frames + dropped;
@@ -106,7 +107,7 @@ impl PerceiveOut {
             tracing::warn!(
                 frames,
                 dropped,
-                "the camera's frames ended: the obstacles age, the controllers will stop the task"
+                "camera frames ended ({ended}): the obstacles age, the controllers will stop the task"
             );
         }
     }

@@ -24,7 +24,7 @@ pub fn ns(t_s: f64) -> u64 {
 }
 
 /// The obstacles and task paths of a scenario, as perception would report them.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct ScenarioSource {
     obstacles: Vec<WorldObstacle>,
     tasks: Vec<TaskPath>,

@@ -84,3 +84,51 @@ fn a_bad_frame_is_dropped_and_counted_and_the_obstacles_age() {
     assert_eq!(cam.obstacles().obstacles.len(), 3);
     assert_eq!(cam.obstacles().stamp_ns, 33_000_000);
 }
+
+#[test]
+fn a_live_camera_that_vanishes_mid_run_stops_and_its_obstacles_age() {
+    // A device's capture thread (as `live::webcam` runs one) that sends the table's frames,
+    // loses one, and is unplugged after the fourth.
+    let (s, setup, _) = source("fig15-camera");
+    let mut cam = CameraCell::of(s.camera.as_ref().unwrap(), &setup.models).unwrap();
+    let truth = ScenarioSource::of(&s, &setup).unwrap().script(0.0);
+    let frame = cam.render(&truth);
+    let (step_tx, step_rx) = std::sync::mpsc::channel::<()>();
+    let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+    let live = perception::live::LiveFrames::start("webcam /dev/video7", move |sink| {
+        sink.ready(Ok(()));
+        for k in 0..5 {
+            step_rx.recv().unwrap();
+            match k {
+                2 => assert!(sink.lost("JPEG of 1234 bytes is truncated".into())),
+                4 => sink.gone("No such device (os error 19)".into()),
+                _ => assert!(sink.frame(frame.clone())),
+            }
+            done_tx.send(()).unwrap();
+        }
+    })
+    .unwrap();
+    cam.play_live(live);
+    let mut seen = Vec::new();
+    for k in 0..6 {
+        // One capture event per observation (the last observation after the thread ended).
+        if k < 5 {
+            step_tx.send(()).unwrap();
+            done_rx.recv().unwrap();
+        }
+        let t = k as f64 / 30.0;
+        let o = cam.observe(t, &[]);
+        seen.push((o.stamp_ns, o.obstacles.len()));
+    }
+    assert_eq!(cam.obstacles().obstacles.len(), 3, "the last frame's obstacles stay");
+    // Frames at steps 0, 1, 3 (the later ones stamped at their arrival), none after.
+    let stamps: Vec<u64> = seen.iter().map(|s| s.0).collect();
+    assert_eq!(stamps[3], perception::ns(3.0 / 30.0));
+    assert_eq!(stamps[4], stamps[3], "no frame after the device is gone: the obstacles age");
+    assert_eq!(stamps[5], stamps[3]);
+    assert_eq!(cam.counts().0, 3);
+    assert_eq!(cam.counts().1, 1);
+    assert!(!cam.live());
+    let why = cam.ended().unwrap();
+    assert!(why.contains("webcam /dev/video7 is gone: No such device"), "{why}");
+}

@@ -3,16 +3,19 @@
 //! (`veer.ArmState`, …) with encoding `veer-postcard` and the schema version in its data and
 //! in the channel's metadata (`schema_version`); log time = when the recorder received the
 //! message (ns since the Unix epoch), publish time = the message's own stamp (ns of the
-//! cell's clock). Nothing but validated messages of veer's types is written, and a file is
-//! read whole and checked before anything is replayed.
+//! cell's clock). Camera frames ([`protocol::CameraImage`]) are written in the Foxglove
+//! schemas instead (`foxglove.CompressedImage` / `foxglove.RawImage`, Protobuf, with their
+//! `FileDescriptorSet`; [`protocol::foxglove`]), so Foxglove and Rerun show them, and read
+//! back as `CameraImage`s. Nothing but validated messages of veer's types is written, and a
+//! file is read whole and checked before anything is replayed.
 
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use protocol::SCHEMA_VERSION;
 use protocol::any::{TYPE_NAMES, check_named};
+use protocol::{CameraImage, Message, SCHEMA_VERSION, foxglove};
 
 /// The MCAP schema encoding of veer's messages.
 pub const SCHEMA_ENCODING: &str = "veer-postcard";
@@ -116,29 +119,56 @@ impl McapRecorder {
         stamp_ns: u64,
         bytes: &[u8],
     ) -> Result<(), RecordingError> {
-        let channel = match self.channels.get(key) {
-            Some(&c) => c,
+        if type_name == CameraImage::TYPE_NAME {
+            // A camera frame in Foxglove's schema (the recorder got it validated).
+            let img: CameraImage = protocol::decode(bytes).map_err(|e| RecordingError::Message {
+                path: self.path.clone(),
+                index: self.sequence as usize,
+                topic: key.to_string(),
+                reason: e.to_string(),
+            })?;
+            let (schema, pb) = foxglove::encode_image(&img);
+            let channel = self.channel(key, schema)?;
+            return self.put(channel, log_time_ns, stamp_ns, &pb);
+        }
+        let channel = self.channel(key, type_name)?;
+        self.put(channel, log_time_ns, stamp_ns, bytes)
+    }
+
+    /// The channel of `key` with messages of `schema` (a veer type or a Foxglove schema).
+    fn channel(&mut self, key: &str, schema: &'static str) -> Result<u16, RecordingError> {
+        let id = format!("{key}\0{schema}");
+        if let Some(&c) = self.channels.get(&id) {
+            return Ok(c);
+        }
+        let fox = foxglove::descriptor_set(schema);
+        let schema_id = match self.schemas.get(schema) {
+            Some(&s) => s,
             None => {
-                let schema = match self.schemas.get(type_name) {
-                    Some(&s) => s,
+                let s = match &fox {
+                    Some(set) => self.writer.add_schema(schema, foxglove::ENCODING, set),
                     None => {
                         let data = format!(
-                            "{type_name}, schema version {SCHEMA_VERSION}: the postcard encoding of veer's protocol type (protocol/src/messages.rs)"
+                            "{schema}, schema version {SCHEMA_VERSION}: the postcard encoding of veer's protocol type (protocol/src/messages.rs)"
                         );
-                        let s = self
-                            .writer
-                            .add_schema(type_name, SCHEMA_ENCODING, data.as_bytes())
-                            .map_err(|e| self.mcap_err(e))?;
-                        self.schemas.insert(type_name, s);
-                        s
+                        self.writer.add_schema(schema, SCHEMA_ENCODING, data.as_bytes())
                     }
-                };
-                let meta = BTreeMap::from([(VERSION_KEY.to_string(), SCHEMA_VERSION.to_string())]);
-                let c = self.writer.add_channel(schema, key, MESSAGE_ENCODING, &meta).map_err(|e| self.mcap_err(e))?;
-                self.channels.insert(key.to_string(), c);
-                c
+                }
+                .map_err(|e| self.mcap_err(e))?;
+                self.schemas.insert(schema, s);
+                s
             }
         };
+        let (encoding, meta) = match fox {
+            Some(_) => (foxglove::ENCODING, BTreeMap::new()),
+            None => (MESSAGE_ENCODING, BTreeMap::from([(VERSION_KEY.to_string(), SCHEMA_VERSION.to_string())])),
+        };
+        let c = self.writer.add_channel(schema_id, key, encoding, &meta).map_err(|e| self.mcap_err(e))?;
+        self.channels.insert(id, c);
+        Ok(c)
+    }
+
+    fn put(&mut self, channel: u16, log_time_ns: u64, stamp_ns: u64, bytes: &[u8]) -> Result<(), RecordingError> {
         self.sequence = self.sequence.wrapping_add(1);
         let header = mcap::records::MessageHeader {
             channel_id: channel,
@@ -171,15 +201,30 @@ pub fn read(path: &Path) -> Result<Vec<Recorded>, RecordingError> {
         let topic = m.channel.topic.clone();
         let channel_problem =
             |problem: String| RecordingError::Channel { path: path.to_path_buf(), topic: topic.clone(), problem };
-        if m.channel.message_encoding != MESSAGE_ENCODING {
-            return Err(channel_problem(format!(
-                "message encoding {:?}, veer writes {MESSAGE_ENCODING:?}",
-                m.channel.message_encoding
-            )));
-        }
         let Some(schema) = &m.channel.schema else {
             return Err(channel_problem("no schema".into()));
         };
+        if m.channel.message_encoding == foxglove::ENCODING {
+            // A camera frame in a Foxglove schema (veer's recorder writes them so), back as
+            // veer's message.
+            let img = foxglove::decode_image(&schema.name, &m.data).map_err(|e| RecordingError::Message {
+                path: path.to_path_buf(),
+                index,
+                topic: topic.clone(),
+                reason: e.to_string(),
+            })?;
+            let stamp_ns = img.stamp_ns;
+            let bytes = protocol::encode(&img);
+            out.push(Recorded { key: topic, type_name: CameraImage::TYPE_NAME, log_time_ns: m.log_time, stamp_ns, bytes });
+            continue;
+        }
+        if m.channel.message_encoding != MESSAGE_ENCODING {
+            return Err(channel_problem(format!(
+                "message encoding {:?}, veer writes {MESSAGE_ENCODING:?} (and {:?} for camera frames)",
+                m.channel.message_encoding,
+                foxglove::ENCODING
+            )));
+        }
         let Some(&type_name) = TYPE_NAMES.iter().find(|t| **t == schema.name) else {
             return Err(channel_problem(format!(
                 "schema {:?} is not one of veer's types ({})",
