@@ -200,7 +200,13 @@ fn the_camera_stream_is_on_the_bus_and_recorded() {
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         match m.channel.topic.rsplit('/').next() {
-            Some("image") => images.push(protocol::decode::<protocol::CameraImage>(&m.data).unwrap()),
+            Some("image") => {
+                // In Foxglove's schema, so that Foxglove and Rerun show the frames.
+                let schema = m.channel.schema.as_ref().unwrap();
+                assert_eq!((schema.name.as_str(), schema.encoding.as_str()), ("foxglove.CompressedImage", "protobuf"));
+                assert_eq!(m.channel.message_encoding, "protobuf");
+                images.push(protocol::foxglove::decode_image(&schema.name, &m.data).unwrap());
+            }
             Some("detections") => detections.push(protocol::decode::<protocol::CameraDetections>(&m.data).unwrap()),
             other => panic!("unexpected channel {other:?}"),
         }
@@ -216,6 +222,61 @@ fn the_camera_stream_is_on_the_bus_and_recorded() {
     assert_eq!(last.blobs.len(), 3, "{:?}", last.blobs);
     assert!(last.blobs.iter().all(|b| b.id.is_some()), "every blob is a reported obstacle: {:?}", last.blobs);
     assert_eq!(last.dropped, 0);
+
+    // veer's reader gives the frames back as veer's messages (what `veer replay` publishes).
+    let recorded = recorder::read(&file).unwrap();
+    let back: Vec<protocol::CameraImage> = recorded
+        .iter()
+        .filter(|r| r.type_name == "veer.CameraImage")
+        .map(|r| protocol::decode(&r.bytes).unwrap())
+        .collect();
+    assert_eq!(back, images);
+
+    // Rerun's MCAP importer reads them as images: one EncodedImage per frame.
+    if common::have_rerun() {
+        let rrd = dir.join("camera.rrd");
+        let out = common::rerun().args(["mcap", "convert"]).arg(&file).arg("-o").arg(&rrd).output().unwrap();
+        assert!(out.status.success(), "rerun mcap convert: {}", String::from_utf8_lossy(&out.stderr));
+        let out = common::rerun().args(["rrd", "print"]).arg(&rrd).output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        let rows: usize = text
+            .lines()
+            .filter(|l| l.contains("/perception/camera/image - ") && l.contains("EncodedImage:blob"))
+            .map(|l| l.split(" with ").nth(1).and_then(|r| r.split(' ').next()).unwrap().parse::<usize>().unwrap())
+            .sum();
+        assert_eq!(rows, images.len(), "{text}");
+    }
+
+    // The recording as the camera: its frames through the pipeline, in lockstep, at their
+    // recorded times; after the last the task stops (stale perception).
+    let ep2 = format!("tcp/127.0.0.1:{}", free_port());
+    let _c2 = spawn(&["control", "--scenario", name, "--lockstep", "--connect", &ep2], &dir.join("control2.log"));
+    let mut p2 = spawn(
+        &["perceive", "--scenario", name, "--lockstep", "--connect", &ep2, "--frames", file.to_str().unwrap()],
+        &dir.join("perceive2.log"),
+    );
+    let st = common::veer()
+        .args(["sim", "--scenario", name, "--lockstep", "--duration-s", "1.5", "--listen", &ep2, "--out"])
+        .arg(dir.join("out2"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success(), "the simulator failed");
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    interrupt(&mut p2, std::time::Duration::from_secs(10));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out2/metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["perceived_obstacles_max"], 3, "{m}");
+    let plog = plain(&dir.join("perceive2.log"));
+    let n = images.len();
+    assert!(
+        plog.contains("obstacle camera plays a recording") && plog.contains(&format!(" frames={n} topic=")),
+        "{plog}"
+    );
+    assert!(plog.contains(&format!("the last of the recording's {n} frames was shown")), "{plog}");
+    let clog = plain(&dir.join("control2.log"));
+    assert!(clog.contains("perception is stale: task stopped"), "{clog}");
 }
 
 /// A table calibration of the scenario's own camera, saved where the test wants it.
@@ -240,7 +301,8 @@ fn a_live_camera_that_is_not_there_is_named() {
     let cal = dir.join("cal.toml");
     calibration_of("fig15-camera", &cal);
     let cal = cal.to_str().unwrap();
-    let missing = perceive_fails(&["--scenario", "fig15-camera", "--webcam", "/dev/video-veer-none", "--calibration", cal]);
+    let missing =
+        perceive_fails(&["--scenario", "fig15-camera", "--webcam", "/dev/video-veer-none", "--calibration", cal]);
     let depth = perceive_fails(&["--scenario", "dual-lwr-depth", "--kinect", "0"]);
     if cfg!(feature = "webcam") {
         assert!(missing.contains("cannot open the webcam /dev/video-veer-none: No such file"), "{missing}");

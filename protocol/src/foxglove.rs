@@ -115,14 +115,13 @@ pub fn decode_image(schema: &str, bytes: &[u8]) -> Result<CameraImage, FoxgloveE
     let raw = schema == RAW_IMAGE;
     for field in Reader::new(schema, bytes) {
         let (number, value) = field?;
-        let string = |v: &Value| match v {
-            Value::Bytes(b, at) => std::str::from_utf8(b).map(str::to_string).map_err(|_| FoxgloveError::Malformed {
-                schema: schema.into(),
-                at: *at,
-                reason: "a string that is not UTF-8",
-            }),
-            _ => Err(wire_type(schema)),
-        };
+        let string =
+            |v: &Value| match v {
+                Value::Bytes(b, at) => std::str::from_utf8(b).map(str::to_string).map_err(|_| {
+                    FoxgloveError::Malformed { schema: schema.into(), at: *at, reason: "a string that is not UTF-8" }
+                }),
+                _ => Err(wire_type(schema)),
+            };
         match (raw, number, &value) {
             (_, 1, Value::Bytes(b, _)) => stamp_ns = read_timestamp(schema, b)?,
             (false, 2, Value::Bytes(b, _)) | (true, 6, Value::Bytes(b, _)) => data = b.to_vec(),
@@ -140,7 +139,12 @@ pub fn decode_image(schema: &str, bytes: &[u8]) -> Result<CameraImage, FoxgloveE
             "rgb8" => (ImageEncoding::Rgb8, 3),
             "mono16" | "16UC1" => (ImageEncoding::Mono16, 2),
             _ => {
-                return Err(FoxgloveError::Format { schema, what: "encoding", value: text, expected: "rgb8, mono16, 16UC1" });
+                return Err(FoxgloveError::Format {
+                    schema,
+                    what: "encoding",
+                    value: text,
+                    expected: "rgb8, mono16, 16UC1",
+                });
             }
         };
         let row = width as usize * px_bytes;
@@ -175,7 +179,9 @@ pub fn descriptor_set(schema: &str) -> Option<Vec<u8>> {
     const MESSAGE: u64 = 11;
     const BYTES: u64 = 12;
     let fields: &[(&str, u64, u64)] = match schema {
-        COMPRESSED_IMAGE => &[("timestamp", 1, MESSAGE), ("frame_id", 4, STRING), ("data", 2, BYTES), ("format", 3, STRING)],
+        COMPRESSED_IMAGE => {
+            &[("timestamp", 1, MESSAGE), ("frame_id", 4, STRING), ("data", 2, BYTES), ("format", 3, STRING)]
+        }
         RAW_IMAGE => &[
             ("timestamp", 1, MESSAGE),
             ("frame_id", 7, STRING),
@@ -215,11 +221,13 @@ pub fn descriptor_set(schema: &str) -> Option<Vec<u8>> {
         file.bytes(12, b"proto3");
         file
     };
-    let timestamp =
-        file("google/protobuf/timestamp.proto", "google.protobuf", &[], "Timestamp", &[
-            field("seconds", 1, INT64),
-            field("nanos", 2, INT32),
-        ]);
+    let timestamp = file(
+        "google/protobuf/timestamp.proto",
+        "google.protobuf",
+        &[],
+        "Timestamp",
+        &[field("seconds", 1, INT64), field("nanos", 2, INT32)],
+    );
     let short = schema.trim_start_matches("foxglove.");
     let image = file(
         &format!("foxglove/{short}.proto"),

@@ -117,7 +117,9 @@ pub fn of_image(what: &str, img: &CameraImage, kind: FrameKind) -> Result<Frame,
             let mm = img.data.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
             DepthFrame::new(size.0, size.1, mm).map(Frame::Depth).map_err(|e| format!("{what}: {e}"))
         }
-        (e, k) => Err(format!("{what}: a {e:?} image is no {} frame", if k == FrameKind::Color { "colour" } else { "depth" })),
+        (e, k) => {
+            Err(format!("{what}: a {e:?} image is no {} frame", if k == FrameKind::Color { "colour" } else { "depth" }))
+        }
     }
 }
 
@@ -160,7 +162,11 @@ impl RecordedFrames {
         }
         if topics.len() > 1 {
             let list: Vec<&str> = topics.iter().map(String::as_str).collect();
-            return Err(format!("--frames {name}: camera frames on {} topics ({}); veer plays one camera", list.len(), list.join(", ")));
+            return Err(format!(
+                "--frames {name}: camera frames on {} topics ({}); veer plays one camera",
+                list.len(),
+                list.join(", ")
+            ));
         }
         let Some(topic) = topics.pop_first() else {
             return Err(format!(

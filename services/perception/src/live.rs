@@ -172,9 +172,13 @@ pub fn webcam(path: &std::path::Path) -> Result<LiveFrames, String> {
                 .map(|r| r.map(|f| f.pixel_format()))
                 .collect::<std::io::Result<Vec<_>>>()
                 .map_err(|e| format!("{p} ({}): cannot list its formats: {e}", caps.card()))?;
-            let format = [PixelFormat::MJPG, PixelFormat::JPEG].into_iter().find(|f| formats.contains(f)).ok_or_else(
-                || format!("{p} ({}) has no MJPEG format (it offers {formats:?}); veer reads MJPEG webcams", caps.card()),
-            )?;
+            let format =
+                [PixelFormat::MJPG, PixelFormat::JPEG].into_iter().find(|f| formats.contains(f)).ok_or_else(|| {
+                    format!(
+                        "{p} ({}) has no MJPEG format (it offers {formats:?}); veer reads MJPEG webcams",
+                        caps.card()
+                    )
+                })?;
             let capture = dev
                 .video_capture(PixFormat::new(640, 480, format))
                 .map_err(|e| format!("{p}: cannot start capturing: {e}"))?;

@@ -215,7 +215,13 @@ pub fn read(path: &Path) -> Result<Vec<Recorded>, RecordingError> {
             })?;
             let stamp_ns = img.stamp_ns;
             let bytes = protocol::encode(&img);
-            out.push(Recorded { key: topic, type_name: CameraImage::TYPE_NAME, log_time_ns: m.log_time, stamp_ns, bytes });
+            out.push(Recorded {
+                key: topic,
+                type_name: CameraImage::TYPE_NAME,
+                log_time_ns: m.log_time,
+                stamp_ns,
+                bytes,
+            });
             continue;
         }
         if m.channel.message_encoding != MESSAGE_ENCODING {
