@@ -1,4 +1,4 @@
-//! `veer bench loop`: the control loop's latency across processes, beside a raw Zenoh
+//! `veer bench loop` (and `camera`, [`crate::bench_camera`]): the control loop's latency across processes, beside a raw Zenoh
 //! ping-pong of the same payload size measured in the same run, interleaved period by
 //! period so both see the same load. Both replies are stamped in their subscription
 //! callback (the moment the session hands them over), with the same QoS (drop on
@@ -54,6 +54,22 @@ enum BenchCommand {
         #[arg(long, default_value_t = 10.0)]
         duration_s: f64,
     },
+    /// Frame-to-command latency: the simulator here, perception (its camera playing frames
+    /// of the scenario's camera, made beforehand) and the controller as separate processes
+    /// on loopback; from the state on which perception takes a frame to the command that
+    /// avoids what the frame showed.
+    Camera {
+        /// Control rate (Hz).
+        #[arg(long, default_value_t = 500.0)]
+        rate_hz: f64,
+        /// Duration (s).
+        #[arg(long, default_value_t = 10.0)]
+        duration_s: f64,
+        /// A scenario with a [camera]: fig15-camera, fig19-vf-3-camera (table) or
+        /// dual-lwr-depth (depth).
+        #[arg(long, default_value = "fig15-camera")]
+        scenario: String,
+    },
     /// (internal) Echo `veer/<cell>/bench/ping` to `veer/<cell>/bench/pong`.
     #[command(hide = true)]
     Echo {
@@ -62,7 +78,7 @@ enum BenchCommand {
     },
 }
 
-struct Kill(Child);
+pub(crate) struct Kill(Child);
 
 impl Drop for Kill {
     /// Ctrl-C first (the services stop cleanly, a bridge flushes its recording), then kill.
@@ -80,7 +96,7 @@ impl Drop for Kill {
     }
 }
 
-fn child(args: &[&str]) -> anyhow::Result<Kill> {
+pub(crate) fn child(args: &[&str]) -> anyhow::Result<Kill> {
     let exe = std::env::current_exe().context("locating the veer binary")?;
     Ok(Kill(
         Command::new(exe)
@@ -94,7 +110,7 @@ fn child(args: &[&str]) -> anyhow::Result<Kill> {
     ))
 }
 
-fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
+pub(crate) fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
     v.sort_by(f64::total_cmp);
     if v.is_empty() {
         return (f64::NAN, f64::NAN, f64::NAN);
@@ -117,7 +133,9 @@ async fn raw_publisher(bus: &bus::Bus, key: String) -> anyhow::Result<zenoh::pub
 /// Run `veer bench`.
 pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
     match &args.command {
-        BenchCommand::Loop { rate_hz, duration_s, .. } | BenchCommand::Clock { rate_hz, duration_s } => {
+        BenchCommand::Loop { rate_hz, duration_s, .. }
+        | BenchCommand::Clock { rate_hz, duration_s }
+        | BenchCommand::Camera { rate_hz, duration_s, .. } => {
             check_run(*rate_hz, *duration_s).map_err(crate::CliError::input)?
         }
         BenchCommand::Echo { .. } => {}
@@ -148,6 +166,9 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             bench_loop(rate_hz, duration_s, &scenario, view.as_deref(), record.as_deref())
         }
         BenchCommand::Clock { rate_hz, duration_s } => bench_clock(rate_hz, duration_s),
+        BenchCommand::Camera { rate_hz, duration_s, scenario } => {
+            crate::bench_camera::bench_camera(rate_hz, duration_s, &scenario)
+        }
     }?)
 }
 
@@ -165,7 +186,7 @@ fn wait_reply(rx: &mpsc::Receiver<(u64, Instant)>, id: u64, timeout: Duration) -
     }
 }
 
-fn sleep_until(t: Instant) {
+pub(crate) fn sleep_until(t: Instant) {
     if let Some(d) = t.checked_duration_since(Instant::now()) {
         std::thread::sleep(d);
     }

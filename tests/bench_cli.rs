@@ -1,4 +1,5 @@
-//! `veer bench`: bad flags are refused with the value named; the clock probe reports.
+//! `veer bench`: bad flags are refused with the value named; the clock probe and the
+//! camera latency bench report (what they measure is in BENCHMARKS.md, not asserted here).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
 
@@ -14,6 +15,7 @@ fn bad_flags_exit_2_naming_the_value() {
         (&["bench", "clock", "--rate-hz", "nan"][..], "--rate-hz NaN"),
         (&["bench", "loop", "--rate-hz", "0"][..], "--rate-hz 0"),
         (&["bench", "loop", "--duration-s=-1"][..], "--duration-s -1"),
+        (&["bench", "camera", "--rate-hz", "inf"][..], "--rate-hz inf"),
     ] {
         let out = veer(args);
         let err = String::from_utf8_lossy(&out.stderr);
@@ -29,4 +31,24 @@ fn the_clock_probe_reports_lateness_and_counts() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("wake-up lateness at 200 Hz: p50"), "{text}");
     assert!(text.contains(" of 50;"), "50 deadlines counted: {text}");
+}
+
+#[test]
+fn the_camera_bench_follows_frames_to_commands() {
+    let out = veer(&["bench", "camera", "--duration-s", "1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let text = String::from_utf8_lossy(&out.stdout);
+    // Every line: the label, p50, p99, max (ms) and how many frames were followed.
+    let frames = |label: &str| -> usize {
+        let line = text.lines().find(|l| l.starts_with(label)).unwrap_or_else(|| panic!("no {label:?} in {text}"));
+        line.split_whitespace().last().unwrap().parse().unwrap()
+    };
+    // One second at 30 frames/s: most frames reach the controller (the first may be taken
+    // before the measurement starts).
+    assert!(frames("frame taken → its obstacles received") >= 25, "{text}");
+    assert!(frames("frame taken → command avoiding them") >= 25, "{text}");
+    assert!(text.contains("obstacles in the controller's set at most 3"), "{text}");
+    let no_camera = veer(&["bench", "camera", "--scenario", "fig4a-ex", "--duration-s", "1"]);
+    assert!(String::from_utf8_lossy(&no_camera.stderr).contains("fig4a-ex has no [camera]"));
 }

@@ -318,6 +318,7 @@ fn the_bridge_logs_every_scene_element_and_event() {
                         vec![]
                     },
                     obstacles: 1,
+                    obstacles_stamp_ns: 0,
                 },
             )
             .unwrap();

@@ -31,13 +31,14 @@ pub use vocabulary::{Avoided, Method};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-/// The schema version every message carries first. Version 4: cameras
+/// The schema version every message carries first. Version 5:
+/// [`ControllerStatus::obstacles_stamp_ns`]. Version 4: cameras
 /// ([`CameraImage`], [`CameraDetections`]), [`ControllerStatus::obstacles`] and
 /// [`ObstacleSet::sent_ns`]. Version 3: the human is a [`Skeleton`]
 /// of [`BodyJoint`]s with source and person id (version 2 had `HumanPose` with free joint
 /// names). Version 2: `ControllerStatus::method` is a [`Method`] and
 /// `CriticalPointMsg::avoided` an [`Avoided`] (version 1 carried a string and an integer).
-pub const SCHEMA_VERSION: u16 = 4;
+pub const SCHEMA_VERSION: u16 = 5;
 
 /// A message type of the protocol.
 pub trait Message: Serialize + DeserializeOwned {

@@ -406,6 +406,10 @@ pub struct ControllerStatus {
     pub dropped: Vec<DropCount>,
     /// Obstacles in the set the step avoided (as perception last reported them).
     pub obstacles: u32,
+    /// That set's stamp (ns, cell clock): for a camera, the time of the frame it was seen
+    /// in; 0 before perception reported anything. (Frame-to-command latency is measured
+    /// from it: `veer bench camera`.)
+    pub obstacles_stamp_ns: u64,
 }
 
 impl ControllerStatus {

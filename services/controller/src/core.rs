@@ -253,6 +253,7 @@ impl ControlCore {
             compute_time_ns: 0,
             dropped: self.dropped.clone(),
             obstacles: self.obstacles.len() as u32,
+            obstacles_stamp_ns: self.obstacles_stamp_ns.unwrap_or(0),
         };
         Ok((cmd, status))
     }

@@ -42,15 +42,23 @@ impl PerceiveOut {
         let t = state.stamp_ns as f64 / 1e9;
         self.now_s = t;
         self.source.set_state(0, &state.q_rad);
-        let due =
+        let mut due =
             self.last_obstacles_ns.is_none_or(|l| state.stamp_ns < l || state.stamp_ns.saturating_sub(l) >= min_gap_ns);
+        // A camera is looked at on every state, and a new frame's obstacles go out at once
+        // (not at the next publication slot: that would add up to a period of latency).
+        let mut seen = None;
+        if let Some(before) = self.source.camera().map(|c| c.counts().0 + c.counts().1) {
+            let set = self.source.obstacles(t);
+            due |= self.source.camera().is_some_and(|c| c.counts().0 + c.counts().1 > before);
+            seen = Some(set);
+        }
         let mut result = Ok(());
         let skeleton = self.source.play(t).cloned();
         if due {
             if let Some(sk) = &skeleton {
                 result = self.skeleton_pub.put_blocking(sk);
             }
-            let mut set = self.source.obstacles(t);
+            let mut set = seen.unwrap_or_else(|| self.source.obstacles(t));
             set.sent_ns = state.stamp_ns;
             result = result.and(self.obstacles_pub.put_blocking(&set));
             self.report_camera();

@@ -133,6 +133,7 @@ impl Bridge {
             compute_time_ns: 0,
             dropped: Vec::new(),
             obstacles: 0,
+            obstacles_stamp_ns: 0,
         };
         {
             let s = a.status.as_ref().unwrap_or(&none);
