@@ -2,8 +2,8 @@
 //! simulator (states at the control rate, commands applied, on loopback); perception and
 //! the controller are separate processes, as deployed. Perception's camera plays frames
 //! made here beforehand from the scenario's own camera (JPEG colour as a webcam sends, or
-//! 16-bit PNG depth), so each frame is read, decoded and run through the pipeline as a
-//! device's would be. A frame is taken on the first state at or after its time; its
+//! 16-bit PNG depth; the arms at rest, and held there: commands are received, not applied),
+//! so each frame is read, decoded and run through the pipeline as a device's would be. A frame is taken on the first state at or after its time; its
 //! obstacles carry that state's stamp, and the controller reports the stamp of the set each
 //! step avoided (`ControllerStatus::obstacles_stamp_ns`). So, all on this process's clock:
 //!
@@ -19,17 +19,15 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow};
 use protocol::{arm, cell};
 
-use crate::bench_cmd::{child, sleep_until, stats};
+use crate::bench_proc::{child, sleep_until, stats};
 
-/// Frames made for the camera to play (looped): two seconds' worth.
-const FRAMES_S: f64 = 2.0;
-
-/// Write the frames of `s`'s camera for `FRAMES_S` seconds into `dir` (the scripted
+/// Write the frames of `s`'s camera for `span_s` seconds into `dir` (the scripted
 /// obstacles at each frame's time, the arms at rest); their frame rate and kind.
 fn make_frames(
     s: &scenario::Scenario,
     setup: &scenario::Setup,
     dir: &std::path::Path,
+    span_s: f64,
 ) -> anyhow::Result<(f64, &'static str)> {
     let spec = s
         .camera
@@ -40,7 +38,7 @@ fn make_frames(
     for (a, arm) in setup.world.arms.iter().enumerate() {
         cam.set_state(a, arm.state.q.as_slice());
     }
-    let n = (FRAMES_S * spec.rate_hz).ceil().max(1.0) as usize;
+    let n = (span_s * spec.rate_hz).ceil().max(1.0) as usize;
     eprintln!("making {n} frames of {}'s camera in {} …", s.name, dir.display());
     let mut kind = "";
     for k in 0..n {
@@ -66,7 +64,8 @@ pub fn bench_camera(rate_hz: f64, duration_s: f64, scenario_name: &str) -> anyho
     let setup = scenario::build(&s)?;
     let frames_dir = std::env::temp_dir().join(format!("veer-bench-camera-{}", std::process::id()));
     std::fs::create_dir_all(&frames_dir).with_context(|| format!("creating {}", frames_dir.display()))?;
-    let (fps, kind) = make_frames(&s, &setup, &frames_dir)?;
+    // Frames for the whole run and the warm-up: a loop would make the obstacles jump.
+    let (fps, kind) = make_frames(&s, &setup, &frames_dir, duration_s + 2.0)?;
     let result = measure(rate_hz, duration_s, &s, setup, &frames_dir, (fps, kind));
     let _ = std::fs::remove_dir_all(&frames_dir);
     result
@@ -158,14 +157,11 @@ fn measure(
                 for (a, p) in state_pubs.iter().enumerate() {
                     p.put_blocking(&core.state(a))?;
                 }
-                // The command of this state (or the newest there is) moves the arm.
-                if let Ok(c) = cmd_rx.recv_timeout(Duration::from_millis(20)) {
-                    let mut latest = c;
-                    while let Ok(c) = cmd_rx.try_recv() {
-                        latest = c;
-                    }
-                    let _ = core.command(0, &latest);
-                }
+                // Wait for this state's command, but do not apply it: the arms stay held
+                // where the frames show them (a moving arm would leave its image behind as
+                // an obstacle the self-filter does not know).
+                let _ = cmd_rx.recv_timeout(Duration::from_millis(20));
+                while cmd_rx.try_recv().is_ok() {}
                 core.step()?;
             }
             std::thread::sleep(Duration::from_millis(200));

@@ -4,8 +4,9 @@
 //! callback (the moment the session hands them over), with the same QoS (drop on
 //! congestion, express).
 
-use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex, mpsc};
+
+use crate::bench_proc::{child, sleep_until, stats};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
@@ -78,47 +79,6 @@ enum BenchCommand {
     },
 }
 
-pub(crate) struct Kill(Child);
-
-impl Drop for Kill {
-    /// Ctrl-C first (the services stop cleanly, a bridge flushes its recording), then kill.
-    fn drop(&mut self) {
-        let _ = Command::new("kill").args(["-INT", &self.0.id().to_string()]).status();
-        let deadline = Instant::now() + Duration::from_secs(3);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-pub(crate) fn child(args: &[&str]) -> anyhow::Result<Kill> {
-    let exe = std::env::current_exe().context("locating the veer binary")?;
-    Ok(Kill(
-        Command::new(exe)
-            .args(args)
-            .env("RUST_LOG", "warn")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .context("starting a child service")?,
-    ))
-}
-
-pub(crate) fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN, f64::NAN);
-    }
-    let p = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-    (p(0.5), p(0.99), v[v.len() - 1])
-}
-
 /// QoS of the raw round trip: the same as the typed control-path publishers
 /// (`bus::Bus::publisher`: drop on congestion, express).
 async fn raw_publisher(bus: &bus::Bus, key: String) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
@@ -183,12 +143,6 @@ fn wait_reply(rx: &mpsc::Receiver<(u64, Instant)>, id: u64, timeout: Duration) -
             Ok(_) => {}
             Err(_) => return None,
         }
-    }
-}
-
-pub(crate) fn sleep_until(t: Instant) {
-    if let Some(d) = t.checked_duration_since(Instant::now()) {
-        std::thread::sleep(d);
     }
 }
 

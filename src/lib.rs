@@ -9,6 +9,7 @@
 
 pub mod bench_camera;
 pub mod bench_cmd;
+mod bench_proc;
 pub mod calibrate_cmd;
 pub mod inprocess;
 pub mod model_cmd;

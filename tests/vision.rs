@@ -123,16 +123,7 @@ fn recorded_frames_with_bad_files_drive_the_cell_and_their_end_stops_the_task() 
         &["perceive", "--scenario", name, "--lockstep", "--connect", &ep, "--frames", fr],
         &dir.join("perceive.log"),
     );
-    let st = common::veer()
-        .args(["sim", "--scenario", name, "--lockstep", "--listen", &ep, "--out"])
-        .arg(dir.join("out"))
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .status()
-        .unwrap();
-    assert!(st.success(), "the simulator failed");
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("out/metrics.json")).unwrap()).unwrap();
+    let m = sim_metrics(&["--scenario", name, "--lockstep", "--listen", &ep], &dir.join("out"));
     assert!(m["min_distance_m"].as_f64().unwrap() > 0.0, "{m}");
     assert_eq!(m["perceived_obstacles_max"], 3, "{m}");
     std::thread::sleep(std::time::Duration::from_millis(300));
@@ -173,26 +164,8 @@ fn the_camera_stream_is_on_the_bus_and_recorded() {
             wait_alive(&bus, s).await;
         }
     });
-    let st = common::veer()
-        .args([
-            "sim",
-            "--scenario",
-            name,
-            "--lockstep",
-            "--duration-s",
-            "1",
-            "--connect",
-            &ep,
-            "--cell",
-            &cell,
-            "--out",
-        ])
-        .arg(dir.join("out"))
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .status()
-        .unwrap();
-    assert!(st.success());
+    let cell_args = ["--scenario", name, "--lockstep", "--duration-s", "1", "--connect", &ep, "--cell", &cell];
+    sim_metrics(&cell_args, &dir.join("out"));
     std::thread::sleep(std::time::Duration::from_millis(500));
     assert!(interrupt(&mut rec, std::time::Duration::from_secs(10)).success());
     let bytes = std::fs::read(&file).unwrap();
@@ -255,18 +228,10 @@ fn the_camera_stream_is_on_the_bus_and_recorded() {
         &["perceive", "--scenario", name, "--lockstep", "--connect", &ep2, "--frames", file.to_str().unwrap()],
         &dir.join("perceive2.log"),
     );
-    let st = common::veer()
-        .args(["sim", "--scenario", name, "--lockstep", "--duration-s", "1.5", "--listen", &ep2, "--out"])
-        .arg(dir.join("out2"))
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .status()
-        .unwrap();
-    assert!(st.success(), "the simulator failed");
+    let m =
+        sim_metrics(&["--scenario", name, "--lockstep", "--duration-s", "1.5", "--listen", &ep2], &dir.join("out2"));
     std::thread::sleep(std::time::Duration::from_millis(300));
     interrupt(&mut p2, std::time::Duration::from_secs(10));
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("out2/metrics.json")).unwrap()).unwrap();
     assert_eq!(m["perceived_obstacles_max"], 3, "{m}");
     let plog = plain(&dir.join("perceive2.log"));
     let n = images.len();
@@ -277,6 +242,21 @@ fn the_camera_stream_is_on_the_bus_and_recorded() {
     assert!(plog.contains(&format!("the last of the recording's {n} frames was shown")), "{plog}");
     let clog = plain(&dir.join("control2.log"));
     assert!(clog.contains("perception is stale: task stopped"), "{clog}");
+}
+
+/// `veer sim ARGS --out OUT`, quiet, to its end; its metrics.
+fn sim_metrics(args: &[&str], out: &std::path::Path) -> serde_json::Value {
+    let st = common::veer()
+        .arg("sim")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success(), "the simulator failed: {args:?}");
+    serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap()
 }
 
 /// A table calibration of the scenario's own camera, saved where the test wants it.

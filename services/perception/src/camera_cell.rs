@@ -58,6 +58,9 @@ pub struct CameraCell {
     pipeline: Pipeline,
     feed: Feed,
     arms: Vec<Arm>,
+    /// Whether each arm's state was given yet (no frame is taken before: the self-filter
+    /// would not know where that arm is).
+    arms_seen: Vec<bool>,
     capsules: Vec<Capsule>,
     class_rgb: Vec<[u8; 3]>,
     class_names: Vec<String>,
@@ -136,6 +139,7 @@ impl CameraCell {
             spec,
             pipeline,
             feed: Feed::Sim,
+            arms_seen: vec![false; arms.len()],
             arms,
             capsules: Vec::new(),
             class_names,
@@ -187,6 +191,7 @@ impl CameraCell {
         {
             a.model.forward_kinematics(&mut a.data, q_rad);
             a.geometry.update(&a.data);
+            self.arms_seen[arm] = true;
             self.update_capsules();
         }
     }
@@ -218,8 +223,12 @@ impl CameraCell {
 
     /// The camera at `t_s`: when a frame is due, render `truth` (the scripted obstacles) and
     /// the arms — or take the recording's or the device's frame of that time — and run the
-    /// pipeline on it. Returns the obstacles perceived.
+    /// pipeline on it. Returns the obstacles perceived. No frame is taken before every
+    /// arm's state is known ([`Self::set_state`]).
     pub fn observe(&mut self, t_s: f64, truth: &[ObstacleMsg]) -> &ObstacleSet {
+        if self.arms_seen.contains(&false) {
+            return &self.last;
+        }
         let kind = if self.spec.kind == CameraKind::Table { FrameKind::Color } else { FrameKind::Depth };
         // The feed is taken out while the frame goes through the pipeline (which needs the
         // cell), and put back.

@@ -93,6 +93,9 @@ fn a_live_camera_that_vanishes_mid_run_stops_and_its_obstacles_age() {
     let mut cam = CameraCell::of(s.camera.as_ref().unwrap(), &setup.models).unwrap();
     let truth = ScenarioSource::of(&s, &setup).unwrap().script(0.0);
     let frame = cam.render(&truth);
+    assert_eq!(cam.observe(0.0, &[]).stamp_ns, 0, "no frame before the arm's state is known");
+    assert_eq!(cam.counts().0, 0);
+    cam.set_state(0, setup.world.arms[0].state.q.as_slice());
     let (step_tx, step_rx) = std::sync::mpsc::channel::<()>();
     let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
     let live = perception::live::LiveFrames::start("webcam /dev/video7", move |sink| {
@@ -121,7 +124,7 @@ fn a_live_camera_that_vanishes_mid_run_stops_and_its_obstacles_age() {
         seen.push((o.stamp_ns, o.obstacles.len()));
     }
     assert_eq!(cam.obstacles().obstacles.len(), 3, "the last frame's obstacles stay");
-    // Frames at steps 0, 1, 3 (the later ones stamped at their arrival), none after.
+    // Frames at steps 0, 1, 3 (stamped at their arrival), none after.
     let stamps: Vec<u64> = seen.iter().map(|s| s.0).collect();
     assert_eq!(stamps[3], perception::ns(3.0 / 30.0));
     assert_eq!(stamps[4], stamps[3], "no frame after the device is gone: the obstacles age");
