@@ -33,6 +33,34 @@ pub enum CommandError {
         /// Index.
         index: usize,
     },
+    /// A command for a state too old to act on (it came late: a link that came back
+    /// delivers what it queued in a burst), or older than one already applied.
+    #[error(
+        "arm {arm}: command for state {seq} dropped at state {current}: {}",
+        if *out_of_order { "older than one already applied".to_string() } else { format!("more than {max_age} periods old") }
+    )]
+    Stale {
+        /// Arm.
+        arm: usize,
+        /// The state it answers.
+        seq: u64,
+        /// The current state.
+        current: u64,
+        /// The age allowed (periods).
+        max_age: u32,
+        /// Older than the last applied (rather than too old).
+        out_of_order: bool,
+    },
+    /// A command for a state not published yet.
+    #[error("arm {arm}: command for state {seq}, but the current state is {current}")]
+    Future {
+        /// Arm.
+        arm: usize,
+        /// The state it claims to answer.
+        seq: u64,
+        /// The current state.
+        current: u64,
+    },
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -59,8 +87,14 @@ pub struct SimCore {
     substeps: u32,
     watchdogs: Vec<Watchdog>,
     fresh: Vec<bool>,
+    last_applied: Vec<Option<u64>>,
+    stale: Vec<u64>,
     /// Hold an arm after this many control periods without a command.
     pub hold_after_periods: u32,
+    /// A command answering a state more than this many periods before the current one is
+    /// dropped (default 3, the watchdog's hold: what the watchdog would not wait for is
+    /// never applied late).
+    pub max_command_age_periods: u32,
 }
 
 fn ns(t_s: f64) -> u64 {
@@ -79,7 +113,10 @@ impl SimCore {
             substeps: substeps.max(1),
             watchdogs: vec![Watchdog::default(); n],
             fresh: vec![false; n],
+            last_applied: vec![None; n],
+            stale: vec![0; n],
             hold_after_periods: 3,
+            max_command_age_periods: 3,
         }
     }
 
@@ -172,9 +209,26 @@ impl SimCore {
         }
     }
 
-    /// Apply a command to arm `arm` (zero-order hold until the next one).
+    /// Commands of arm `arm` dropped as stale or out of order so far.
+    pub fn stale_commands(&self, arm: usize) -> u64 {
+        self.stale.get(arm).copied().unwrap_or(0)
+    }
+
+    /// Apply a command to arm `arm` (zero-order hold until the next one). A command for a
+    /// state more than [`Self::max_command_age_periods`] old, or older than the last one
+    /// applied, is dropped and counted ([`Self::stale_commands`]): it moves nothing.
     pub fn command(&mut self, arm: usize, cmd: &ArmCommand) -> Result<(), CommandError> {
         let a = self.world.arms.get_mut(arm).ok_or(CommandError::Arm(arm))?;
+        let current = self.seq;
+        if cmd.seq > current {
+            return Err(CommandError::Future { arm, seq: cmd.seq, current });
+        }
+        let max_age = self.max_command_age_periods;
+        let out_of_order = self.last_applied[arm].is_some_and(|l| cmd.seq < l);
+        if out_of_order || current - cmd.seq > u64::from(max_age) {
+            self.stale[arm] += 1;
+            return Err(CommandError::Stale { arm, seq: cmd.seq, current, max_age, out_of_order });
+        }
         let n = a.model.dof();
         if cmd.values.len() != n {
             return Err(CommandError::Joints { arm, got: cmd.values.len(), expected: n });
@@ -188,6 +242,7 @@ impl SimCore {
             CommandMode::Torque => ControlMode::Torque,
         };
         self.fresh[arm] = true;
+        self.last_applied[arm] = Some(cmd.seq);
         Ok(())
     }
 

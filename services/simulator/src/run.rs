@@ -212,6 +212,7 @@ fn realtime(
         late_periods,
         slipped_s = slipped.as_secs_f64(),
         watchdog_holds = holds.holds,
+        stale_commands = (0..io.names.len()).map(|a| core.stale_commands(a)).sum::<u64>(),
         "simulator stopped"
     );
     Ok(())

@@ -1,4 +1,5 @@
-//! The simulator holds an arm when commands stop and resumes when they return.
+//! The simulator holds an arm when commands stop and resumes when they return; commands
+//! that come too late or out of order move nothing.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
 
@@ -44,7 +45,7 @@ fn holds_after_three_missed_periods_and_resumes() {
     let st = s.state(0);
     assert!(st.held && st.qd_rad_s.iter().all(|v| v.abs() < 1e-3), "held at rest: {:?}", st.qd_rad_s);
     // Commands return.
-    s.command(0, &cmd(100, 0.5)).unwrap();
+    s.command(0, &cmd(s.seq(), 0.5)).unwrap();
     s.step().unwrap();
     assert!(!s.held(0));
     assert_eq!(s.seq(), 64);
@@ -79,4 +80,53 @@ fn a_rate_change_applies_from_the_next_period_and_bad_rates_are_refused() {
         assert!(e.contains(&format!("{bad}")), "{e}");
     }
     assert_eq!(s.dt_s(), 1e-3, "refused rates leave the period alone");
+}
+
+#[test]
+fn a_burst_of_stale_commands_moves_no_joint() {
+    // A link cut: the controller's commands of 50 states wait in TCP and arrive in a burst
+    // when it comes back, all at full speed. None may move the arm.
+    let mut s = core();
+    for k in 0..10 {
+        s.command(0, &cmd(k, 0.0)).unwrap();
+        s.step().unwrap();
+    }
+    let cut_at = s.seq();
+    for _ in 0..50 {
+        s.step().unwrap();
+    }
+    assert!(s.held(0), "held during the cut");
+    let q = s.state(0).q_rad;
+    for seq in cut_at..cut_at + 50 {
+        let e = s.command(0, &cmd(seq, 2.0)).unwrap_err().to_string();
+        assert!(e.contains("more than 3 periods old"), "{e}");
+        s.step().unwrap();
+    }
+    assert_eq!(s.stale_commands(0), 50);
+    let moved: f64 = s.state(0).q_rad.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(moved < 1e-6, "the burst moved a joint by {moved} rad");
+    assert!(s.held(0));
+    // A command of the current state is taken again.
+    s.command(0, &cmd(s.seq(), 0.5)).unwrap();
+    s.step().unwrap();
+    assert!(!s.held(0));
+}
+
+#[test]
+fn commands_are_applied_in_order_within_their_age() {
+    let mut s = core();
+    for _ in 0..10 {
+        s.step().unwrap();
+    }
+    // Late by up to three periods: still applied.
+    s.command(0, &cmd(7, 0.1)).unwrap();
+    // Older than the one applied: dropped.
+    let e = s.command(0, &cmd(6, 0.1)).unwrap_err().to_string();
+    assert!(e.contains("state 6 dropped at state 10: older than one already applied"), "{e}");
+    // The same state again (lockstep repeats a state until it is answered): fine.
+    s.command(0, &cmd(7, 0.1)).unwrap();
+    // One from the future cannot answer anything.
+    let e = s.command(0, &cmd(11, 0.1)).unwrap_err().to_string();
+    assert!(e.contains("command for state 11, but the current state is 10"), "{e}");
+    assert_eq!(s.stale_commands(0), 1);
 }
