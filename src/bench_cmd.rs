@@ -43,6 +43,11 @@ enum BenchCommand {
         /// to see what recording costs the loop.
         #[arg(long, value_name = "FILE.mcap")]
         record: Option<std::path::PathBuf>,
+        /// With `--connect`: measure a cell whose controller, perception and `veer bench
+        /// echo` already run elsewhere (other hosts), through that router or peer, instead of
+        /// starting them here on loopback.
+        #[command(flatten)]
+        bus: bus::BusArgs,
     },
     /// How late this machine wakes a thread that sleeps to a periodic deadline, as the
     /// real-time simulator does: if this is often more than a period, expect watchdog holds
@@ -122,8 +127,13 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             }
             Ok(())
         }),
-        BenchCommand::Loop { rate_hz, duration_s, scenario, view, record } => {
-            bench_loop(rate_hz, duration_s, &scenario, view.as_deref(), record.as_deref())
+        BenchCommand::Loop { rate_hz, duration_s, scenario, view, record, bus } => {
+            if !bus.connect.is_empty() && (view.is_some() || record.is_some()) {
+                return Err(crate::CliError::input(anyhow!(
+                    "--view and --record start services here; with --connect the cell's services run elsewhere"
+                )));
+            }
+            bench_loop(rate_hz, duration_s, &scenario, view.as_deref(), record.as_deref(), &bus)
         }
         BenchCommand::Clock { rate_hz, duration_s } => bench_clock(rate_hz, duration_s),
         BenchCommand::Camera { rate_hz, duration_s, scenario } => {
@@ -185,30 +195,45 @@ fn bench_loop(
     scenario_name: &str,
     view: Option<&std::path::Path>,
     record: Option<&std::path::Path>,
+    remote: &bus::BusArgs,
 ) -> anyhow::Result<()> {
     let s = scenario::catalog::load(scenario_name)?;
     let setup = scenario::build(&s)?;
     let names = setup.arm_names();
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
     let ep = format!("tcp/127.0.0.1:{port}");
-    let cell = format!("bench{port}");
+    let local = remote.connect.is_empty();
+    let (hub_args, cell) = if local {
+        let cell = format!("bench{port}");
+        (bus::BusArgs { listen: vec![ep.clone()], cell: cell.clone(), ..bus::BusArgs::default() }, cell)
+    } else {
+        (remote.clone(), remote.cell.clone())
+    };
     crate::runtime_anyhow(async move {
-        let hub = bus::open(&bus::BusArgs { listen: vec![ep.clone()], cell: cell.clone(), ..bus::BusArgs::default() })
-            .await?;
-        let _control = child(&["control", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?;
-        let _perceive = child(&["perceive", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?;
-        let _echo = child(&["bench", "echo", "--connect", &ep, "--cell", &cell])?;
-        let _view = match view {
-            Some(path) => {
+        let hub = bus::open(&hub_args).await?;
+        let mut children = Vec::new();
+        if local {
+            children.push(child(&["control", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?);
+            children.push(child(&["perceive", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?);
+            children.push(child(&["bench", "echo", "--connect", &ep, "--cell", &cell])?);
+            if let Some(path) = view {
                 let p = path.to_string_lossy();
-                Some(child(&["view", "--scenario", scenario_name, "--save", &p, "--connect", &ep, "--cell", &cell])?)
+                children.push(child(&[
+                    "view",
+                    "--scenario",
+                    scenario_name,
+                    "--save",
+                    &p,
+                    "--connect",
+                    &ep,
+                    "--cell",
+                    &cell,
+                ])?);
             }
-            None => None,
-        };
-        let _record = match record {
-            Some(path) => Some(child(&["record", "-o", &path.to_string_lossy(), "--connect", &ep, "--cell", &cell])?),
-            None => None,
-        };
+            if let Some(path) = record {
+                children.push(child(&["record", "-o", &path.to_string_lossy(), "--connect", &ep, "--cell", &cell])?);
+            }
+        }
         let mut core = simulator::SimCore::new(setup.world, rate_hz, s.substeps);
         let state_pub = hub.publisher(&arm::STATE.topic(&cell, &names[0])).await?;
         let (cmd_tx, cmd_rx) = mpsc::channel();

@@ -14,6 +14,7 @@ pub mod calibrate_cmd;
 pub mod inprocess;
 pub mod model_cmd;
 pub mod scenario_cmd;
+pub mod status_cmd;
 pub mod up;
 
 use anyhow::Context;

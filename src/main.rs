@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
-use veer::{bench_cmd, calibrate_cmd, model_cmd, runtime, scenario_cmd, service};
+use veer::{bench_cmd, calibrate_cmd, model_cmd, runtime, scenario_cmd, service, status_cmd};
 
 /// On-line obstacle avoidance for redundant robot arms (Žlajpah & Petrič).
 #[derive(Parser, Debug)]
@@ -69,6 +69,8 @@ enum Command {
     /// The webcam's table calibration: image points ↔ table points (clicked or colour
     /// markers) → a homography saved as TOML, with its reprojection error.
     Calibrate(calibrate_cmd::CalibrateArgs),
+    /// The services alive in a cell (their liveliness tokens); --wait waits for some.
+    Status(status_cmd::StatusArgs),
 }
 
 /// `veer router`.
@@ -89,6 +91,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench_cmd::run(args),
         Command::Scenario(args) => scenario_cmd::run(args),
         Command::Calibrate(args) => calibrate_cmd::run(args),
+        Command::Status(args) => status_cmd::run(args),
         Command::Sim(args) => runtime(service(args.common.bus.clone(), |b, s| simulator::run(args, b, s))),
         Command::Control(args) => runtime(service(args.common.bus.clone(), |b, s| controller::run(args, b, s))),
         Command::Perceive(args) => runtime(service(args.common.bus.clone(), |b, s| perception::run(args, b, s))),

@@ -16,6 +16,10 @@ fn bad_flags_exit_2_naming_the_value() {
         (&["bench", "loop", "--rate-hz", "0"][..], "--rate-hz 0"),
         (&["bench", "loop", "--duration-s=-1"][..], "--duration-s -1"),
         (&["bench", "camera", "--rate-hz", "inf"][..], "--rate-hz inf"),
+        (
+            &["bench", "loop", "--connect", "tcp/10.0.0.1:7447", "--view", "x.rrd"][..],
+            "with --connect the cell's services run elsewhere",
+        ),
     ] {
         let out = veer(args);
         let err = String::from_utf8_lossy(&out.stderr);

@@ -286,3 +286,33 @@ fn up_fails_fast_naming_a_service_that_cannot_start() {
     assert!(err.contains("stopped before it was ready") && err.contains("no-such-scenario"), "{err}");
     assert!(started.elapsed() < Duration::from_secs(10), "took {:?}, not the ready timeout", started.elapsed());
 }
+
+#[test]
+fn a_client_started_before_its_router_waits_and_joins_and_status_sees_it() {
+    let dir = common::tmp("services", "early");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let client = ["--mode", "client", "--connect", ep.as_str()];
+    let mut c = spawn(&[&["control", "--scenario", "fig4a-ex"][..], &client[..]].concat(), &dir.join("control.log"));
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(c.0.try_wait().unwrap().is_none(), "the controller gave up: {}", common::plain(&dir.join("control.log")));
+    assert!(common::plain(&dir.join("control.log")).contains("connecting as a client: waiting for the router"));
+    let _r = spawn(&["router", "--listen", &ep], &dir.join("router.log"));
+    let out = veer()
+        .args([&["status", "--wait", "control", "--timeout-s", "10"][..], &client[..]].concat())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("cell lab: alive: control"));
+    assert!(common::plain(&dir.join("control.log")).contains("connected to the router"));
+    let out = veer()
+        .args([&["status", "--wait", "control,nobody", "--timeout-s", "0.5"][..], &client[..]].concat())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("the nobody service(s) did not declare their liveliness tokens"), "{err}");
+    let bad = veer().args(["status", "--timeout-s", "nan"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--timeout-s NaN"));
+}

@@ -77,22 +77,6 @@ fn a_depth_camera_scenario_runs_the_same_across_the_bus() {
     assert_eq!(inproc["perceived_obstacles_max"], 1, "{inproc}");
 }
 
-/// Strip the ANSI colour codes of a log.
-fn plain(log: &std::path::Path) -> String {
-    let raw = std::fs::read_to_string(log).unwrap();
-    let mut out = String::new();
-    let mut esc = false;
-    for ch in raw.chars() {
-        match (esc, ch) {
-            (false, '\u{1b}') => esc = true,
-            (true, 'm') => esc = false,
-            (true, _) => {}
-            (false, c) => out.push(c),
-        }
-    }
-    out
-}
-
 #[test]
 fn recorded_frames_with_bad_files_drive_the_cell_and_their_end_stops_the_task() {
     let dir = common::tmp("vision", "frames");
@@ -128,11 +112,11 @@ fn recorded_frames_with_bad_files_drive_the_cell_and_their_end_stops_the_task() 
     assert_eq!(m["perceived_obstacles_max"], 3, "{m}");
     std::thread::sleep(std::time::Duration::from_millis(300));
     common::interrupt(&mut p, std::time::Duration::from_secs(10));
-    let plog = plain(&dir.join("perceive.log"));
+    let plog = common::plain(&dir.join("perceive.log"));
     assert!(plog.contains("frame-0005.jpg: JPEG of") && plog.contains("is truncated"), "{plog}");
     assert!(plog.contains("frames ended"), "{plog}");
     assert!(plog.contains("frames=38 frames_dropped=2"), "{plog}");
-    let clog = plain(&dir.join("control.log"));
+    let clog = common::plain(&dir.join("control.log"));
     assert!(clog.contains("perception is stale: task stopped"), "{clog}");
 }
 
@@ -233,14 +217,14 @@ fn the_camera_stream_is_on_the_bus_and_recorded() {
     std::thread::sleep(std::time::Duration::from_millis(300));
     interrupt(&mut p2, std::time::Duration::from_secs(10));
     assert_eq!(m["perceived_obstacles_max"], 3, "{m}");
-    let plog = plain(&dir.join("perceive2.log"));
+    let plog = common::plain(&dir.join("perceive2.log"));
     let n = images.len();
     assert!(
         plog.contains("obstacle camera plays a recording") && plog.contains(&format!(" frames={n} topic=")),
         "{plog}"
     );
     assert!(plog.contains(&format!("the last of the recording's {n} frames was shown")), "{plog}");
-    let clog = plain(&dir.join("control2.log"));
+    let clog = common::plain(&dir.join("control2.log"));
     assert!(clog.contains("perception is stale: task stopped"), "{clog}");
 }
 

@@ -91,9 +91,20 @@ impl BusArgs {
         if self.zenoh_config.is_none() || self.scouting {
             set(&mut c, "scouting/multicast/enabled", self.scouting.to_string())?;
         }
+        if self.zenoh_config.is_none() {
+            // A client started before its router waits for it (Zenoh's default gives up at
+            // once), and every session retries a lost link every 200 ms at first and at most
+            // every second, so a restarted router is found again within a second.
+            set(&mut c, "connect/timeout_ms", "{ router: -1, peer: -1, client: -1 }".into())?;
+            set(&mut c, "connect/retry", RETRY.into())?;
+            set(&mut c, "listen/retry", RETRY.into())?;
+        }
         Ok(c)
     }
 }
+
+/// Connect and listen retries (ms): from 200, doubling, at most 1000.
+const RETRY: &str = "{ period_init_ms: 200, period_max_ms: 1000, period_increase_factor: 2 }";
 
 fn is_viewer_url(s: &str) -> bool {
     s.starts_with("rerun")

@@ -33,7 +33,15 @@ pub async fn open(args: &BusArgs) -> Result<Bus, BusError> {
     if cell.is_empty() || cell.contains(['/', '*', '$', '?', '#']) {
         return Err(BusError::Cell(cell));
     }
-    let session = zenoh::open(args.config()?).await.map_err(zerr)?;
+    let config = args.config()?;
+    let client = args.mode == Some(crate::Mode::Client);
+    if client {
+        tracing::info!(router = ?args.connect, "connecting as a client: waiting for the router");
+    }
+    let session = zenoh::open(config).await.map_err(zerr)?;
+    if client {
+        tracing::info!(router = ?args.connect, "connected to the router");
+    }
     Ok(Bus { session, cell })
 }
 

@@ -89,6 +89,8 @@ pub struct SimCore {
     fresh: Vec<bool>,
     last_applied: Vec<Option<u64>>,
     stale: Vec<u64>,
+    /// Per arm: the period of its first command, and the periods with a fresh command since.
+    answered: Vec<(Option<u64>, u64)>,
     /// Hold an arm after this many control periods without a command.
     pub hold_after_periods: u32,
     /// A command answering a state more than this many periods before the current one is
@@ -115,6 +117,7 @@ impl SimCore {
             fresh: vec![false; n],
             last_applied: vec![None; n],
             stale: vec![0; n],
+            answered: vec![(None, 0); n],
             hold_after_periods: 3,
             max_command_age_periods: 3,
         }
@@ -209,6 +212,15 @@ impl SimCore {
         }
     }
 
+    /// Periods of arm `arm` that had a fresh command, and the periods stepped since its
+    /// first command (both 0 before any).
+    pub fn answered_periods(&self, arm: usize) -> (u64, u64) {
+        match self.answered.get(arm) {
+            Some(&(Some(first), n)) => (n, self.seq - first),
+            _ => (0, 0),
+        }
+    }
+
     /// Commands of arm `arm` dropped as stale or out of order so far.
     pub fn stale_commands(&self, arm: usize) -> u64 {
         self.stale.get(arm).copied().unwrap_or(0)
@@ -252,6 +264,9 @@ impl SimCore {
         for (a, arm) in self.world.arms.iter_mut().enumerate() {
             let w = &mut self.watchdogs[a];
             if self.fresh[a] {
+                let (first, n) = &mut self.answered[a];
+                first.get_or_insert(self.seq);
+                *n += 1;
                 w.stale_periods = 0;
                 w.commanded = true;
                 w.held = false;

@@ -213,9 +213,21 @@ fn realtime(
         slipped_s = slipped.as_secs_f64(),
         watchdog_holds = holds.holds,
         stale_commands = (0..io.names.len()).map(|a| core.stale_commands(a)).sum::<u64>(),
+        answered = %answered(&core, io.names.len()),
         "simulator stopped"
     );
     Ok(())
+}
+
+/// The share of periods answered by a fresh command since each arm's first, the worst arm's:
+/// `answered/periods`.
+fn answered(core: &SimCore, arms: usize) -> String {
+    let worst = (0..arms).map(|a| core.answered_periods(a)).min_by(|x, y| {
+        let share = |(n, of): (u64, u64)| if of == 0 { 0.0 } else { n as f64 / of as f64 };
+        share(*x).total_cmp(&share(*y))
+    });
+    let (n, of) = worst.unwrap_or((0, 0));
+    format!("{n}/{of}")
 }
 
 /// Lockstep over the bus: the states are answered by the controller service.

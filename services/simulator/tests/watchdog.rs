@@ -49,6 +49,8 @@ fn holds_after_three_missed_periods_and_resumes() {
     s.step().unwrap();
     assert!(!s.held(0));
     assert_eq!(s.seq(), 64);
+    // 21 periods of 64 had a command, the first at period 0.
+    assert_eq!(s.answered_periods(0), (21, 64));
 }
 
 #[test]

@@ -1,0 +1,50 @@
+//! `veer status`: which services of a cell are alive (their liveliness tokens,
+//! `veer/<cell>/health/<service>`), or, with `--wait`, wait until the named ones are — for
+//! scripts that start a cell's services on several machines in order.
+
+use std::time::Duration;
+
+use anyhow::anyhow;
+use clap::Args;
+
+/// `veer status`.
+#[derive(Args, Debug)]
+pub struct StatusArgs {
+    /// Wait until these services are alive (comma-separated names as their tokens say:
+    /// sim, control, perceive, view, record, replay), then say so; exit 1 after
+    /// `--timeout-s` naming the missing ones.
+    #[arg(long, value_delimiter = ',', value_name = "SERVICES")]
+    pub wait: Vec<String>,
+    /// How long `--wait` waits (s).
+    #[arg(long, default_value_t = 20.0)]
+    pub timeout_s: f64,
+    /// The cell's session.
+    #[command(flatten)]
+    pub bus: bus::BusArgs,
+}
+
+/// Run `veer status`.
+pub fn run(args: StatusArgs) -> Result<(), crate::CliError> {
+    if !(args.timeout_s.is_finite() && args.timeout_s > 0.0 && args.timeout_s <= 3600.0) {
+        return Err(crate::CliError::input(anyhow!(
+            "--timeout-s {} is invalid: finite, above 0 and at most 3600",
+            args.timeout_s
+        )));
+    }
+    crate::runtime(async move {
+        let bus = bus::open(&args.bus).await?;
+        let names: Vec<&str> = args.wait.iter().map(String::as_str).collect();
+        let result = if names.is_empty() {
+            Ok(())
+        } else {
+            crate::up::wait_alive(&bus, &names, Duration::from_secs_f64(args.timeout_s), || None).await
+        };
+        let alive = bus.alive().await;
+        let _ = bus.close().await;
+        result?;
+        let mut alive = alive?;
+        alive.sort();
+        println!("cell {}: alive: {}", args.bus.cell, if alive.is_empty() { "none".into() } else { alive.join(", ") });
+        Ok(())
+    })
+}

@@ -1,0 +1,127 @@
+//! The cell across hosts: a router host and three service hosts on a private LAN of network
+//! namespaces (`common::netns`; root only, as CI runs), each service a separate process on
+//! its own host, all in Zenoh client mode through the router — the deployment of a lab cell
+//! (the robot's interface on one machine, the controller on another, perception and the
+//! viewer on a third).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
+mod common;
+
+use common::netns::{Lan, ready};
+
+fn metrics(path: &std::path::Path) -> serde_json::Value {
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v.as_object_mut().unwrap().remove("step_time_us");
+    v
+}
+
+#[test]
+fn lockstep_across_hosts_gives_the_in_process_metrics() {
+    if !ready() {
+        return;
+    }
+    let dir = common::tmp("hosts", "lockstep");
+    let name = "fig10-tf";
+    let mut lan = Lan::new(&["router", "robot", "control", "percept"]);
+    let router = format!("tcp/{}:7447", lan.host("router").ip);
+    let client = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+        v.extend(["--mode", "client", "--connect", &router].map(String::from));
+        v
+    };
+    lan.spawn("router", &["router", "--listen", "tcp/0.0.0.0:7447"], &dir.join("router.log"));
+    let args = client(&["control", "--scenario", name, "--lockstep"]);
+    lan.spawn("control", &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("control.log"));
+    let args = client(&["perceive", "--scenario", name, "--lockstep"]);
+    lan.spawn("percept", &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("perceive.log"));
+    let rrd = dir.join("view.rrd");
+    let args = client(&["view", "--scenario", name, "--save", rrd.to_str().unwrap()]);
+    let view = lan.spawn("percept", &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("view.log"));
+    let out = dir.join("bus");
+    let args = client(&["sim", "--scenario", name, "--lockstep", "--out", out.to_str().unwrap()]);
+    let st = lan.run("robot", &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("sim.log"));
+    assert!(st.success(), "the simulator failed: {}", std::fs::read_to_string(dir.join("sim.log")).unwrap());
+    let across = metrics(&out.join("metrics.json"));
+    let st = common::veer()
+        .args(["scenario", "run", name, "--no-plots", "--out"])
+        .arg(dir.join("inproc"))
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let inproc = metrics(&dir.join("inproc/metrics.json"));
+    assert_eq!(across, inproc, "lockstep across hosts differs from the in-process run");
+    // The viewer on the perception host saw the run.
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    common::interrupt(lan.proc(view), std::time::Duration::from_secs(10));
+    let size = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
+    assert!(size > 10_000, "the viewer's recording has {size} bytes");
+}
+
+/// The words of `args` as the `&str`s a command takes.
+fn strs(args: &[String]) -> Vec<&str> {
+    args.iter().map(String::as_str).collect()
+}
+
+/// `p50 µs, p99 µs, samples` of the loop line of `veer bench loop`'s report.
+fn loop_line(report: &str) -> (f64, f64, usize) {
+    let line = report.lines().find(|l| l.starts_with("loop: state published")).unwrap_or_else(|| panic!("{report}"));
+    let f: Vec<&str> = line.split_whitespace().collect();
+    let n = f.len();
+    (f[n - 4].parse().unwrap(), f[n - 3].parse().unwrap(), f[n - 1].parse().unwrap())
+}
+
+#[test]
+fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
+    if !ready() {
+        return;
+    }
+    let dir = common::tmp("hosts", "realtime");
+    let name = "fig4a-ex";
+    let mut lan = Lan::new(&["router", "robot", "control", "percept"]);
+    let router = format!("tcp/{}:7447", lan.host("router").ip);
+    let client = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+        v.extend(["--mode", "client", "--connect", &router].map(String::from));
+        v
+    };
+    lan.spawn("router", &["router", "--listen", "tcp/0.0.0.0:7447"], &dir.join("router.log"));
+    lan.spawn("control", &strs(&client(&["control", "--scenario", name])), &dir.join("control.log"));
+    lan.spawn("control", &strs(&client(&["bench", "echo"])), &dir.join("echo.log"));
+    lan.spawn("percept", &strs(&client(&["perceive", "--scenario", name])), &dir.join("perceive.log"));
+    let st = lan.run("robot", &strs(&client(&["status", "--wait", "control,perceive"])), &dir.join("status.log"));
+    assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
+    // The simulator in real time on its host: the controller on another answers ≥ 95 % of
+    // the periods from its first command on.
+    let out = dir.join("sim");
+    let args = client(&["sim", "--scenario", name, "--duration-s", "3", "--out", out.to_str().unwrap()]);
+    let st = lan.run("robot", &strs(&args), &dir.join("sim.log"));
+    let log = common::plain(&dir.join("sim.log"));
+    assert!(st.success(), "{log}");
+    let answered =
+        log.split("answered=").nth(1).and_then(|r| r.split_whitespace().next()).unwrap_or_else(|| panic!("{log}"));
+    let (n, of) = answered.split_once('/').unwrap();
+    let (n, of): (u64, u64) = (n.parse().unwrap(), of.parse().unwrap());
+    assert!(of > 1000 && n as f64 >= 0.95 * of as f64, "answered {n} of {of} periods: {log}");
+    // The loop's latency across hosts, beside the same loop on loopback.
+    let bench = |args: &[&str]| -> (f64, f64, usize) {
+        let out = if args.is_empty() {
+            common::veer().args(["bench", "loop", "--rate-hz", "500", "--duration-s", "3"]).output().unwrap()
+        } else {
+            lan.command("robot", env!("CARGO_BIN_EXE_veer")).args(args).output().unwrap()
+        };
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+        loop_line(&text)
+    };
+    let across = bench(&strs(&client(&["bench", "loop", "--rate-hz", "500", "--duration-s", "3"])));
+    let local = bench(&[]);
+    eprintln!(
+        "loop state → command, 500 Hz, 3 s: across hosts p50 {:.0} µs, p99 {:.0} µs; loopback p50 {:.0} µs, p99 {:.0} µs",
+        across.0, across.1, local.0, local.1
+    );
+    for (what, (_, _, samples)) in [("across hosts", across), ("on loopback", local)] {
+        assert!(samples >= 1425, "{what}: {samples} of 1500 periods answered within 50 ms");
+    }
+}
