@@ -10,6 +10,27 @@ mod common;
 
 use common::netns::{Lan, ready};
 
+/// The cell's LAN — hosts router, robot, control, percept — with `veer router` running on
+/// its router host; the router's endpoint.
+fn cell_lan(dir: &std::path::Path) -> (Lan, String) {
+    let mut lan = Lan::new(&["router", "robot", "control", "percept"]);
+    let router = format!("tcp/{}:7447", lan.host("router").ip);
+    lan.spawn("router", &["router", "--listen", "tcp/0.0.0.0:7447"], &dir.join("router.log"));
+    (lan, router)
+}
+
+/// `args` with the flags of a client of `router`.
+fn client_of(router: &str, args: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+    v.extend(["--mode", "client", "--connect", router].map(String::from));
+    v
+}
+
+/// The words of `args` as the `&str`s a command takes.
+fn strs(args: &[String]) -> Vec<&str> {
+    args.iter().map(String::as_str).collect()
+}
+
 fn metrics(path: &std::path::Path) -> serde_json::Value {
     let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     v.as_object_mut().unwrap().remove("step_time_us");
@@ -23,24 +44,16 @@ fn lockstep_across_hosts_gives_the_in_process_metrics() {
     }
     let dir = common::tmp("hosts", "lockstep");
     let name = "fig10-tf";
-    let mut lan = Lan::new(&["router", "robot", "control", "percept"]);
-    let router = format!("tcp/{}:7447", lan.host("router").ip);
-    let client = |extra: &[&str]| -> Vec<String> {
-        let mut v: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
-        v.extend(["--mode", "client", "--connect", &router].map(String::from));
-        v
-    };
-    lan.spawn("router", &["router", "--listen", "tcp/0.0.0.0:7447"], &dir.join("router.log"));
-    let args = client(&["control", "--scenario", name, "--lockstep"]);
-    lan.spawn("control", &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("control.log"));
-    let args = client(&["perceive", "--scenario", name, "--lockstep"]);
-    lan.spawn("percept", &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("perceive.log"));
+    let (mut lan, router) = cell_lan(&dir);
+    let client = |args: &[&str]| client_of(&router, args);
+    lan.spawn("control", &strs(&client(&["control", "--scenario", name, "--lockstep"])), &dir.join("control.log"));
+    lan.spawn("percept", &strs(&client(&["perceive", "--scenario", name, "--lockstep"])), &dir.join("perceive.log"));
     let rrd = dir.join("view.rrd");
     let args = client(&["view", "--scenario", name, "--save", rrd.to_str().unwrap()]);
-    let view = lan.spawn("percept", &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("view.log"));
+    let view = lan.spawn("percept", &strs(&args), &dir.join("view.log"));
     let out = dir.join("bus");
     let args = client(&["sim", "--scenario", name, "--lockstep", "--out", out.to_str().unwrap()]);
-    let st = lan.run("robot", &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("sim.log"));
+    let st = lan.run("robot", &strs(&args), &dir.join("sim.log"));
     assert!(st.success(), "the simulator failed: {}", std::fs::read_to_string(dir.join("sim.log")).unwrap());
     let across = metrics(&out.join("metrics.json"));
     let st = common::veer()
@@ -59,11 +72,6 @@ fn lockstep_across_hosts_gives_the_in_process_metrics() {
     assert!(size > 10_000, "the viewer's recording has {size} bytes");
 }
 
-/// The words of `args` as the `&str`s a command takes.
-fn strs(args: &[String]) -> Vec<&str> {
-    args.iter().map(String::as_str).collect()
-}
-
 /// `p50 µs, p99 µs, samples` of the loop line of `veer bench loop`'s report.
 fn loop_line(report: &str) -> (f64, f64, usize) {
     let line = report.lines().find(|l| l.starts_with("loop: state published")).unwrap_or_else(|| panic!("{report}"));
@@ -79,14 +87,8 @@ fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
     }
     let dir = common::tmp("hosts", "realtime");
     let name = "fig4a-ex";
-    let mut lan = Lan::new(&["router", "robot", "control", "percept"]);
-    let router = format!("tcp/{}:7447", lan.host("router").ip);
-    let client = |extra: &[&str]| -> Vec<String> {
-        let mut v: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
-        v.extend(["--mode", "client", "--connect", &router].map(String::from));
-        v
-    };
-    lan.spawn("router", &["router", "--listen", "tcp/0.0.0.0:7447"], &dir.join("router.log"));
+    let (mut lan, router) = cell_lan(&dir);
+    let client = |args: &[&str]| client_of(&router, args);
     lan.spawn("control", &strs(&client(&["control", "--scenario", name])), &dir.join("control.log"));
     lan.spawn("control", &strs(&client(&["bench", "echo"])), &dir.join("echo.log"));
     lan.spawn("percept", &strs(&client(&["perceive", "--scenario", name])), &dir.join("perceive.log"));
