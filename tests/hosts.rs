@@ -10,6 +10,13 @@ mod common;
 
 use common::netns::{Lan, ready};
 
+/// One cell at a time: three real-time cells on two cores would measure each other.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// The cell's LAN — hosts router, robot, control, percept — with `veer router` running on
 /// its router host; the router's endpoint.
 fn cell_lan(dir: &std::path::Path) -> (Lan, String) {
@@ -39,6 +46,7 @@ fn metrics(path: &std::path::Path) -> serde_json::Value {
 
 #[test]
 fn lockstep_across_hosts_gives_the_in_process_metrics() {
+    let _serial = one_at_a_time();
     if !ready() {
         return;
     }
@@ -82,6 +90,7 @@ fn loop_line(report: &str) -> (f64, f64, usize) {
 
 #[test]
 fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
+    let _serial = one_at_a_time();
     if !ready() {
         return;
     }
@@ -126,4 +135,95 @@ fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
     for (what, (_, _, samples)) in [("across hosts", across), ("on loopback", local)] {
         assert!(samples >= 1425, "{what}: {samples} of 1500 periods answered within 50 ms");
     }
+}
+
+/// Lines of `log` containing `what`.
+fn count(log: &str, what: &str) -> usize {
+    log.lines().filter(|l| l.contains(what)).count()
+}
+
+#[test]
+fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
+    let _serial = one_at_a_time();
+    if !ready() {
+        return;
+    }
+    let dir = common::tmp("hosts", "faults");
+    let name = "fig4a-ex";
+    let (mut lan, router) = cell_lan(&dir);
+    let client = |args: &[&str]| client_of(&router, args);
+    let control = client(&["control", "--scenario", name]);
+    let mut ctl = lan.spawn("control", &strs(&control), &dir.join("control.log"));
+    lan.spawn("percept", &strs(&client(&["perceive", "--scenario", name])), &dir.join("perceive.log"));
+    let st = lan.run("robot", &strs(&client(&["status", "--wait", "control,perceive"])), &dir.join("status.log"));
+    assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
+    let out = dir.join("sim");
+    let sim = lan.spawn(
+        "robot",
+        &strs(&client(&["sim", "--scenario", name, "--duration-s", "8", "--out", out.to_str().unwrap()])),
+        &dir.join("sim.log"),
+    );
+    let dev = lan.host("control").dev.clone();
+    let link = |state: &str| {
+        let st = std::process::Command::new("ip")
+            .args(["-n", &lan.host("control").ns, "link", "set", &dev, state])
+            .status()
+            .unwrap();
+        assert!(st.success(), "ip link set {dev} {state}");
+    };
+    // At about 2 s: the controller's link is cut for 1 s (shorter than the Zenoh lease).
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    link("down");
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    link("up");
+    // At about 4.5 s: the controller is killed (-9), and restarted half a second later.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    lan.proc(ctl).0.kill().unwrap();
+    let _ = lan.proc(ctl).0.wait();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    ctl = lan.spawn("control", &strs(&control), &dir.join("control2.log"));
+    // The simulator survives to its end.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let status = loop {
+        if let Some(st) = lan.proc(sim).0.try_wait().unwrap() {
+            break st;
+        }
+        assert!(std::time::Instant::now() < deadline, "the simulator did not end");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    let log = common::plain(&dir.join("sim.log"));
+    assert!(status.success(), "{log}");
+    // Held for the cut and for the dead controller, resumed after each; the restarted
+    // controller's commands were taken.
+    let holds: Vec<f64> = log
+        .lines()
+        .filter(|l| l.contains("holding the arm"))
+        .filter_map(|l| l.split("t_s=").nth(1).and_then(|t| t.split_whitespace().next()).and_then(|t| t.parse().ok()))
+        .collect();
+    assert!(holds.iter().any(|&t| (1.5..3.5).contains(&t)), "no hold during the cut: {holds:?}\n{log}");
+    assert!(holds.iter().any(|&t| (3.5..6.5).contains(&t)), "no hold for the killed controller: {holds:?}\n{log}");
+    assert!(count(&log, "commands back: resuming") >= count(&log, "holding the arm"), "{log}");
+    // The restarted controller (about 0.5 s after the kill) answers within 1 s of its start.
+    let resumed: Vec<f64> = log
+        .lines()
+        .filter(|l| l.contains("commands back: resuming"))
+        .filter_map(|l| l.split("t_s=").nth(1).and_then(|t| t.split_whitespace().next()).and_then(|t| t.parse().ok()))
+        .collect();
+    let killed_at = holds.iter().copied().find(|&t| (3.5..6.5).contains(&t)).unwrap();
+    assert!(
+        resumed.iter().any(|&t| t > killed_at && t < killed_at + 1.6),
+        "resumed at {resumed:?} after the kill at {killed_at}"
+    );
+    let control2 = common::plain(&dir.join("control2.log"));
+    assert!(control2.contains("connected to the router"), "{control2}");
+    let answered = log.split("answered=").nth(1).and_then(|r| r.split_whitespace().next()).unwrap();
+    let (n, of) = answered.split_once('/').unwrap();
+    let (n, of): (f64, f64) = (n.parse().unwrap(), of.parse().unwrap());
+    // 8 s at 400 Hz less the cut (1 s) and the dead time (~0.5 s + the restart).
+    eprintln!(
+        "faults: {answered} periods answered, holds at {holds:?} s, stale commands dropped: {}",
+        log.split("stale_commands=").nth(1).and_then(|r| r.split_whitespace().next()).unwrap_or("?")
+    );
+    assert!(n / of > 0.6, "the loop did not resume: {answered}");
+    let _ = ctl;
 }
