@@ -2,7 +2,10 @@
 //! namespaces (`common::netns`; root only, as CI runs), each service a separate process on
 //! its own host, all in Zenoh client mode through the router — the deployment of a lab cell
 //! (the robot's interface on one machine, the controller on another, perception and the
-//! viewer on a third).
+//! viewer on a third). Lockstep there equals the in-process run; real time answers the
+//! periods; faults — a cut link, a controller, perception or router killed (-9) and
+//! restarted — hold the arm or stop the task as ARCHITECTURE.md's safety rules say, and
+//! the loop resumes by itself.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
 
@@ -137,6 +140,18 @@ fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
     }
 }
 
+/// Wait (30 s at most) for process `index` of the LAN to end; its status.
+fn wait_end(lan: &mut Lan, index: usize) -> std::process::ExitStatus {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    loop {
+        if let Some(st) = lan.proc(index).0.try_wait().unwrap() {
+            return st;
+        }
+        assert!(std::time::Instant::now() < deadline, "process {index} did not end within 30 s");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
+
 /// Lines of `log` containing `what`.
 fn count(log: &str, what: &str) -> usize {
     log.lines().filter(|l| l.contains(what)).count()
@@ -183,32 +198,17 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
     std::thread::sleep(std::time::Duration::from_millis(500));
     ctl = lan.spawn("control", &strs(&control), &dir.join("control2.log"));
     // The simulator survives to its end.
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
-    let status = loop {
-        if let Some(st) = lan.proc(sim).0.try_wait().unwrap() {
-            break st;
-        }
-        assert!(std::time::Instant::now() < deadline, "the simulator did not end");
-        std::thread::sleep(std::time::Duration::from_millis(100));
-    };
+    let status = wait_end(&mut lan, sim);
     let log = common::plain(&dir.join("sim.log"));
     assert!(status.success(), "{log}");
     // Held for the cut and for the dead controller, resumed after each; the restarted
     // controller's commands were taken.
-    let holds: Vec<f64> = log
-        .lines()
-        .filter(|l| l.contains("holding the arm"))
-        .filter_map(|l| l.split("t_s=").nth(1).and_then(|t| t.split_whitespace().next()).and_then(|t| t.parse().ok()))
-        .collect();
+    let holds = times(&log, "holding the arm");
     assert!(holds.iter().any(|&t| (1.5..3.5).contains(&t)), "no hold during the cut: {holds:?}\n{log}");
     assert!(holds.iter().any(|&t| (3.5..6.5).contains(&t)), "no hold for the killed controller: {holds:?}\n{log}");
     assert!(count(&log, "commands back: resuming") >= count(&log, "holding the arm"), "{log}");
     // The restarted controller (about 0.5 s after the kill) answers within 1 s of its start.
-    let resumed: Vec<f64> = log
-        .lines()
-        .filter(|l| l.contains("commands back: resuming"))
-        .filter_map(|l| l.split("t_s=").nth(1).and_then(|t| t.split_whitespace().next()).and_then(|t| t.parse().ok()))
-        .collect();
+    let resumed = times(&log, "commands back: resuming");
     let killed_at = holds.iter().copied().find(|&t| (3.5..6.5).contains(&t)).unwrap();
     assert!(
         resumed.iter().any(|&t| t > killed_at && t < killed_at + 1.6),
@@ -226,4 +226,66 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
     );
     assert!(n / of > 0.6, "the loop did not resume: {answered}");
     let _ = ctl;
+}
+
+/// Times (`t_s=`) of the simulator log lines containing `what`.
+fn times(log: &str, what: &str) -> Vec<f64> {
+    log.lines()
+        .filter(|l| l.contains(what))
+        .filter_map(|l| l.split("t_s=").nth(1).and_then(|t| t.split_whitespace().next()).and_then(|t| t.parse().ok()))
+        .collect()
+}
+
+#[test]
+fn killed_perception_and_router_come_back_and_the_loop_resumes() {
+    let _serial = one_at_a_time();
+    if !ready() {
+        return;
+    }
+    let dir = common::tmp("hosts", "kills");
+    let name = "fig4a-ex";
+    let (mut lan, router) = cell_lan(&dir);
+    let client = |args: &[&str]| client_of(&router, args);
+    lan.spawn("control", &strs(&client(&["control", "--scenario", name])), &dir.join("control.log"));
+    let perceive = client(&["perceive", "--scenario", name]);
+    let p = lan.spawn("percept", &strs(&perceive), &dir.join("perceive.log"));
+    let st = lan.run("robot", &strs(&client(&["status", "--wait", "control,perceive"])), &dir.join("status.log"));
+    assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
+    let out = dir.join("sim");
+    let args = client(&["sim", "--scenario", name, "--duration-s", "8", "--out", out.to_str().unwrap()]);
+    let sim = lan.spawn("robot", &strs(&args), &dir.join("sim.log"));
+    let sleep = |ms| std::thread::sleep(std::time::Duration::from_millis(ms));
+    // At about 2 s perception is killed (-9), restarted half a second later.
+    sleep(2000);
+    lan.proc(p).0.kill().unwrap();
+    let _ = lan.proc(p).0.wait();
+    sleep(500);
+    lan.spawn("percept", &strs(&perceive), &dir.join("perceive2.log"));
+    // At about 5 s the router (the LAN's first process) is killed (-9), restarted half a
+    // second later.
+    sleep(2500);
+    lan.proc(0).0.kill().unwrap();
+    let _ = lan.proc(0).0.wait();
+    sleep(500);
+    lan.spawn("router", &["router", "--listen", "tcp/0.0.0.0:7447"], &dir.join("router2.log"));
+    let status = wait_end(&mut lan, sim);
+    let log = common::plain(&dir.join("sim.log"));
+    assert!(status.success(), "the simulator did not survive: {log}");
+    // Perception gone: the controller stops the task (stale perception) and resumes it when
+    // perception is back; the arm is not held for it (commands go on).
+    let control = common::plain(&dir.join("control.log"));
+    assert!(control.contains("perception is stale: task stopped"), "{control}");
+    assert!(control.contains("perception fresh again: task resumed"), "{control}");
+    // Router gone: every link is; the arm is held, and the loop resumes once the router is
+    // back (the clients retry at most every second).
+    let holds = times(&log, "holding the arm");
+    let resumed = times(&log, "commands back: resuming");
+    let router_hold = holds.iter().copied().find(|&t| (4.0..6.5).contains(&t));
+    let router_hold = router_hold.unwrap_or_else(|| panic!("no hold when the router died: {holds:?}\n{log}"));
+    let back = resumed.iter().copied().find(|&t| t > router_hold);
+    let back = back.unwrap_or_else(|| panic!("the loop did not resume after the router: {resumed:?}\n{log}"));
+    eprintln!(
+        "kills: router gone at {router_hold:.2} s, loop back at {back:.2} s (router restarted 0.5 s after the kill)"
+    );
+    assert!(back - router_hold < 2.5, "resumed {:.2} s after the router died", back - router_hold);
 }
