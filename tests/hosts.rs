@@ -29,6 +29,18 @@ fn cell_lan(dir: &std::path::Path) -> (Lan, String) {
     (lan, router)
 }
 
+/// The controller (host control) and perception (host percept) of scenario `name` in real
+/// time, clients of `router`, waited for from the robot host; their process indices.
+fn start_services(lan: &mut Lan, router: &str, name: &str, dir: &std::path::Path) -> (usize, usize) {
+    let c = lan.spawn("control", &strs(&client_of(router, &["control", "--scenario", name])), &dir.join("control.log"));
+    let p =
+        lan.spawn("percept", &strs(&client_of(router, &["perceive", "--scenario", name])), &dir.join("perceive.log"));
+    let wait = client_of(router, &["status", "--wait", "control,perceive"]);
+    let st = lan.run("robot", &strs(&wait), &dir.join("status.log"));
+    assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
+    (c, p)
+}
+
 /// `args` with the flags of a client of `router`.
 fn client_of(router: &str, args: &[&str]) -> Vec<String> {
     let mut v: Vec<String> = args.iter().map(|s| s.to_string()).collect();
@@ -101,11 +113,8 @@ fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
     let name = "fig4a-ex";
     let (mut lan, router) = cell_lan(&dir);
     let client = |args: &[&str]| client_of(&router, args);
-    lan.spawn("control", &strs(&client(&["control", "--scenario", name])), &dir.join("control.log"));
     lan.spawn("control", &strs(&client(&["bench", "echo"])), &dir.join("echo.log"));
-    lan.spawn("percept", &strs(&client(&["perceive", "--scenario", name])), &dir.join("perceive.log"));
-    let st = lan.run("robot", &strs(&client(&["status", "--wait", "control,perceive"])), &dir.join("status.log"));
-    assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
+    start_services(&mut lan, &router, name, &dir);
     // The simulator in real time on its host: the controller on another answers ≥ 95 % of
     // the periods from its first command on.
     let out = dir.join("sim");
@@ -168,10 +177,7 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
     let (mut lan, router) = cell_lan(&dir);
     let client = |args: &[&str]| client_of(&router, args);
     let control = client(&["control", "--scenario", name]);
-    let mut ctl = lan.spawn("control", &strs(&control), &dir.join("control.log"));
-    lan.spawn("percept", &strs(&client(&["perceive", "--scenario", name])), &dir.join("perceive.log"));
-    let st = lan.run("robot", &strs(&client(&["status", "--wait", "control,perceive"])), &dir.join("status.log"));
-    assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
+    let (mut ctl, _) = start_services(&mut lan, &router, name, &dir);
     let out = dir.join("sim");
     let sim = lan.spawn(
         "robot",
@@ -246,11 +252,8 @@ fn killed_perception_and_router_come_back_and_the_loop_resumes() {
     let name = "fig4a-ex";
     let (mut lan, router) = cell_lan(&dir);
     let client = |args: &[&str]| client_of(&router, args);
-    lan.spawn("control", &strs(&client(&["control", "--scenario", name])), &dir.join("control.log"));
     let perceive = client(&["perceive", "--scenario", name]);
-    let p = lan.spawn("percept", &strs(&perceive), &dir.join("perceive.log"));
-    let st = lan.run("robot", &strs(&client(&["status", "--wait", "control,perceive"])), &dir.join("status.log"));
-    assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
+    let (_, p) = start_services(&mut lan, &router, name, &dir);
     let out = dir.join("sim");
     let args = client(&["sim", "--scenario", name, "--duration-s", "8", "--out", out.to_str().unwrap()]);
     let sim = lan.spawn("robot", &strs(&args), &dir.join("sim.log"));
