@@ -43,7 +43,7 @@ enum BenchCommand {
         /// to see what recording costs the loop.
         #[arg(long, value_name = "FILE.mcap")]
         record: Option<std::path::PathBuf>,
-        /// With `--connect`: measure a cell whose controller, perception and `veer bench
+        /// With `--connect` (or `--zenoh-config`): measure a cell whose controller, perception and `veer bench
         /// echo` already run elsewhere (other hosts), through that router or peer, instead of
         /// starting them here on loopback.
         #[command(flatten)]
@@ -128,7 +128,7 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             Ok(())
         }),
         BenchCommand::Loop { rate_hz, duration_s, scenario, view, record, bus } => {
-            if !bus.connect.is_empty() && (view.is_some() || record.is_some()) {
+            if (!bus.connect.is_empty() || bus.zenoh_config.is_some()) && (view.is_some() || record.is_some()) {
                 return Err(crate::CliError::input(anyhow!(
                     "--view and --record start services here; with --connect the cell's services run elsewhere"
                 )));
@@ -202,7 +202,7 @@ fn bench_loop(
     let names = setup.arm_names();
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
     let ep = format!("tcp/127.0.0.1:{port}");
-    let local = remote.connect.is_empty();
+    let local = remote.connect.is_empty() && remote.zenoh_config.is_none();
     let (hub_args, cell) = if local {
         let cell = format!("bench{port}");
         (bus::BusArgs { listen: vec![ep.clone()], cell: cell.clone(), ..bus::BusArgs::default() }, cell)

@@ -9,6 +9,23 @@ use anyhow::Context;
 /// A child process, interrupted and reaped when dropped.
 pub(crate) struct Kill(Child);
 
+impl Kill {
+    /// Own `child`.
+    pub(crate) fn new(child: Child) -> Self {
+        Self(child)
+    }
+
+    /// Its process id.
+    pub(crate) fn id(&self) -> u32 {
+        self.0.id()
+    }
+
+    /// Its exit status, if it has ended.
+    pub(crate) fn try_wait(&mut self) -> Option<std::process::ExitStatus> {
+        self.0.try_wait().ok().flatten()
+    }
+}
+
 impl Drop for Kill {
     /// Ctrl-C first (the services stop cleanly, a bridge flushes its recording), then kill.
     fn drop(&mut self) {

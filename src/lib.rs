@@ -11,9 +11,12 @@ pub mod bench_camera;
 pub mod bench_cmd;
 mod bench_proc;
 pub mod calibrate_cmd;
+pub mod certs_cmd;
 pub mod inprocess;
 pub mod model_cmd;
+pub mod relay_cmd;
 pub mod scenario_cmd;
+pub mod soak_cmd;
 pub mod status_cmd;
 pub mod up;
 

@@ -4,7 +4,9 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
-use veer::{bench_cmd, calibrate_cmd, model_cmd, runtime, scenario_cmd, service, status_cmd};
+use veer::{
+    bench_cmd, calibrate_cmd, certs_cmd, model_cmd, relay_cmd, runtime, scenario_cmd, service, soak_cmd, status_cmd,
+};
 
 /// On-line obstacle avoidance for redundant robot arms (Žlajpah & Petrič).
 #[derive(Parser, Debug)]
@@ -69,15 +71,26 @@ enum Command {
     /// The webcam's table calibration: image points ↔ table points (clicked or colour
     /// markers) → a homography saved as TOML, with its reprojection error.
     Calibrate(calibrate_cmd::CalibrateArgs),
-    /// The services alive in a cell (their liveliness tokens); --wait waits for some.
+    /// The services alive in a cell (their liveliness tokens); --wait waits for some,
+    /// --watch-s prints them coming and going.
     Status(status_cmd::StatusArgs),
+    /// A secured cell's files: a test CA, certificates and logins for the router and each
+    /// service, and their Zenoh configurations (QUIC with client certificates, access control).
+    Certs(certs_cmd::CertsArgs),
+    /// A TCP relay adding a fixed one-way delay each way: a slow link to try a cell on.
+    Relay(relay_cmd::RelayArgs),
+    /// The whole cell in real time for a long while (router, simulator, controller,
+    /// perception as processes), reporting steps, holds, missed periods, drops, memory
+    /// and clock drift every --report-s.
+    Soak(soak_cmd::SoakArgs),
 }
 
 /// `veer router`.
 #[derive(Debug, Clone, clap::Args)]
 struct RouterArgs {
-    /// Endpoint to listen on (repeatable).
-    #[arg(long, default_value = "tcp/0.0.0.0:7447")]
+    /// Endpoint to listen on (repeatable). Default: the configuration file's, else
+    /// tcp/0.0.0.0:7447.
+    #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
     /// Zenoh JSON5 configuration file.
     #[arg(long, value_name = "FILE")]
@@ -92,6 +105,9 @@ fn main() -> ExitCode {
         Command::Scenario(args) => scenario_cmd::run(args),
         Command::Calibrate(args) => calibrate_cmd::run(args),
         Command::Status(args) => status_cmd::run(args),
+        Command::Certs(args) => certs_cmd::run(args),
+        Command::Relay(args) => relay_cmd::run(args),
+        Command::Soak(args) => soak_cmd::run(args),
         Command::Sim(args) => runtime(service(args.common.bus.clone(), |b, s| simulator::run(args, b, s))),
         Command::Control(args) => runtime(service(args.common.bus.clone(), |b, s| controller::run(args, b, s))),
         Command::Perceive(args) => runtime(service(args.common.bus.clone(), |b, s| perception::run(args, b, s))),
@@ -104,7 +120,12 @@ fn main() -> ExitCode {
             }
         }
         Command::Router(args) => {
-            runtime(async move { bus::router(args.listen, args.zenoh_config, bus::ctrl_c()).await.context("router") })
+            let listen = if args.listen.is_empty() && args.zenoh_config.is_none() {
+                vec!["tcp/0.0.0.0:7447".to_string()]
+            } else {
+                args.listen
+            };
+            runtime(async move { bus::router(listen, args.zenoh_config, bus::ctrl_c()).await.context("router") })
         }
         Command::View(args) => {
             // Before any thread starts, so that every thread of the bridge inherits it.
@@ -120,7 +141,13 @@ fn main() -> ExitCode {
                 lockstep: up.lockstep,
                 bus: up.bus.clone(),
             };
-            let sim = simulator::SimArgs { common, duration_s: up.duration_s, out: up.out };
+            let sim = simulator::SimArgs {
+                common,
+                duration_s: up.duration_s,
+                out: up.out,
+                rate_hz: None,
+                max_command_age_periods: 3,
+            };
             veer::up::run(sim, up.bus, viewer, stop).await
         }),
     };

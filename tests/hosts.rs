@@ -11,22 +11,20 @@
 
 mod common;
 
+use common::cell::{answered, bench_loop, client_of, count, first_after, now_day_s, strs, times, wait_end, watched};
 use common::netns::{Lan, ready};
+
+/// The cell's LAN with `veer router` on plain TCP; the router's endpoint.
+fn cell_lan(dir: &std::path::Path) -> (Lan, String) {
+    let (lan, ip) = common::cell::lan(dir, &["--listen", "tcp/0.0.0.0:7447"]);
+    (lan, format!("tcp/{ip}:7447"))
+}
 
 /// One cell at a time: three real-time cells on two cores would measure each other.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
-}
-
-/// The cell's LAN — hosts router, robot, control, percept — with `veer router` running on
-/// its router host; the router's endpoint.
-fn cell_lan(dir: &std::path::Path) -> (Lan, String) {
-    let mut lan = Lan::new(&["router", "robot", "control", "percept"]);
-    let router = format!("tcp/{}:7447", lan.host("router").ip);
-    lan.spawn("router", &["router", "--listen", "tcp/0.0.0.0:7447"], &dir.join("router.log"));
-    (lan, router)
 }
 
 /// The controller (host control) and perception (host percept) of scenario `name` in real
@@ -39,18 +37,6 @@ fn start_services(lan: &mut Lan, router: &str, name: &str, dir: &std::path::Path
     let st = lan.run("robot", &strs(&wait), &dir.join("status.log"));
     assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
     (c, p)
-}
-
-/// `args` with the flags of a client of `router`.
-fn client_of(router: &str, args: &[&str]) -> Vec<String> {
-    let mut v: Vec<String> = args.iter().map(|s| s.to_string()).collect();
-    v.extend(["--mode", "client", "--connect", router].map(String::from));
-    v
-}
-
-/// The words of `args` as the `&str`s a command takes.
-fn strs(args: &[String]) -> Vec<&str> {
-    args.iter().map(String::as_str).collect()
 }
 
 fn metrics(path: &std::path::Path) -> serde_json::Value {
@@ -95,14 +81,6 @@ fn lockstep_across_hosts_gives_the_in_process_metrics() {
     assert!(size > 10_000, "the viewer's recording has {size} bytes");
 }
 
-/// `p50 µs, p99 µs, samples` of the loop line of `veer bench loop`'s report.
-fn loop_line(report: &str) -> (f64, f64, usize) {
-    let line = report.lines().find(|l| l.starts_with("loop: state published")).unwrap_or_else(|| panic!("{report}"));
-    let f: Vec<&str> = line.split_whitespace().collect();
-    let n = f.len();
-    (f[n - 4].parse().unwrap(), f[n - 3].parse().unwrap(), f[n - 1].parse().unwrap())
-}
-
 #[test]
 fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
     let _serial = one_at_a_time();
@@ -122,24 +100,14 @@ fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
     let st = lan.run("robot", &strs(&args), &dir.join("sim.log"));
     let log = common::plain(&dir.join("sim.log"));
     assert!(st.success(), "{log}");
-    let answered =
-        log.split("answered=").nth(1).and_then(|r| r.split_whitespace().next()).unwrap_or_else(|| panic!("{log}"));
-    let (n, of) = answered.split_once('/').unwrap();
-    let (n, of): (u64, u64) = (n.parse().unwrap(), of.parse().unwrap());
+    let (n, of) = answered(&log);
     assert!(of > 1000 && n as f64 >= 0.95 * of as f64, "answered {n} of {of} periods: {log}");
     // The loop's latency across hosts, beside the same loop on loopback.
-    let bench = |args: &[&str]| -> (f64, f64, usize) {
-        let out = if args.is_empty() {
-            common::veer().args(["bench", "loop", "--rate-hz", "500", "--duration-s", "3"]).output().unwrap()
-        } else {
-            lan.command("robot", env!("CARGO_BIN_EXE_veer")).args(args).output().unwrap()
-        };
-        let text = String::from_utf8_lossy(&out.stdout).to_string();
-        assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
-        loop_line(&text)
-    };
-    let across = bench(&strs(&client(&["bench", "loop", "--rate-hz", "500", "--duration-s", "3"])));
-    let local = bench(&[]);
+    let across = bench_loop(&lan, "robot", &strs(&client(&["--rate-hz", "500", "--duration-s", "3"])));
+    let out = common::veer().args(["bench", "loop", "--rate-hz", "500", "--duration-s", "3"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    let local = common::cell::loop_line(&text);
     eprintln!(
         "loop state → command, 500 Hz, 3 s: across hosts p50 {:.0} µs, p99 {:.0} µs; loopback p50 {:.0} µs, p99 {:.0} µs",
         across.0, across.1, local.0, local.1
@@ -147,23 +115,6 @@ fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
     for (what, (_, _, samples)) in [("across hosts", across), ("on loopback", local)] {
         assert!(samples >= 1425, "{what}: {samples} of 1500 periods answered within 50 ms");
     }
-}
-
-/// Wait (30 s at most) for process `index` of the LAN to end; its status.
-fn wait_end(lan: &mut Lan, index: usize) -> std::process::ExitStatus {
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
-    loop {
-        if let Some(st) = lan.proc(index).0.try_wait().unwrap() {
-            return st;
-        }
-        assert!(std::time::Instant::now() < deadline, "process {index} did not end within 30 s");
-        std::thread::sleep(std::time::Duration::from_millis(100));
-    }
-}
-
-/// Lines of `log` containing `what`.
-fn count(log: &str, what: &str) -> usize {
-    log.lines().filter(|l| l.contains(what)).count()
 }
 
 #[test]
@@ -184,6 +135,9 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
         &strs(&client(&["sim", "--scenario", name, "--duration-s", "8", "--out", out.to_str().unwrap()])),
         &dir.join("sim.log"),
     );
+    // Liveliness as a third host sees it.
+    let watch = client(&["status", "--watch-s", "15"]);
+    lan.spawn("percept", &strs(&watch), &dir.join("watch.log"));
     let dev = lan.host("control").dev.clone();
     let link = |state: &str| {
         let st = std::process::Command::new("ip")
@@ -192,19 +146,22 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
             .unwrap();
         assert!(st.success(), "ip link set {dev} {state}");
     };
-    // At about 2 s: the controller's link is cut for 1 s (shorter than the Zenoh lease).
+    // At about 2 s: the controller's link is cut for 0.5 s (shorter than the Zenoh lease,
+    // 1.5 s: the session survives and TCP delivers what waited, late).
     std::thread::sleep(std::time::Duration::from_secs(2));
+    let cut_at = now_day_s();
     link("down");
-    std::thread::sleep(std::time::Duration::from_secs(1));
+    std::thread::sleep(std::time::Duration::from_millis(500));
     link("up");
     // At about 4.5 s: the controller is killed (-9), and restarted half a second later.
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    std::thread::sleep(std::time::Duration::from_millis(2000));
+    let killed_wall = now_day_s();
     lan.proc(ctl).0.kill().unwrap();
     let _ = lan.proc(ctl).0.wait();
     std::thread::sleep(std::time::Duration::from_millis(500));
     ctl = lan.spawn("control", &strs(&control), &dir.join("control2.log"));
     // The simulator survives to its end.
-    let status = wait_end(&mut lan, sim);
+    let status = wait_end(&mut lan, sim, std::time::Duration::from_secs(30));
     let log = common::plain(&dir.join("sim.log"));
     assert!(status.success(), "{log}");
     // Held for the cut and for the dead controller, resumed after each; the restarted
@@ -220,26 +177,33 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
         resumed.iter().any(|&t| t > killed_at && t < killed_at + 1.6),
         "resumed at {resumed:?} after the kill at {killed_at}"
     );
+    // Liveliness: the short cut kept the session (the controller never went), the kill
+    // showed within 2 s, and the restarted controller came back.
+    let watch = common::plain(&dir.join("watch.log"));
+    let gone = watched(&watch, "gone", "control");
+    assert!(
+        first_after(&gone, cut_at).is_some_and(|d| d >= killed_wall - cut_at),
+        "gone during the short cut: {watch}"
+    );
+    let shown = first_after(&gone, killed_wall).unwrap_or_else(|| panic!("the kill did not show: {watch}"));
+    assert!(shown <= 2.0, "the killed controller showed as gone after {shown:.2} s");
+    let back = first_after(&watched(&watch, "alive", "control"), killed_wall);
+    assert!(back.is_some(), "the restarted controller did not show as alive: {watch}");
+    eprintln!(
+        "liveliness: the killed controller gone after {shown:.2} s, alive again {:.2} s after the kill",
+        back.unwrap()
+    );
     let control2 = common::plain(&dir.join("control2.log"));
     assert!(control2.contains("connected to the router"), "{control2}");
-    let answered = log.split("answered=").nth(1).and_then(|r| r.split_whitespace().next()).unwrap();
-    let (n, of) = answered.split_once('/').unwrap();
-    let (n, of): (f64, f64) = (n.parse().unwrap(), of.parse().unwrap());
+    let (n, of) = answered(&log);
+    let (n, of) = (n as f64, of as f64);
     // 8 s at 400 Hz less the cut (1 s) and the dead time (~0.5 s + the restart).
     eprintln!(
-        "faults: {answered} periods answered, holds at {holds:?} s, stale commands dropped: {}",
-        log.split("stale_commands=").nth(1).and_then(|r| r.split_whitespace().next()).unwrap_or("?")
+        "faults: {n}/{of} periods answered, holds at {holds:?} s, stale commands dropped: {}",
+        common::cell::field(&log, "stale_commands")
     );
-    assert!(n / of > 0.6, "the loop did not resume: {answered}");
+    assert!(n / of > 0.6, "the loop did not resume: {n}/{of}");
     let _ = ctl;
-}
-
-/// Times (`t_s=`) of the simulator log lines containing `what`.
-fn times(log: &str, what: &str) -> Vec<f64> {
-    log.lines()
-        .filter(|l| l.contains(what))
-        .filter_map(|l| l.split("t_s=").nth(1).and_then(|t| t.split_whitespace().next()).and_then(|t| t.parse().ok()))
-        .collect()
 }
 
 #[test]
@@ -271,7 +235,7 @@ fn killed_perception_and_router_come_back_and_the_loop_resumes() {
     let _ = lan.proc(0).0.wait();
     sleep(500);
     lan.spawn("router", &["router", "--listen", "tcp/0.0.0.0:7447"], &dir.join("router2.log"));
-    let status = wait_end(&mut lan, sim);
+    let status = wait_end(&mut lan, sim, std::time::Duration::from_secs(30));
     let log = common::plain(&dir.join("sim.log"));
     assert!(status.success(), "the simulator did not survive: {log}");
     // Perception gone: the controller stops the task (stale perception) and resumes it when

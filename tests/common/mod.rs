@@ -9,6 +9,7 @@
 
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)] // each test file uses a part
 
+pub mod cell;
 pub mod netns;
 
 use std::path::{Path, PathBuf};

@@ -98,10 +98,19 @@ impl BusArgs {
             set(&mut c, "connect/timeout_ms", "{ router: -1, peer: -1, client: -1 }".into())?;
             set(&mut c, "connect/retry", RETRY.into())?;
             set(&mut c, "listen/retry", RETRY.into())?;
+            // A silent link (cut cable, dead host) is declared lost after 1.5 s instead of
+            // Zenoh's 10 s, so liveliness shows a lost service within 2 s; keep-alives go
+            // every lease/4 (375 ms) on an idle link.
+            set(&mut c, "transport/link/tx/lease", LEASE_MS.to_string())?;
+            set(&mut c, "transport/link/tx/keep_alive", "4".into())?;
         }
         Ok(c)
     }
 }
+
+/// The Zenoh link lease (ms) a session announces without a configuration file: a link
+/// silent this long is closed (its liveliness tokens with it).
+pub const LEASE_MS: u64 = 1500;
 
 /// Connect and listen retries (ms): from 200, doubling, at most 1000.
 const RETRY: &str = "{ period_init_ms: 200, period_max_ms: 1000, period_increase_factor: 2 }";
@@ -121,6 +130,19 @@ mod tests {
         assert!(e.contains("is a Rerun viewer URL") && e.contains("--viewer"), "{e}");
         let a = BusArgs { connect: vec!["tcp/10.0.0.2:7447".into()], ..BusArgs::default() };
         assert!(a.config().is_ok());
+    }
+
+    #[test]
+    fn without_a_file_the_lease_is_short_and_a_file_keeps_its_own() {
+        let c = BusArgs::default().config().unwrap();
+        assert_eq!(c.get_json("transport/link/tx/lease").unwrap(), LEASE_MS.to_string());
+        let dir = std::env::temp_dir().join(format!("veer-bus-lease-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("z.json5");
+        std::fs::write(&file, "{ transport: { link: { tx: { lease: 4000 } } } }").unwrap();
+        let c = BusArgs { zenoh_config: Some(file), ..BusArgs::default() }.config().unwrap();
+        assert_eq!(c.get_json("transport/link/tx/lease").unwrap(), "4000");
+        let _ = std::fs::remove_dir_all(dir);
     }
 }
 

@@ -17,11 +17,11 @@ mod session;
 pub mod stop;
 mod throttle;
 
-pub use args::{BusArgs, Mode, ServiceArgs};
+pub use args::{BusArgs, LEASE_MS, Mode, ServiceArgs};
 pub use params::{latest, serve_params};
 pub use pubsub::{Drops, Handler, Pub, Sub};
 pub use raw::{RawPub, RawSample, RawSub};
-pub use session::{Bus, open};
+pub use session::{AliveWatch, Bus, open};
 pub use stop::{Stop, ctrl_c, router, stopped, wait_stop};
 pub use throttle::Throttled;
 

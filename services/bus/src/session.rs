@@ -34,13 +34,15 @@ pub async fn open(args: &BusArgs) -> Result<Bus, BusError> {
         return Err(BusError::Cell(cell));
     }
     let config = args.config()?;
-    let client = args.mode == Some(crate::Mode::Client);
+    // Client mode from the flag or from the configuration file.
+    let client = config.get_json("mode").is_ok_and(|m| m.trim_matches('"') == "client");
+    let router = config.get_json("connect/endpoints").unwrap_or_default();
     if client {
-        tracing::info!(router = ?args.connect, "connecting as a client: waiting for the router");
+        tracing::info!(%router, "connecting as a client: waiting for the router");
     }
     let session = zenoh::open(config).await.map_err(zerr)?;
     if client {
-        tracing::info!(router = ?args.connect, "connected to the router");
+        tracing::info!(%router, "connected to the router");
     }
     Ok(Bus { session, cell })
 }
@@ -197,6 +199,30 @@ impl Bus {
         Ok(out)
     }
 
+    /// Call `handler(service, alive)` for every change of the cell's liveliness tokens —
+    /// `alive` true when a service's token appears (the ones alive already included), false
+    /// when it goes (the service closed, or its link's lease ran out) — until the returned
+    /// watch drops. The handler runs on a Zenoh thread.
+    pub async fn watch_alive<F>(&self, handler: F) -> Result<AliveWatch, BusError>
+    where
+        F: Fn(&str, bool) + Send + Sync + 'static,
+    {
+        let prefix = format!("veer/{}/health/", self.cell);
+        let strip = prefix.clone();
+        let sub = self
+            .session
+            .liveliness()
+            .declare_subscriber(format!("{prefix}**"))
+            .history(true)
+            .callback(move |sample: Sample| {
+                let service = sample.key_expr().as_str().trim_start_matches(&strip);
+                handler(service, sample.kind() == zenoh::sample::SampleKind::Put);
+            })
+            .await
+            .map_err(zerr)?;
+        Ok(AliveWatch { _sub: sub })
+    }
+
     /// Read the parameters of `service` (its queryable at `veer/<cell>/params/<service>`)
     /// as JSON, waiting up to `timeout`; blocks the calling thread.
     pub fn params_blocking(&self, service: &str, timeout: Duration) -> Result<serde_json::Value, BusError> {
@@ -213,5 +239,16 @@ impl Bus {
     /// Close the session.
     pub async fn close(self) -> Result<(), BusError> {
         self.session.close().await.map_err(zerr)
+    }
+}
+
+/// A running liveliness watch ([`Bus::watch_alive`]); dropping it ends the watch.
+pub struct AliveWatch {
+    _sub: zenoh::pubsub::Subscriber<()>,
+}
+
+impl std::fmt::Debug for AliveWatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("AliveWatch")
     }
 }

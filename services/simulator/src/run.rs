@@ -35,6 +35,14 @@ pub struct SimArgs {
     /// Write metrics.json here when the run ends (lockstep).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Step at this rate (Hz) instead of the scenario's `control_rate_hz`.
+    #[arg(long, value_name = "HZ")]
+    pub rate_hz: Option<f64>,
+    /// Real time: drop a command answering a state more than this many periods before the
+    /// current one (a link slower than this round trip holds the arm; see README, "Across
+    /// machines").
+    #[arg(long, default_value_t = 3, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub max_command_age_periods: u32,
 }
 
 /// Logs watchdog holds and resumes as they change.
@@ -83,7 +91,11 @@ impl SimIo {
 
 /// The simulator service: the scenario's world on the bus until `stop` (or the duration).
 pub async fn run(args: SimArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
-    let s = scenario::catalog::load(&args.common.scenario)?;
+    let mut s = scenario::catalog::load(&args.common.scenario)?;
+    if let Some(hz) = args.rate_hz {
+        SimCore::check_rate_hz(hz).with_context(|| format!("--rate-hz {hz}"))?;
+        s.control_rate_hz = hz;
+    }
     let setup = scenario::build(&s)?;
     let names = setup.arm_names();
     let c = bus.cell().to_string();
@@ -98,7 +110,8 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
     let duration = args.duration_s.or(if args.common.lockstep { Some(s.duration_s) } else { None });
     let steps = duration.map(|d| (d * s.control_rate_hz).round() as u64);
     tracing::info!(scenario = %s.name, arms = ?names, lockstep = args.common.lockstep, rate_hz = s.control_rate_hz, "simulator running");
-    let core = SimCore::new(setup.world, s.control_rate_hz, s.substeps);
+    let mut core = SimCore::new(setup.world, s.control_rate_hz, s.substeps);
+    core.max_command_age_periods = args.max_command_age_periods;
     let io = SimIo { names, state_pubs, contacts_pub };
     if !args.common.lockstep {
         let mut cmd_subs = Vec::new();

@@ -1,0 +1,180 @@
+//! The secured cell across hosts (`common::netns`, root only, as CI runs): `veer certs`
+//! makes a test CA, certificates and logins; the router takes TLS with client certificates
+//! only, and its access control lets each identity write only its own keys. Every check is
+//! on the subscriber's side (a denied put still returns OK to its publisher): a controller
+//! with a valid login and certificate of another service moves nothing, clients without a
+//! certificate, with another CA's or on plain TCP never get in, and the cell's own services
+//! run their loop.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use common::cell::{answered, field, strs};
+use common::netns::{Lan, ready};
+
+const SCENARIO: &str = "fig4a-ex";
+const CELL: &str = "sec";
+
+/// One cell at a time: real-time cells on two cores would measure each other.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// `veer certs` for the cell into `dir`, its router at `router` (quic/…).
+fn certs(router: &str, dir: &Path) {
+    let out = common::veer().args(["certs", "--cell", CELL, "--router", router, "--out"]).arg(dir).output().unwrap();
+    assert!(out.status.success(), "veer certs: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// `args` with the service's configuration of the cell in `certs`.
+fn as_service(certs: &Path, service: &str, args: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+    v.extend([
+        "--cell".into(),
+        CELL.into(),
+        "--zenoh-config".into(),
+        certs.join(format!("{service}.json5")).display().to_string(),
+    ]);
+    v
+}
+
+/// The secured LAN: certificates in `dir/cell`, the router on its host.
+fn secured_lan(dir: &Path) -> (Lan, PathBuf, String) {
+    let mut lan = Lan::new(&["router", "robot", "control", "percept"]);
+    let router = format!("quic/{}:7447", lan.host("router").ip);
+    let cell = dir.join("cell");
+    certs(&router, &cell);
+    let cfg = cell.join("router.json5").display().to_string();
+    lan.spawn("router", &["router", "--zenoh-config", &cfg], &dir.join("router.log"));
+    (lan, cell, router)
+}
+
+/// Start `args` on `host`, give it `secs`, and say whether it got into the cell (its log
+/// says "connected to the router"); it is killed either way.
+fn gets_in(lan: &mut Lan, host: &str, args: &[String], log: &Path, secs: u64) -> bool {
+    let p = lan.spawn(host, &strs(args), log);
+    std::thread::sleep(Duration::from_secs(secs));
+    let _ = lan.proc(p).0.kill();
+    let _ = lan.proc(p).0.wait();
+    common::plain(log).contains("connected to the router")
+}
+
+#[test]
+fn only_the_cells_identities_get_in_and_a_foreign_controller_moves_nothing() {
+    let _serial = one_at_a_time();
+    if !ready() {
+        return;
+    }
+    let dir = common::tmp("hosts_secure", "acl");
+    let (mut lan, cell, router) = secured_lan(&dir);
+    // The simulator's own identity gets in.
+    let wait = as_service(&cell, "sim", &["status", "--timeout-s", "20"]);
+    let st = lan.run("robot", &strs(&wait), &dir.join("status.log"));
+    assert!(st.success(), "the simulator's identity did not get in: {}", common::plain(&dir.join("status.log")));
+    // A controller logged in with the viewer's valid login and certificate (the wrong
+    // identity for commands): it sees the states and answers them, the router drops every
+    // command, and the simulator — the subscriber — gets none.
+    let foreign = as_service(&cell, "view", &["control", "--scenario", SCENARIO]);
+    let f = lan.spawn("control", &strs(&foreign), &dir.join("foreign.log"));
+    lan.spawn(
+        "percept",
+        &strs(&as_service(&cell, "perceive", &["perceive", "--scenario", SCENARIO])),
+        &dir.join("perceive.log"),
+    );
+    let st =
+        lan.run("robot", &strs(&as_service(&cell, "sim", &["status", "--wait", "perceive"])), &dir.join("wait.log"));
+    assert!(st.success(), "{}", common::plain(&dir.join("wait.log")));
+    std::thread::sleep(Duration::from_secs(2));
+    let sim = as_service(&cell, "sim", &["sim", "--scenario", SCENARIO, "--duration-s", "3"]);
+    let st = lan.run("robot", &strs(&sim), &dir.join("sim-foreign.log"));
+    let log = common::plain(&dir.join("sim-foreign.log"));
+    assert!(st.success(), "{log}");
+    let foreign_log = common::plain(&dir.join("foreign.log"));
+    assert!(foreign_log.contains("connected to the router"), "the foreign controller did not log in: {foreign_log}");
+    let steps = field(&log, "steps");
+    let (n, _) = answered(&log);
+    let stale = field(&log, "stale_commands");
+    eprintln!("foreign controller: {n} of {steps} states answered by an applied command, {stale} dropped as late");
+    assert!(steps > 1000, "{log}");
+    assert_eq!((n, stale), (0, 0), "commands of the foreign identity reached the simulator: {log}");
+    let _ = lan.proc(f).0.kill();
+    // The controller's own identity: the same run answers its periods.
+    lan.spawn(
+        "control",
+        &strs(&as_service(&cell, "control", &["control", "--scenario", SCENARIO])),
+        &dir.join("control.log"),
+    );
+    let st =
+        lan.run("robot", &strs(&as_service(&cell, "sim", &["status", "--wait", "control"])), &dir.join("wait2.log"));
+    assert!(st.success(), "{}", common::plain(&dir.join("wait2.log")));
+    let st = lan.run("robot", &strs(&sim), &dir.join("sim.log"));
+    let log = common::plain(&dir.join("sim.log"));
+    assert!(st.success(), "{log}");
+    let (n, of) = answered(&log);
+    eprintln!("the cell's controller: {n}/{of} periods answered");
+    assert!(of > 1000 && n as f64 >= 0.95 * of as f64, "answered {n} of {of}: {log}");
+    // And nobody else gets in: without a certificate, with another CA's, on plain TCP.
+    let control = std::fs::read_to_string(cell.join("control.json5")).unwrap();
+    let no_cert: String = control
+        .lines()
+        .filter(|l| {
+            !l.contains("connect_certificate") && !l.contains("connect_private_key") && !l.contains("enable_mtls")
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(dir.join("no-cert.json5"), no_cert).unwrap();
+    let other = dir.join("other");
+    certs(&router, &other);
+    let tries: [(&str, Vec<String>); 3] = [
+        (
+            "no certificate",
+            vec![
+                "status".into(),
+                "--cell".into(),
+                CELL.into(),
+                "--zenoh-config".into(),
+                dir.join("no-cert.json5").display().to_string(),
+            ],
+        ),
+        ("another CA's certificate", as_service(&other, "control", &["status"])),
+        (
+            "plain TCP to the router's port",
+            common::cell::client_of(&router.replace("quic/", "tcp/"), &["status", "--cell", CELL]),
+        ),
+    ];
+    for (what, args) in &tries {
+        let log = dir.join(format!("{}.log", what.replace(' ', "-")));
+        assert!(!gets_in(&mut lan, "control", args, &log, 4), "a client with {what} got in: {}", common::plain(&log));
+    }
+    // The control: the same client with the cell's certificate gets in within the same time.
+    let ok = as_service(&cell, "control", &["status"]);
+    assert!(gets_in(&mut lan, "control", &ok, &dir.join("ok.log"), 4), "{}", common::plain(&dir.join("ok.log")));
+}
+
+#[test]
+fn the_secured_cell_runs_its_loop_and_reports_the_latency() {
+    let _serial = one_at_a_time();
+    if !ready() {
+        return;
+    }
+    let dir = common::tmp("hosts_secure", "loop");
+    let (mut lan, cell, _) = secured_lan(&dir);
+    let svc = |service: &str, args: &[&str]| as_service(&cell, service, args);
+    lan.spawn("control", &strs(&svc("control", &["control", "--scenario", SCENARIO])), &dir.join("control.log"));
+    lan.spawn("control", &strs(&svc("control", &["bench", "echo"])), &dir.join("echo.log"));
+    lan.spawn("percept", &strs(&svc("perceive", &["perceive", "--scenario", SCENARIO])), &dir.join("perceive.log"));
+    let st = lan.run("robot", &strs(&svc("sim", &["status", "--wait", "control,perceive"])), &dir.join("wait.log"));
+    assert!(st.success(), "{}", common::plain(&dir.join("wait.log")));
+    let (p50, p99, samples) =
+        common::cell::bench_loop(&lan, "robot", &strs(&svc("sim", &["--rate-hz", "500", "--duration-s", "3"])));
+    eprintln!(
+        "secured cell (QUIC, mutual TLS, ACL), loop state → command at 500 Hz: p50 {p50:.0} µs, p99 {p99:.0} µs ({samples} samples)"
+    );
+    assert!(samples >= 1425, "{samples} of 1500 periods answered within 50 ms");
+}
