@@ -197,7 +197,8 @@ fn bench_loop(
     record: Option<&std::path::Path>,
     remote: &bus::BusArgs,
 ) -> anyhow::Result<()> {
-    let s = scenario::catalog::load(scenario_name)?;
+    let mut s = scenario::catalog::load(scenario_name)?;
+    s.at_rate(rate_hz);
     let setup = scenario::build(&s)?;
     let names = setup.arm_names();
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();

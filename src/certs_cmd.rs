@@ -79,10 +79,8 @@ fn write_cell(args: &CertsArgs, host: &str, port: u16) -> anyhow::Result<()> {
     for s in SERVICES {
         files.extend([format!("{s}.pem"), format!("{s}-key.pem"), format!("{s}.json5")]);
     }
-    if !args.force {
-        if let Some(f) = files.iter().find(|f| dir.join(f).exists()) {
-            bail!("{} exists: give --force to overwrite this cell's files, or another --out", dir.join(f).display());
-        }
+    if let Some(f) = files.iter().find(|f| !args.force && dir.join(f).exists()) {
+        bail!("{} exists: give --force to overwrite this cell's files, or another --out", dir.join(f).display());
     }
     let cell = &args.cell;
     // The CA.

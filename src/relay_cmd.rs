@@ -4,16 +4,18 @@
 //! `--connect` at it: its state → command round trip grows by twice `--delay-ms`.
 //!
 //! Bytes keep their order; each chunk read is written `--delay-ms` after it was read (a
-//! user-space relay adds its own scheduling delay, tens of µs, on top).
+//! user-space relay adds its own scheduling delay, tens of µs, on top; each direction of
+//! a connection has a reading and a writing thread).
 
 use std::time::Duration;
 
+use std::io::{Read, Write};
+use std::net::{Shutdown, TcpListener, TcpStream};
+use std::sync::mpsc;
+use std::time::Instant;
+
 use anyhow::{Context, anyhow};
 use clap::Args;
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::mpsc;
-use tokio::time::Instant;
 
 /// `veer relay`.
 #[derive(Args, Debug)]
@@ -39,64 +41,74 @@ pub fn run(args: RelayArgs) -> Result<(), crate::CliError> {
     }
     let delay = Duration::from_secs_f64(args.delay_ms / 1000.0);
     crate::runtime(async move {
-        let listener =
-            TcpListener::bind(&args.listen).await.with_context(|| format!("listening on {}", args.listen))?;
+        let listener = TcpListener::bind(&args.listen).with_context(|| format!("listening on {}", args.listen))?;
         tracing::info!(listen = %args.listen, to = %args.to, delay_ms = args.delay_ms, "relay running");
-        let stop = bus::wait_stop(bus::ctrl_c());
-        tokio::pin!(stop);
-        loop {
-            tokio::select! {
-                () = &mut stop => return Ok(()),
-                accepted = listener.accept() => {
-                    let (inbound, from) = accepted.context("accepting a connection")?;
-                    let to = args.to.clone();
-                    tokio::spawn(async move {
-                        match TcpStream::connect(&to).await {
-                            Ok(outbound) => {
-                                tracing::info!(%from, %to, "relaying");
-                                relay(inbound, outbound, delay).await;
-                                tracing::info!(%from, "connection closed");
-                            }
-                            Err(e) => tracing::warn!(%from, %to, "cannot connect: {e}"),
-                        }
-                    });
+        // Connections are served by threads of their own (blocking sockets, sleeping to each
+        // chunk's due time: a timer of the async runtime rounds to the millisecond).
+        let to = args.to.clone();
+        std::thread::spawn(move || {
+            for inbound in listener.incoming() {
+                match inbound {
+                    Ok(inbound) => {
+                        let to = to.clone();
+                        std::thread::spawn(move || connection(inbound, &to, delay));
+                    }
+                    Err(e) => tracing::warn!("accepting a connection: {e}"),
                 }
             }
-        }
+        });
+        bus::wait_stop(bus::ctrl_c()).await;
+        Ok(())
     })
 }
 
-/// Both directions of one connection, until either side closes.
-async fn relay(a: TcpStream, b: TcpStream, delay: Duration) {
-    let _ = a.set_nodelay(true);
-    let _ = b.set_nodelay(true);
-    let (ar, aw) = a.into_split();
-    let (br, bw) = b.into_split();
-    tokio::select! {
-        () = pump(ar, bw, delay) => {}
-        () = pump(br, aw, delay) => {}
+/// One connection, both directions, until either side closes.
+fn connection(inbound: TcpStream, to: &str, delay: Duration) {
+    let from = inbound.peer_addr().map(|a| a.to_string()).unwrap_or_default();
+    let outbound = match TcpStream::connect(to) {
+        Ok(s) => s,
+        Err(e) => {
+            tracing::warn!(%from, %to, "cannot connect: {e}");
+            return;
+        }
+    };
+    tracing::info!(%from, %to, "relaying");
+    let pair = |s: &TcpStream| s.try_clone().map(|c| (s.try_clone(), c));
+    let (Ok((Ok(a_read), a_write)), Ok((Ok(b_read), b_write))) = (pair(&inbound), pair(&outbound)) else {
+        tracing::warn!(%from, "cannot share the connection's sockets between threads");
+        return;
+    };
+    for s in [&inbound, &outbound] {
+        let _ = s.set_nodelay(true);
     }
+    let up = std::thread::spawn(move || pump(a_read, b_write, delay));
+    pump(b_read, a_write, delay);
+    let _ = up.join();
+    tracing::info!(%from, "connection closed");
 }
 
-/// Bytes from `from` to `to`, each chunk `delay` after it was read.
-async fn pump(
-    mut from: impl AsyncReadExt + Unpin,
-    mut to: impl AsyncWriteExt + Unpin + Send + 'static,
-    delay: Duration,
-) {
-    let (tx, mut rx) = mpsc::unbounded_channel::<(Instant, Vec<u8>)>();
-    let writer = tokio::spawn(async move {
-        while let Some((due, bytes)) = rx.recv().await {
-            tokio::time::sleep_until(due).await;
-            if to.write_all(&bytes).await.is_err() {
+/// Bytes from `from` to `to`, each chunk written `delay` after it was read; at the end both
+/// sockets are shut down (which ends the other direction too).
+fn pump(mut from: TcpStream, to: TcpStream, delay: Duration) {
+    let (tx, rx) = mpsc::channel::<(Instant, Vec<u8>)>();
+    let mut out = match to.try_clone() {
+        Ok(o) => o,
+        Err(_) => return,
+    };
+    let writer = std::thread::spawn(move || {
+        while let Ok((due, bytes)) = rx.recv() {
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            if out.write_all(&bytes).is_err() {
                 break;
             }
         }
-        let _ = to.shutdown().await;
+        let _ = out.shutdown(Shutdown::Write);
     });
     let mut buf = vec![0u8; 64 * 1024];
     loop {
-        match from.read(&mut buf).await {
+        match from.read(&mut buf) {
             Ok(0) | Err(_) => break,
             Ok(n) => {
                 if tx.send((Instant::now() + delay, buf[..n].to_vec())).is_err() {
@@ -106,5 +118,7 @@ async fn pump(
         }
     }
     drop(tx);
-    let _ = writer.await;
+    let _ = writer.join();
+    let _ = from.shutdown(Shutdown::Both);
+    let _ = to.shutdown(Shutdown::Both);
 }

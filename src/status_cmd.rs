@@ -37,12 +37,10 @@ pub fn run(args: StatusArgs) -> Result<(), crate::CliError> {
             args.timeout_s
         )));
     }
-    if let Some(w) = args.watch_s {
-        if !(w.is_finite() && w > 0.0 && w <= 7.0 * 86400.0) {
-            return Err(crate::CliError::input(anyhow!(
-                "--watch-s {w} is invalid: finite, above 0 and at most a week (604800)"
-            )));
-        }
+    if let Some(w) = args.watch_s.filter(|w| !(w.is_finite() && *w > 0.0 && *w <= 7.0 * 86400.0)) {
+        return Err(crate::CliError::input(anyhow!(
+            "--watch-s {w} is invalid: finite, above 0 and at most a week (604800)"
+        )));
     }
     crate::runtime(async move {
         let bus = bus::open(&args.bus).await?;
@@ -55,7 +53,7 @@ pub fn run(args: StatusArgs) -> Result<(), crate::CliError> {
         let alive = bus.alive().await;
         if let Err(e) = result {
             let _ = bus.close().await;
-            return Err(e.into());
+            return Err(e);
         }
         let mut alive = alive?;
         alive.sort();

@@ -221,9 +221,11 @@ fn killed_perception_and_router_come_back_and_the_loop_resumes() {
     let out = dir.join("sim");
     let args = client(&["sim", "--scenario", name, "--duration-s", "8", "--out", out.to_str().unwrap()]);
     let sim = lan.spawn("robot", &strs(&args), &dir.join("sim.log"));
+    lan.spawn("control", &strs(&client(&["status", "--watch-s", "15"])), &dir.join("watch.log"));
     let sleep = |ms| std::thread::sleep(std::time::Duration::from_millis(ms));
     // At about 2 s perception is killed (-9), restarted half a second later.
     sleep(2000);
+    let perception_killed = now_day_s();
     lan.proc(p).0.kill().unwrap();
     let _ = lan.proc(p).0.wait();
     sleep(500);
@@ -231,6 +233,7 @@ fn killed_perception_and_router_come_back_and_the_loop_resumes() {
     // At about 5 s the router (the LAN's first process) is killed (-9), restarted half a
     // second later.
     sleep(2500);
+    let router_killed = now_day_s();
     lan.proc(0).0.kill().unwrap();
     let _ = lan.proc(0).0.wait();
     sleep(500);
@@ -238,6 +241,26 @@ fn killed_perception_and_router_come_back_and_the_loop_resumes() {
     let status = wait_end(&mut lan, sim, std::time::Duration::from_secs(30));
     let log = common::plain(&dir.join("sim.log"));
     assert!(status.success(), "the simulator did not survive: {log}");
+    // Liveliness, as the controller's host sees it: perception gone within 2 s of its kill
+    // and back; with the router gone every service is (the watcher's own link went too),
+    // and all are back once it restarts.
+    let watch = common::plain(&dir.join("watch.log"));
+    let gone = first_after(&watched(&watch, "gone", "perceive"), perception_killed);
+    assert!(gone.is_some_and(|d| d <= 2.0), "perception's kill showed after {gone:?} s: {watch}");
+    let back = first_after(&watched(&watch, "alive", "perceive"), perception_killed);
+    assert!(back.is_some_and(|d| d < router_killed - perception_killed), "perception not back: {watch}");
+    let sim_gone = first_after(&watched(&watch, "gone", "sim"), router_killed);
+    assert!(sim_gone.is_some_and(|d| d <= 2.0), "the router's kill showed after {sim_gone:?} s: {watch}");
+    let sim_back = first_after(&watched(&watch, "alive", "sim"), router_killed);
+    assert!(sim_back.is_some(), "the simulator never showed again after the router's restart: {watch}");
+    eprintln!(
+        "liveliness: perception gone {:.2} s after its kill, back {:.2} s after; with the router killed the \
+         simulator gone after {:.2} s, back {:.2} s after the kill",
+        gone.unwrap(),
+        back.unwrap(),
+        sim_gone.unwrap(),
+        sim_back.unwrap()
+    );
     // Perception gone: the controller stops the task (stale perception) and resumes it when
     // perception is back; the arm is not held for it (commands go on).
     let control = common::plain(&dir.join("control.log"));

@@ -170,17 +170,18 @@ fn a_slow_link_holds_the_arm_unless_the_command_age_allows_it_and_reports_the_la
         let slow = router.replace(":7447", ":7448");
         start_services(&mut lan, &router, &slow, &dir);
         lan.spawn("control", &strs(&client_of(&slow, &["bench", "echo"])), &dir.join("echo.log"));
-        // The latency: a round trip is two delays more.
-        let rate = if delay_ms < 10 { "50" } else { "10" };
+        // The latency: a round trip is two delays more. (The bench waits for each answer, so
+        // a period takes a round trip or two whatever the rate; 100 Hz keeps the run short.)
+        let secs = if delay_ms < 10 { "1" } else { "0.5" };
         let (p50, p99, samples) =
-            bench_loop(&lan, "robot", &strs(&client_of(&router, &["--rate-hz", rate, "--duration-s", "3"])));
+            bench_loop(&lan, "robot", &strs(&client_of(&router, &["--rate-hz", "100", "--duration-s", secs])));
         eprintln!(
             "{delay_ms} ms each way: loop state → command p50 {:.2} ms, p99 {:.2} ms ({samples} samples)",
             p50 / 1e3,
             p99 / 1e3
         );
         assert!(p50 >= 2e3 * f64::from(delay_ms), "p50 {p50} µs is less than the added round trip");
-        assert!(samples >= 20, "{samples} samples");
+        assert!(samples >= 45, "{samples} samples");
         // At 400 Hz the default age (3 periods, 7.5 ms) is less than the round trip: every
         // command arrives late, is dropped, and the arm stays held — none applied.
         let run = |extra: &[&str], log: &str| -> String {

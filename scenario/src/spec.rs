@@ -293,6 +293,15 @@ pub enum ScenarioError {
 }
 
 impl Scenario {
+    /// Run at `rate_hz` instead of `control_rate_hz`, with as many physics steps per period as
+    /// keep the physics step as long as the scenario's own (a slower loop does not make the
+    /// simulation coarser, or unstable), at most 100 (what [`Scenario::validate`] allows).
+    pub fn at_rate(&mut self, rate_hz: f64) {
+        let dt_phys_s = 1.0 / (self.control_rate_hz * f64::from(self.substeps));
+        self.substeps = (1.0 / (rate_hz * dt_phys_s)).round().clamp(1.0, 100.0) as u32;
+        self.control_rate_hz = rate_hz;
+    }
+
     /// Parse TOML text; `source_name` labels errors. A URDF robot is relative to the
     /// current folder.
     pub fn from_toml(text: &str, source_name: &str) -> Result<Self, ScenarioError> {
@@ -442,5 +451,22 @@ impl Scenario {
     /// Number of control steps.
     pub fn steps(&self) -> usize {
         (self.duration_s * self.control_rate_hz).round() as usize
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn another_rate_keeps_the_physics_step() {
+        let mut s = crate::catalog::load("fig4a-ex").unwrap();
+        let (hz, sub) = (s.control_rate_hz, s.substeps);
+        s.at_rate(hz / 4.0);
+        assert_eq!(s.substeps, sub * 4);
+        assert!((s.control_rate_hz - hz / 4.0).abs() < 1e-12);
+        s.at_rate(hz * 100.0);
+        assert_eq!(s.substeps, 1);
+        s.at_rate(0.01);
+        assert_eq!(s.substeps, 100, "at most what validate allows");
+        assert!(s.validate().is_ok());
     }
 }

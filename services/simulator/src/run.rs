@@ -94,7 +94,7 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
     let mut s = scenario::catalog::load(&args.common.scenario)?;
     if let Some(hz) = args.rate_hz {
         SimCore::check_rate_hz(hz).with_context(|| format!("--rate-hz {hz}"))?;
-        s.control_rate_hz = hz;
+        s.at_rate(hz);
     }
     let setup = scenario::build(&s)?;
     let names = setup.arm_names();
