@@ -11,7 +11,8 @@ fn another_rate_keeps_the_physics_step() {
     assert!((s.control_rate_hz - hz / 4.0).abs() < 1e-12);
     s.at_rate(hz * 100.0);
     assert_eq!(s.substeps, 1);
-    s.at_rate(0.01);
-    assert_eq!(s.substeps, 100, "at most what validate allows");
+    // 10 Hz would take 160 steps of the 400 Hz × 4 physics: at most 100, what validate allows.
+    s.at_rate(10.0);
+    assert_eq!(s.substeps, 100);
     assert!(s.validate().is_ok());
 }
