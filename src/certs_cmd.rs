@@ -130,20 +130,10 @@ fn write_cell(args: &CertsArgs, host: &str, port: u16) -> anyhow::Result<()> {
     );
     println!("  router:   veer router --zenoh-config {}", dir.join("router.json5").display());
     for s in SERVICES {
-        println!("  {s:<9} veer {} … --zenoh-config {}", verb(s), dir.join(format!("{s}.json5")).display());
+        println!("  {s:<9} veer {s} … --zenoh-config {}", dir.join(format!("{s}.json5")).display());
     }
     println!("  copy ca.pem and each service's .pem, -key.pem and .json5 to its machine; keep ca-key.pem off the cell");
     Ok(())
-}
-
-/// The `veer` subcommand of a service name.
-fn verb(service: &str) -> &'static str {
-    match service {
-        "sim" => "sim",
-        "control" => "control",
-        "perceive" => "perceive",
-        _ => "view",
-    }
 }
 
 /// A certificate `name.pem` with key `name-key.pem`, common name `cn`, signed by the CA.

@@ -11,32 +11,16 @@
 
 mod common;
 
-use common::cell::{answered, bench_loop, client_of, count, first_after, now_day_s, strs, times, wait_end, watched};
+use common::cell::{
+    answered, bench_loop, client_of, count, first_after, now_day_s, one_at_a_time, start_services, strs, times,
+    wait_end, watched,
+};
 use common::netns::{Lan, ready};
 
 /// The cell's LAN with `veer router` on plain TCP; the router's endpoint.
 fn cell_lan(dir: &std::path::Path) -> (Lan, String) {
     let (lan, ip) = common::cell::lan(dir, &["--listen", "tcp/0.0.0.0:7447"]);
     (lan, format!("tcp/{ip}:7447"))
-}
-
-/// One cell at a time: three real-time cells on two cores would measure each other.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
-}
-
-/// The controller (host control) and perception (host percept) of scenario `name` in real
-/// time, clients of `router`, waited for from the robot host; their process indices.
-fn start_services(lan: &mut Lan, router: &str, name: &str, dir: &std::path::Path) -> (usize, usize) {
-    let c = lan.spawn("control", &strs(&client_of(router, &["control", "--scenario", name])), &dir.join("control.log"));
-    let p =
-        lan.spawn("percept", &strs(&client_of(router, &["perceive", "--scenario", name])), &dir.join("perceive.log"));
-    let wait = client_of(router, &["status", "--wait", "control,perceive"]);
-    let st = lan.run("robot", &strs(&wait), &dir.join("status.log"));
-    assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
-    (c, p)
 }
 
 fn metrics(path: &std::path::Path) -> serde_json::Value {
@@ -92,7 +76,7 @@ fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
     let (mut lan, router) = cell_lan(&dir);
     let client = |args: &[&str]| client_of(&router, args);
     lan.spawn("control", &strs(&client(&["bench", "echo"])), &dir.join("echo.log"));
-    start_services(&mut lan, &router, name, &dir);
+    start_services(&mut lan, &router, &router, name, &dir);
     // The simulator in real time on its host: the controller on another answers ≥ 95 % of
     // the periods from its first command on.
     let out = dir.join("sim");
@@ -128,7 +112,7 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
     let (mut lan, router) = cell_lan(&dir);
     let client = |args: &[&str]| client_of(&router, args);
     let control = client(&["control", "--scenario", name]);
-    let (mut ctl, _) = start_services(&mut lan, &router, name, &dir);
+    let (mut ctl, _) = start_services(&mut lan, &router, &router, name, &dir);
     let out = dir.join("sim");
     let sim = lan.spawn(
         "robot",
@@ -217,7 +201,7 @@ fn killed_perception_and_router_come_back_and_the_loop_resumes() {
     let (mut lan, router) = cell_lan(&dir);
     let client = |args: &[&str]| client_of(&router, args);
     let perceive = client(&["perceive", "--scenario", name]);
-    let (_, p) = start_services(&mut lan, &router, name, &dir);
+    let (_, p) = start_services(&mut lan, &router, &router, name, &dir);
     let out = dir.join("sim");
     let args = client(&["sim", "--scenario", name, "--duration-s", "8", "--out", out.to_str().unwrap()]);
     let sim = lan.spawn("robot", &strs(&args), &dir.join("sim.log"));

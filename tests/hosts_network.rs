@@ -11,15 +11,11 @@ mod common;
 
 use std::time::Duration;
 
-use common::cell::{answered, bench_loop, client_of, field, first_after, now_day_s, strs, times, wall_times, watched};
+use common::cell::{
+    answered, bench_loop, client_of, field, first_after, now_day_s, one_at_a_time, start_services, strs, times,
+    wall_times, watched,
+};
 use common::netns::{Lan, ready};
-
-/// One cell at a time: real-time cells on two cores would measure each other.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
-}
 
 const SCENARIO: &str = "fig4a-ex";
 
@@ -27,17 +23,6 @@ const SCENARIO: &str = "fig4a-ex";
 fn cell_lan(dir: &std::path::Path) -> (Lan, String) {
     let (lan, ip) = common::cell::lan(dir, &["--listen", "tcp/0.0.0.0:7447"]);
     (lan, format!("tcp/{ip}:7447"))
-}
-
-/// The controller through `control_router`, perception through `router`, waited for.
-fn start_services(lan: &mut Lan, router: &str, control_router: &str, dir: &std::path::Path) {
-    let c = client_of(control_router, &["control", "--scenario", SCENARIO]);
-    lan.spawn("control", &strs(&c), &dir.join("control.log"));
-    let p = client_of(router, &["perceive", "--scenario", SCENARIO]);
-    lan.spawn("percept", &strs(&p), &dir.join("perceive.log"));
-    let wait = client_of(router, &["status", "--wait", "control,perceive"]);
-    let st = lan.run("robot", &strs(&wait), &dir.join("status.log"));
-    assert!(st.success(), "{}", std::fs::read_to_string(dir.join("status.log")).unwrap());
 }
 
 /// `nft` with `script` on host `host`.
@@ -65,7 +50,7 @@ fn five_percent_loss_on_the_controllers_link_holds_the_arm_at_times_and_the_loop
     }
     let dir = common::tmp("hosts_network", "loss");
     let (mut lan, router) = cell_lan(&dir);
-    start_services(&mut lan, &router, &router, &dir);
+    start_services(&mut lan, &router, &router, SCENARIO, &dir);
     // 5 % of the packets in and out of the controller's host dropped, counted.
     nft(
         &lan,
@@ -104,7 +89,7 @@ fn a_cut_longer_than_the_lease_holds_the_arm_shows_in_liveliness_and_the_loop_co
     }
     let dir = common::tmp("hosts_network", "long_cut");
     let (mut lan, router) = cell_lan(&dir);
-    start_services(&mut lan, &router, &router, &dir);
+    start_services(&mut lan, &router, &router, SCENARIO, &dir);
     let watch = client_of(&router, &["status", "--watch-s", "30"]);
     lan.spawn("percept", &strs(&watch), &dir.join("watch.log"));
     let args = client_of(&router, &["sim", "--scenario", SCENARIO, "--duration-s", "22"]);
@@ -168,7 +153,7 @@ fn a_slow_link_holds_the_arm_unless_the_command_age_allows_it_and_reports_the_la
         let relay = ["relay", "--listen", "0.0.0.0:7448", "--to", "127.0.0.1:7447", "--delay-ms", &d];
         lan.spawn("router", &relay, &dir.join("relay.log"));
         let slow = router.replace(":7447", ":7448");
-        start_services(&mut lan, &router, &slow, &dir);
+        start_services(&mut lan, &router, &slow, SCENARIO, &dir);
         lan.spawn("control", &strs(&client_of(&slow, &["bench", "echo"])), &dir.join("echo.log"));
         // The latency: a round trip is two delays more. (The bench waits for each answer, so
         // a period takes a round trip or two whatever the rate; 100 Hz keeps the run short.)

@@ -13,18 +13,11 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use common::cell::{answered, field, strs};
+use common::cell::{answered, field, one_at_a_time, run_ok, strs};
 use common::netns::{Lan, ready};
 
 const SCENARIO: &str = "fig4a-ex";
 const CELL: &str = "sec";
-
-/// One cell at a time: real-time cells on two cores would measure each other.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
-}
 
 /// `veer certs` for the cell into `dir`, its router at `router` (quic/…).
 fn certs(router: &str, dir: &Path) {
@@ -75,8 +68,7 @@ fn only_the_cells_identities_get_in_and_a_foreign_controller_moves_nothing() {
     let (mut lan, cell, router) = secured_lan(&dir);
     // The simulator's own identity gets in.
     let wait = as_service(&cell, "sim", &["status", "--timeout-s", "20"]);
-    let st = lan.run("robot", &strs(&wait), &dir.join("status.log"));
-    assert!(st.success(), "the simulator's identity did not get in: {}", common::plain(&dir.join("status.log")));
+    run_ok(&lan, "robot", &wait, &dir.join("status.log"));
     // A controller logged in with the viewer's valid login and certificate (the wrong
     // identity for commands): it sees the states and answers them, the router drops every
     // command, and the simulator — the subscriber — gets none.
@@ -87,9 +79,7 @@ fn only_the_cells_identities_get_in_and_a_foreign_controller_moves_nothing() {
         &strs(&as_service(&cell, "perceive", &["perceive", "--scenario", SCENARIO])),
         &dir.join("perceive.log"),
     );
-    let st =
-        lan.run("robot", &strs(&as_service(&cell, "sim", &["status", "--wait", "perceive"])), &dir.join("wait.log"));
-    assert!(st.success(), "{}", common::plain(&dir.join("wait.log")));
+    run_ok(&lan, "robot", &as_service(&cell, "sim", &["status", "--wait", "perceive"]), &dir.join("wait.log"));
     std::thread::sleep(Duration::from_secs(2));
     let sim = as_service(&cell, "sim", &["sim", "--scenario", SCENARIO, "--duration-s", "3"]);
     let st = lan.run("robot", &strs(&sim), &dir.join("sim-foreign.log"));
@@ -110,9 +100,7 @@ fn only_the_cells_identities_get_in_and_a_foreign_controller_moves_nothing() {
         &strs(&as_service(&cell, "control", &["control", "--scenario", SCENARIO])),
         &dir.join("control.log"),
     );
-    let st =
-        lan.run("robot", &strs(&as_service(&cell, "sim", &["status", "--wait", "control"])), &dir.join("wait2.log"));
-    assert!(st.success(), "{}", common::plain(&dir.join("wait2.log")));
+    run_ok(&lan, "robot", &as_service(&cell, "sim", &["status", "--wait", "control"]), &dir.join("wait2.log"));
     let st = lan.run("robot", &strs(&sim), &dir.join("sim.log"));
     let log = common::plain(&dir.join("sim.log"));
     assert!(st.success(), "{log}");
@@ -169,8 +157,7 @@ fn the_secured_cell_runs_its_loop_and_reports_the_latency() {
     lan.spawn("control", &strs(&svc("control", &["control", "--scenario", SCENARIO])), &dir.join("control.log"));
     lan.spawn("control", &strs(&svc("control", &["bench", "echo"])), &dir.join("echo.log"));
     lan.spawn("percept", &strs(&svc("perceive", &["perceive", "--scenario", SCENARIO])), &dir.join("perceive.log"));
-    let st = lan.run("robot", &strs(&svc("sim", &["status", "--wait", "control,perceive"])), &dir.join("wait.log"));
-    assert!(st.success(), "{}", common::plain(&dir.join("wait.log")));
+    run_ok(&lan, "robot", &svc("sim", &["status", "--wait", "control,perceive"]), &dir.join("wait.log"));
     let (p50, p99, samples) =
         common::cell::bench_loop(&lan, "robot", &strs(&svc("sim", &["--rate-hz", "500", "--duration-s", "3"])));
     eprintln!(

@@ -18,6 +18,34 @@ pub fn lan(dir: &Path, router_args: &[&str]) -> (Lan, String) {
     (lan, ip)
 }
 
+/// One cell at a time in a test binary: real-time cells on two cores would measure each
+/// other.
+pub fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// `veer ARGS` on host `host` to its end, which must be a success (else its log is shown).
+pub fn run_ok(lan: &Lan, host: &str, args: &[String], log: &Path) {
+    let st = lan.run(host, &strs(args), log);
+    assert!(st.success(), "veer {}: {}", args.join(" "), super::plain(log));
+}
+
+/// The real-time controller (host control, a client of `control_router`) and perception
+/// (host percept, of `router`) of scenario `name`, waited for from the robot host; their
+/// process indices.
+pub fn start_services(lan: &mut Lan, router: &str, control_router: &str, name: &str, dir: &Path) -> (usize, usize) {
+    let c = lan.spawn(
+        "control",
+        &strs(&client_of(control_router, &["control", "--scenario", name])),
+        &dir.join("control.log"),
+    );
+    let p =
+        lan.spawn("percept", &strs(&client_of(router, &["perceive", "--scenario", name])), &dir.join("perceive.log"));
+    run_ok(lan, "robot", &client_of(router, &["status", "--wait", "control,perceive"]), &dir.join("status.log"));
+    (c, p)
+}
+
 /// `args` with the flags of a client of `router` (an endpoint).
 pub fn client_of(router: &str, args: &[&str]) -> Vec<String> {
     let mut v: Vec<String> = args.iter().map(|s| s.to_string()).collect();
