@@ -35,8 +35,9 @@ enum BenchCommand {
         /// Scenario whose arm and controller are used.
         #[arg(long, default_value = "fig4a-ex")]
         scenario: String,
-        /// Also run the Rerun bridge (`veer view --save FILE.rrd`) on the same bus, to see
-        /// what it costs the loop.
+        /// Also measure the loop with the Rerun bridge (`veer view --save FILE.rrd`) on the
+        /// same bus: three phases of --duration-s each (without, with, without again) and
+        /// the p99 ratio against the two phases without.
         #[arg(long, value_name = "FILE.rrd")]
         view: Option<std::path::PathBuf>,
         /// Also record every topic of the cell (`veer record -o FILE.mcap`) on the same bus,
@@ -76,6 +77,27 @@ enum BenchCommand {
         #[arg(long, default_value = "fig15-camera")]
         scenario: String,
     },
+    /// What the Rerun bridge costs: the scenario in this process without and with the
+    /// bridge (recording to an .rrd file), alternately, then the bridge alone fed the
+    /// messages of one run: wall and CPU time, their ratio, CPU per arm and step.
+    Bridge {
+        /// Scenario (built-in name or .toml file).
+        #[arg(long, default_value = "demo-dual-lwr")]
+        scenario: String,
+        /// Runs of each kind (the medians are reported).
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        /// Where the .rrd goes.
+        #[arg(long, value_name = "DIR", default_value = "out/bench-bridge")]
+        out: std::path::PathBuf,
+        /// Scalars sent as one chunk per entity every this much simulated time (s); the
+        /// bridge's default when not given.
+        #[arg(long)]
+        batch_period_s: Option<f64>,
+        /// Rate of the 3D scene (Hz of simulated time); the bridge's default when not given.
+        #[arg(long)]
+        scene_rate_hz: Option<f64>,
+    },
     /// (internal) Echo `veer/<cell>/bench/ping` to `veer/<cell>/bench/pong`.
     #[command(hide = true)]
     Echo {
@@ -103,7 +125,7 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
         | BenchCommand::Camera { rate_hz, duration_s, .. } => {
             check_run(*rate_hz, *duration_s).map_err(crate::CliError::input)?
         }
-        BenchCommand::Echo { .. } => {}
+        BenchCommand::Echo { .. } | BenchCommand::Bridge { .. } => {}
     }
     Ok(match args.command {
         BenchCommand::Echo { bus } => crate::runtime_anyhow(async move {
@@ -136,6 +158,12 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             bench_loop(rate_hz, duration_s, &scenario, view.as_deref(), record.as_deref(), &bus)
         }
         BenchCommand::Clock { rate_hz, duration_s } => bench_clock(rate_hz, duration_s),
+        BenchCommand::Bridge { scenario, repeat, out, batch_period_s, scene_rate_hz } => {
+            let mut p = viewer::BridgeParams::default();
+            p.batch_period_s = batch_period_s.unwrap_or(p.batch_period_s);
+            p.scene_rate_hz = scene_rate_hz.unwrap_or(p.scene_rate_hz);
+            crate::bench_bridge::bench_bridge(&scenario, repeat, &out, &p)
+        }
         BenchCommand::Camera { rate_hz, duration_s, scenario } => {
             crate::bench_camera::bench_camera(rate_hz, duration_s, &scenario)
         }
@@ -217,20 +245,6 @@ fn bench_loop(
             children.push(child(&["control", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?);
             children.push(child(&["perceive", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?);
             children.push(child(&["bench", "echo", "--connect", &ep, "--cell", &cell])?);
-            if let Some(path) = view {
-                let p = path.to_string_lossy();
-                children.push(child(&[
-                    "view",
-                    "--scenario",
-                    scenario_name,
-                    "--save",
-                    &p,
-                    "--connect",
-                    &ep,
-                    "--cell",
-                    &cell,
-                ])?);
-            }
             if let Some(path) = record {
                 children.push(child(&["record", "-o", &path.to_string_lossy(), "--connect", &ep, "--cell", &cell])?);
             }
@@ -268,6 +282,8 @@ fn bench_loop(
             .map_err(anyhow::Error::from_boxed)?;
         let payload_len = protocol::encode(&core.state(0)).len();
         let steps = (duration_s * rate_hz).round() as u64;
+        let (view, scenario_name, ep, cell) =
+            (view.map(std::path::Path::to_path_buf), scenario_name.to_string(), ep.clone(), cell.clone());
         tokio::task::spawn_blocking(move || -> anyhow::Result<()> {
             eprintln!("waiting for the controller and echo processes …");
             let warm = Instant::now();
@@ -290,74 +306,139 @@ fn bench_loop(
             while cmd_rx.try_recv().is_ok() {}
             let period = Duration::from_secs_f64(1.0 / rate_hz);
             let timeout = Duration::from_millis(50);
-            let (mut loop_us, mut raw_us) = (Vec::with_capacity(steps as usize), Vec::with_capacity(steps as usize));
-            let (mut missed, mut raw_missed) = (0u64, 0u64);
             eprintln!(
                 "loop: {steps} steps at {rate_hz} Hz, state payload {payload_len} bytes; a raw round trip of the \
                  same size half a period after each state"
             );
-            let start = Instant::now();
-            for k in 0..steps {
-                let due = start + period.mul_f64(k as f64);
-                sleep_until(due);
-                let st = core.state(0);
-                let sent = Instant::now();
-                state_pub.put_blocking(&st)?;
-                match wait_reply(&cmd_rx, st.seq, timeout) {
-                    Some(at) => {
-                        loop_us.push(at.duration_since(sent).as_secs_f64() * 1e6);
-                        let cmd = cmds.lock().ok().and_then(|c| c.clone());
-                        if let Some(c) = cmd.filter(|c| c.seq == st.seq) {
-                            let _ = core.command(0, &c);
+            let phase = |core: &mut simulator::SimCore, first: u64| -> anyhow::Result<Phase> {
+                let (mut loop_us, mut raw_us) =
+                    (Vec::with_capacity(steps as usize), Vec::with_capacity(steps as usize));
+                let (mut missed, mut raw_missed) = (0u64, 0u64);
+                let start = Instant::now();
+                for k in first..first + steps {
+                    let due = start + period.mul_f64((k - first) as f64);
+                    sleep_until(due);
+                    let st = core.state(0);
+                    let sent = Instant::now();
+                    state_pub.put_blocking(&st)?;
+                    match wait_reply(&cmd_rx, st.seq, timeout) {
+                        Some(at) => {
+                            loop_us.push(at.duration_since(sent).as_secs_f64() * 1e6);
+                            let cmd = cmds.lock().ok().and_then(|c| c.clone());
+                            if let Some(c) = cmd.filter(|c| c.seq == st.seq) {
+                                let _ = core.command(0, &c);
+                            }
                         }
+                        None => missed += 1,
                     }
-                    None => missed += 1,
+                    core.step()?;
+                    // The raw round trip, in the same conditions (controller and perception busy
+                    // with the same stream), after the loop's traffic of this period.
+                    sleep_until(due + period / 2);
+                    let mut p = vec![0u8; payload_len];
+                    p[..8].copy_from_slice(&k.to_le_bytes());
+                    let sent = Instant::now();
+                    ping.put(p).wait().map_err(anyhow::Error::from_boxed)?;
+                    match wait_reply(&pong_rx, k, timeout) {
+                        Some(at) => raw_us.push(at.duration_since(sent).as_secs_f64() * 1e6),
+                        None => raw_missed += 1,
+                    }
                 }
-                core.step()?;
-                // The raw round trip, in the same conditions (controller and perception busy
-                // with the same stream), after the loop's traffic of this period.
-                sleep_until(due + period / 2);
-                let mut p = vec![0u8; payload_len];
-                p[..8].copy_from_slice(&k.to_le_bytes());
-                let sent = Instant::now();
-                ping.put(p).wait().map_err(anyhow::Error::from_boxed)?;
-                match wait_reply(&pong_rx, k, timeout) {
-                    Some(at) => raw_us.push(at.duration_since(sent).as_secs_f64() * 1e6),
-                    None => raw_missed += 1,
-                }
+                Ok(Phase { loop_us, raw_us, missed, raw_missed })
+            };
+            let base = phase(&mut core, 0)?;
+            let Some(rrd) = view else {
+                report(&base, steps, payload_len);
+                return Ok(());
+            };
+            // The same loop with the bridge beside it, then without it again: the ratio is
+            // against the two baseline phases of this run.
+            let p = rrd.to_string_lossy();
+            eprintln!("starting `veer view --save {p}` and waiting 3 s for it …");
+            let mut viewer =
+                child(&["view", "--scenario", &scenario_name, "--save", &p, "--connect", &ep, "--cell", &cell])?;
+            std::thread::sleep(Duration::from_secs(3));
+            if let Some(st) = viewer.try_wait() {
+                return Err(anyhow!("`veer view` ended at once ({st})"));
             }
-            let (lp50, lp99, lmax) = stats(loop_us.clone());
-            let (rp50, rp99, rmax) = stats(raw_us.clone());
-            println!("{:44} {:>9} {:>9} {:>9} {:>8}", "", "p50 µs", "p99 µs", "max µs", "samples");
+            let cpu0 = crate::bench_proc::cpu_of_pid(viewer.id());
+            let with = phase(&mut core, steps)?;
+            let view_cpu_s = crate::bench_proc::cpu_of_pid(viewer.id()).zip(cpu0).map(|(b, a)| b - a);
+            drop(viewer);
+            let again = phase(&mut core, 2 * steps)?;
+            let both = Phase {
+                loop_us: [base.loop_us.clone(), again.loop_us.clone()].concat(),
+                raw_us: [base.raw_us.clone(), again.raw_us.clone()].concat(),
+                missed: base.missed + again.missed,
+                raw_missed: base.raw_missed + again.raw_missed,
+            };
+            println!("without the bridge (the phases before and after):");
+            report(&both, 2 * steps, payload_len);
+            println!("with `veer view --save {p}` beside it:");
+            report(&with, steps, payload_len);
+            let (_, b99, _) = stats(both.loop_us.clone());
+            let (_, w99, _) = stats(with.loop_us.clone());
+            let (_, a99, _) = stats(base.loop_us);
+            let (_, c99, _) = stats(again.loop_us);
+            if let Some(c) = view_cpu_s {
+                println!(
+                    "`veer view` used {:.1} % of a core: {:.1} µs per step (all of its threads: Zenoh, decoding, \
+                     the bridge, Rerun)",
+                    100.0 * c / duration_s,
+                    c / steps as f64 * 1e6
+                );
+            }
             println!(
-                "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
-                "loop: state published → command received",
-                lp50,
-                lp99,
-                lmax,
-                loop_us.len()
-            );
-            println!(
-                "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
-                format!("raw Zenoh round trip ({payload_len} bytes)"),
-                rp50,
-                rp99,
-                rmax,
-                raw_us.len()
-            );
-            println!(
-                "missed (no answer within 50 ms): commands {missed} of {steps}, raw {raw_missed} of {steps}; \
-                 loop p50 / raw p50 = {:.2}",
-                lp50 / rp50
-            );
-            println!(
-                "targets: loop p99 < 1000 µs: {}; loop p50 within 2× raw: {}",
-                if lp99 < 1000.0 { "met" } else { "NOT met" },
-                if lp50 <= 2.0 * rp50 { "met" } else { "NOT met" }
+                "loop p99 with / without the bridge: {:.2} (without: {a99:.1} µs before, {c99:.1} µs after; target \
+                 ≤ 1.2: {})",
+                w99 / b99,
+                if w99 <= 1.2 * b99 { "met" } else { "NOT met" }
             );
             Ok(())
         })
         .await
         .context("benchmark thread")?
     })
+}
+
+/// One measured phase of `veer bench loop`.
+struct Phase {
+    loop_us: Vec<f64>,
+    raw_us: Vec<f64>,
+    missed: u64,
+    raw_missed: u64,
+}
+
+/// The table of a phase.
+fn report(p: &Phase, steps: u64, payload_len: usize) {
+    let Phase { loop_us, raw_us, missed, raw_missed } = p;
+    let (lp50, lp99, lmax) = stats(loop_us.clone());
+    let (rp50, rp99, rmax) = stats(raw_us.clone());
+    println!("{:44} {:>9} {:>9} {:>9} {:>8}", "", "p50 µs", "p99 µs", "max µs", "samples");
+    println!(
+        "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+        "loop: state published → command received",
+        lp50,
+        lp99,
+        lmax,
+        loop_us.len()
+    );
+    println!(
+        "{:44} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+        format!("raw Zenoh round trip ({payload_len} bytes)"),
+        rp50,
+        rp99,
+        rmax,
+        raw_us.len()
+    );
+    println!(
+        "missed (no answer within 50 ms): commands {missed} of {steps}, raw {raw_missed} of {steps}; \
+                 loop p50 / raw p50 = {:.2}",
+        lp50 / rp50
+    );
+    println!(
+        "targets: loop p99 < 1000 µs: {}; loop p50 within 2× raw: {}",
+        if lp99 < 1000.0 { "met" } else { "NOT met" },
+        if lp50 <= 2.0 * rp50 { "met" } else { "NOT met" }
+    );
 }

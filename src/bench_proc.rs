@@ -57,6 +57,17 @@ pub(crate) fn child(args: &[&str]) -> anyhow::Result<Kill> {
     ))
 }
 
+/// CPU time (user + system, s) process `pid` has used so far, from `/proc/<pid>/stat`
+/// (clock ticks of 10 ms); `None` when it cannot be read.
+pub(crate) fn cpu_of_pid(pid: u32) -> Option<f64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // After the command name in parentheses: state is field 3, utime 14, stime 15.
+    let rest = text.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok());
+    Some((ticks(11)? + ticks(12)?) / 100.0)
+}
+
 /// p50, p99 and max of `v` (NaN when empty).
 pub(crate) fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
     v.sort_by(f64::total_cmp);

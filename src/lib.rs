@@ -7,6 +7,7 @@
 //! line and dispatches; the services themselves live in `services/<name>`, the viewer bridge
 //! in `viewer`. See `ARCHITECTURE.md` for the layers.
 
+mod bench_bridge;
 pub mod bench_camera;
 pub mod bench_cmd;
 mod bench_proc;

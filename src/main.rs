@@ -129,7 +129,7 @@ fn main() -> ExitCode {
         }
         Command::View(args) => {
             // Before any thread starts, so that every thread of the bridge inherits it.
-            viewer::run::lower_priority(args.nice);
+            viewer::run::lower_priority(args.sched, args.nice);
             runtime(service(args.bus.clone(), |b, s| viewer::run::run(args, b, s)))
         }
         Command::Up(up) => runtime(async move {

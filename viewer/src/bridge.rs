@@ -8,22 +8,77 @@ use nalgebra::Vector3;
 use protocol::{
     ArmCommand, ArmState, Contacts, ControllerStatus, Method, ObstacleSet, Skeleton, TargetKind, TaskTargetMsg,
 };
-use rerun::{RecordingStream, Scalars, SeriesLines, TextLog};
+use rerun::{RecordingStream, SeriesLines, TextLog};
 use sim::distance::ArmGeometry;
 use sim::{ArmData, ArmModel};
 
 use crate::layout::{self, ArmPaths};
 use crate::{TIMELINE, ViewerError};
 
+mod batch;
 mod camera;
 mod config;
+mod copy;
 mod palette;
 mod rate;
 mod scene;
 
+use batch::{Batch, Frames, SeriesId};
 pub use config::{ArmView, BridgeParams, CellView, Thresholds};
-use palette::{ORANGE, RED, a3, v3};
+use palette::{ORANGE, RED};
 use rate::RateMeter;
+
+/// The batched series of one arm (see [`batch`]).
+struct ArmSeries {
+    q_fraction: SeriesId,
+    qd_fraction: SeriesId,
+    tau: SeriesId,
+    q_target: SeriesId,
+    command: SeriesId,
+    q_limits: SeriesId,
+    qd_limits: SeriesId,
+    d_m: SeriesId,
+    d_b: SeriesId,
+    tracking_error: SeriesId,
+    compute_time: SeriesId,
+    /// `activation/<gain>` by gain: alpha_v, alpha_h, lambda, alpha_f, alpha_t.
+    activation: [SeriesId; 5],
+    /// `distance/link_<k>`, registered when link `k` first has a critical point.
+    link_distance: Vec<Option<SeriesId>>,
+    /// Rates of the arm's four topics (state, status, command, target).
+    rates: [SeriesId; 4],
+}
+
+/// The gains plotted under `activation/`, in [`ArmSeries::activation`]'s order.
+const GAINS: [&str; 5] = ["alpha_v", "alpha_h", "lambda", "alpha_f", "alpha_t"];
+
+impl ArmSeries {
+    fn new(batch: &mut Batch, p: &ArmPaths, n: usize) -> Self {
+        Self {
+            q_fraction: batch.series(&p.q_fraction, n),
+            qd_fraction: batch.series(&p.qd_fraction, n),
+            tau: batch.series(&p.tau, n),
+            q_target: batch.series(&p.q_target, n),
+            command: batch.series(&p.command, n),
+            q_limits: batch.series(&p.q_limits, 2),
+            qd_limits: batch.series(&p.qd_limits, 2),
+            d_m: batch.series(&p.d_m, 1),
+            d_b: batch.series(&p.d_b, 1),
+            tracking_error: batch.series(&p.tracking_error, 1),
+            compute_time: batch.series(&p.compute_time, 1),
+            activation: GAINS.map(|g| batch.series(&format!("{}/{g}", p.activation), 1)),
+            link_distance: Vec::new(),
+            rates: [0, 1, 2, 3].map(|k| batch.series(&layout::rate(&p.topics[k]), 1)),
+        }
+    }
+
+    fn link(&mut self, batch: &mut Batch, p: &ArmPaths, link: usize) -> SeriesId {
+        if self.link_distance.len() <= link {
+            self.link_distance.resize(link + 1, None);
+        }
+        *self.link_distance[link].get_or_insert_with(|| batch.series(&format!("{}/link_{link}", p.distance), 1))
+    }
+}
 
 struct ArmTrack {
     /// Shared, so logging borrows no `String` copies per message.
@@ -43,6 +98,11 @@ struct ArmTrack {
     params_rev: u32,
     drops: BTreeMap<String, u64>,
     lines_ns: Option<u64>,
+    series: ArmSeries,
+    /// Rate meters of the arm's four topics.
+    meters: [RateMeter; 4],
+    /// Per link: the smallest distance of its critical points in the last status (scratch).
+    link_min_m: Vec<f64>,
     /// Last `seq` logged of state, status and command: a lockstep simulator publishes a
     /// state again while it waits, and the controller answers it again.
     last_seq: [Option<u64>; 3],
@@ -65,7 +125,13 @@ pub struct Bridge {
     /// The newest skeleton of each tracked person (dropped 1 s after the newest stamp).
     humans: BTreeMap<u32, Skeleton>,
     contacts: Option<Contacts>,
-    rates: BTreeMap<String, RateMeter>,
+    /// Rates of the cell-wide topics, by topic.
+    rates: BTreeMap<String, (RateMeter, SeriesId)>,
+    batch: Batch,
+    /// The scene frames of the current batch.
+    frames: Frames,
+    contact_force: SeriesId,
+    sensor_force: SeriesId,
     scene_ns: Option<u64>,
     pending_scene: Option<u64>,
     scene_period_ns: u64,
@@ -92,29 +158,52 @@ impl Bridge {
         layout::blueprint(&names, cell.camera.is_some())
             .send(&rec, rerun::blueprint::BlueprintActivation { make_active: true, make_default: true })?;
         rec.log_static(layout::WORLD, &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        let mut batch = Batch::new((params.batch_period_s * 1e9).round() as u64);
         let arms = cell
             .arms
             .iter()
-            .map(|a| ArmTrack {
-                paths: Arc::new(ArmPaths::new(&a.name)),
-                data: ArmData::new(&a.model),
-                geometry: ArmGeometry::new(&a.model),
-                model: a.model.clone(),
-                thresholds: a.thresholds,
-                state: None,
-                status: None,
-                target_m: None,
-                ee_trail: VecDeque::new(),
-                target_path: VecDeque::new(),
-                held: false,
-                aborted: false,
-                stale: false,
-                params_rev: 0,
-                drops: BTreeMap::new(),
-                lines_ns: None,
-                last_seq: [None; 3],
+            .map(|a| {
+                let paths = ArmPaths::new(&a.name);
+                let mut series = ArmSeries::new(&mut batch, &paths, a.model.dof());
+                // Every link's distance series now, so that a link coming close for the
+                // first time mid-run allocates nothing.
+                for k in 0..a.model.dof() {
+                    series.link(&mut batch, &paths, k);
+                }
+                ArmTrack {
+                    paths: Arc::new(paths),
+                    data: ArmData::new(&a.model),
+                    geometry: ArmGeometry::new(&a.model),
+                    model: a.model.clone(),
+                    thresholds: a.thresholds,
+                    state: None,
+                    status: None,
+                    target_m: None,
+                    ee_trail: VecDeque::new(),
+                    target_path: VecDeque::new(),
+                    held: false,
+                    aborted: false,
+                    stale: false,
+                    params_rev: 0,
+                    drops: BTreeMap::new(),
+                    lines_ns: None,
+                    series,
+                    meters: Default::default(),
+                    link_min_m: vec![f64::INFINITY; a.model.dof()],
+                    last_seq: [None; 3],
+                }
             })
             .collect();
+        let mut rates = BTreeMap::new();
+        for topic in [
+            "perception/obstacles",
+            "perception/skeleton",
+            "sim/contacts",
+            "perception/camera/image",
+            "perception/camera/detections",
+        ] {
+            rates.insert(topic.to_string(), (RateMeter::default(), batch.series(&layout::rate(topic), 1)));
+        }
         let b = Self {
             rec,
             scene_period_ns: (1e9 / params.scene_rate_hz).round() as u64,
@@ -124,7 +213,11 @@ impl Bridge {
             obstacles: None,
             humans: BTreeMap::new(),
             contacts: None,
-            rates: BTreeMap::new(),
+            rates,
+            contact_force: batch.series(layout::CONTACT_FORCE, 1),
+            sensor_force: batch.series(layout::SENSOR_FORCE, 1),
+            batch,
+            frames: Frames::default(),
             scene_ns: None,
             pending_scene: None,
             scenes: 0,
@@ -189,15 +282,43 @@ impl Bridge {
         self.rec.set_time(TIMELINE, std::time::Duration::from_nanos(stamp_ns));
     }
 
+    /// A message of cell-wide `topic`: its rate, once per second of stamp time.
     fn rate(&mut self, topic: &str, stamp_ns: u64) -> Result<(), ViewerError> {
         if !self.rates.contains_key(topic) {
-            self.rates.insert(topic.to_string(), RateMeter::default());
+            let id = self.batch.series(&layout::rate(topic), 1);
+            self.rates.insert(topic.to_string(), (RateMeter::default(), id));
         }
-        let Some(meter) = self.rates.get_mut(topic) else { return Ok(()) };
+        let Some((meter, id)) = self.rates.get_mut(topic) else { return Ok(()) };
         if let Some(hz) = meter.tick(stamp_ns) {
-            self.rec.log(layout::rate(topic), &Scalars::single(hz))?;
+            self.batch.push1(*id, stamp_ns, hz)?;
         }
         Ok(())
+    }
+
+    /// A message of arm `arm`'s topic `k` (state, status, command, target): its rate.
+    fn arm_rate(&mut self, arm: usize, k: usize, stamp_ns: u64) -> Result<(), ViewerError> {
+        let a = &mut self.arms[arm];
+        if let Some(hz) = a.meters[k].tick(stamp_ns) {
+            self.batch.push1(a.series.rates[k], stamp_ns, hz)?;
+        }
+        Ok(())
+    }
+
+    /// Before the rows of a message stamped `stamp_ns`: send the buffered rows when their
+    /// batch is complete.
+    fn batch_due(&mut self, stamp_ns: u64) -> Result<(), ViewerError> {
+        if self.batch.due(stamp_ns) { self.send_batch() } else { Ok(()) }
+    }
+
+    /// Send the scalars and scene frames buffered.
+    fn send_batch(&mut self) -> Result<(), ViewerError> {
+        self.frames.send(&self.rec)?;
+        self.batch.send(&self.rec)
+    }
+
+    /// Batches of scalars sent so far.
+    pub fn batches_sent(&self) -> u64 {
+        self.batch.sent()
     }
 
     /// A line of the event log at `stamp_ns`.
@@ -210,8 +331,9 @@ impl Bridge {
     /// Bad messages seen on `topic` (cumulative `count`), e.g. by the bridge's own
     /// subscriptions: plotted, and an event when the count grows.
     pub fn drops(&mut self, stamp_ns: u64, topic: &str, count: u64, reason: &str) -> Result<(), ViewerError> {
-        self.at(stamp_ns);
-        self.rec.log(layout::dropped(topic), &Scalars::single(count as f64))?;
+        self.batch_due(stamp_ns)?;
+        let id = self.batch.series(&layout::dropped(topic), 1);
+        self.batch.push1(id, stamp_ns, count as f64)?;
         self.event(
             stamp_ns,
             rerun::TextLogLevel::WARN,
@@ -221,7 +343,6 @@ impl Bridge {
 
     /// The state of arm `arm`: joint plots at the full rate, the scene when it is due.
     pub fn state(&mut self, arm: usize, msg: &ArmState) -> Result<(), ViewerError> {
-        let params_trail = self.params.trail_points;
         let a = self.arm(arm)?;
         if repeated(&mut a.last_seq[0], msg.seq) {
             return Ok(());
@@ -234,39 +355,28 @@ impl Bridge {
                 msg.q_rad.len()
             )));
         }
-        let mut fq = Vec::with_capacity(n);
-        let mut fqd = Vec::with_capacity(n);
-        for (k, j) in a.model.joints.iter().enumerate() {
-            let l = &j.limits;
-            let mid = 0.5 * (l.q_max_rad + l.q_min_rad);
-            let half = 0.5 * (l.q_max_rad - l.q_min_rad);
-            fq.push(if half > 0.0 { (msg.q_rad[k] - mid) / half } else { 0.0 });
-            fqd.push(if l.qd_max_rad_s > 0.0 { msg.qd_rad_s[k] / l.qd_max_rad_s } else { 0.0 });
-        }
+        self.batch_due(msg.stamp_ns)?;
+        let a = &mut self.arms[arm];
         let held_changed = msg.held != a.held;
         a.held = msg.held;
-        a.model.forward_kinematics(&mut a.data, &msg.q_rad);
-        a.geometry.update(&a.data);
-        let ee = v3(&a.data.ee_pose.p);
-        a.ee_trail.push_back(ee);
-        while a.ee_trail.len() > params_trail.max(1) {
-            a.ee_trail.pop_front();
-        }
-        if let Some(t) = a.target_m {
-            a.target_path.push_back(a3(&t));
-            while a.target_path.len() > params_trail.max(1) {
-                a.target_path.pop_front();
-            }
-        }
-        let paths = Arc::clone(&a.paths);
-        a.state = Some(msg.clone());
-        self.at(msg.stamp_ns);
-        self.rec.log(paths.q_fraction.as_str(), &Scalars::new(fq))?;
-        self.rec.log(paths.qd_fraction.as_str(), &Scalars::new(fqd))?;
+        copy::keep(&mut a.state, msg);
+        let joints = &a.model.joints;
+        let fq = joints.iter().zip(&msg.q_rad).map(|(j, q)| {
+            let l = &j.limits;
+            let (mid, half) = (0.5 * (l.q_max_rad + l.q_min_rad), 0.5 * (l.q_max_rad - l.q_min_rad));
+            if half > 0.0 { (q - mid) / half } else { 0.0 }
+        });
+        self.batch.push(a.series.q_fraction, msg.stamp_ns, fq)?;
+        let fqd = joints.iter().zip(&msg.qd_rad_s).map(|(j, qd)| {
+            let m = j.limits.qd_max_rad_s;
+            if m > 0.0 { qd / m } else { 0.0 }
+        });
+        self.batch.push(a.series.qd_fraction, msg.stamp_ns, fqd)?;
         if msg.tau_nm.len() == n {
-            self.rec.log(paths.tau.as_str(), &Scalars::new(msg.tau_nm.iter().copied()))?;
+            self.batch.push(a.series.tau, msg.stamp_ns, msg.tau_nm.iter().copied())?;
         }
         if held_changed {
+            let paths = Arc::clone(&a.paths);
             let (level, text) = if msg.held {
                 (
                     rerun::TextLogLevel::WARN,
@@ -277,7 +387,7 @@ impl Bridge {
             };
             self.event(msg.stamp_ns, level, &text)?;
         }
-        self.rate(&paths.topics[0], msg.stamp_ns)?;
+        self.arm_rate(arm, 0, msg.stamp_ns)?;
         self.maybe_scene(msg.stamp_ns)
     }
 
@@ -307,8 +417,77 @@ impl Bridge {
         if repeated(&mut a.last_seq[1], msg.seq) {
             return Ok(());
         }
-        let paths = Arc::clone(&a.paths);
+        self.batch_due(msg.stamp_ns)?;
+        let a = &mut self.arms[arm];
         let th = a.thresholds;
+        // Events are rare: their texts are made only when something changed.
+        let changed = (msg.aborted && !a.aborted)
+            || msg.stale_perception != a.stale
+            || msg.params_rev != a.params_rev
+            || msg.dropped.iter().any(|d| a.drops.get(&d.topic).is_none_or(|&c| d.count > c));
+        if changed {
+            self.status_events(arm, msg)?;
+        }
+        let a = &mut self.arms[arm];
+        a.aborted = msg.aborted;
+        a.stale = msg.stale_perception;
+        a.params_rev = msg.params_rev;
+        let lines_due = a.lines_ns.is_none_or(|s| msg.stamp_ns < s || msg.stamp_ns - s >= scene_period);
+        if lines_due {
+            a.lines_ns = Some(msg.stamp_ns);
+        }
+        copy::keep(&mut a.status, msg);
+        // Per link: the smallest distance of its critical points.
+        a.link_min_m.iter_mut().for_each(|d| *d = f64::INFINITY);
+        let (mut act, mut alpha_h) = (0.0f64, 0.0f64);
+        for c in &msg.critical {
+            let k = c.link as usize;
+            if a.link_min_m.len() <= k {
+                a.link_min_m.resize(k + 1, f64::INFINITY);
+            }
+            a.link_min_m[k] = a.link_min_m[k].min(c.distance_m);
+            act = act.max(c.activation);
+            alpha_h = alpha_h.max(c.alpha_h);
+        }
+        let t = msg.stamp_ns;
+        for k in 0..a.link_min_m.len() {
+            let d = a.link_min_m[k];
+            if d.is_finite() {
+                let id = a.series.link(&mut self.batch, &a.paths, k);
+                self.batch.push1(id, t, d)?;
+            }
+        }
+        let s = &a.series;
+        if lines_due {
+            self.batch.push1(s.d_m, t, th.d_m_m)?;
+            self.batch.push1(s.d_b, t, th.d_b_m)?;
+            self.batch.push(s.q_limits, t, [-1.0, 1.0].into_iter())?;
+            self.batch.push(s.qd_limits, t, [-1.0, 1.0].into_iter())?;
+        }
+        self.batch.push1(s.tracking_error, t, msg.tracking_error)?;
+        // The method's gain, in GAINS' order.
+        let gain = match msg.method {
+            Method::Ex | Method::Ap => Some(0),
+            Method::Pt => Some(2),
+            Method::Vf => Some(3),
+            Method::Tf => Some(4),
+            Method::Cf => None,
+        };
+        if let Some(g) = gain {
+            self.batch.push1(s.activation[g], t, act)?;
+        }
+        if msg.method == Method::Ex {
+            self.batch.push1(s.activation[1], t, alpha_h)?;
+        }
+        self.batch.push1(s.compute_time, t, msg.compute_time_ns as f64 / 1e3)?;
+        self.arm_rate(arm, 1, msg.stamp_ns)
+    }
+
+    /// The events of a status that changed something (abort, stale perception, parameters,
+    /// dropped messages), against the arm's flags before it.
+    fn status_events(&mut self, arm: usize, msg: &ControllerStatus) -> Result<(), ViewerError> {
+        let a = &mut self.arms[arm];
+        let paths = Arc::clone(&a.paths);
         let mut events: Vec<(&str, String)> = Vec::new();
         if msg.aborted && !a.aborted {
             events.push((
@@ -336,59 +515,16 @@ impl Bridge {
         for d in &msg.dropped {
             let before = a.drops.insert(d.topic.clone(), d.count).unwrap_or(0);
             if d.count > before {
-                grown.push(d.clone());
+                grown.push(d);
             }
         }
-        a.aborted = msg.aborted;
-        a.stale = msg.stale_perception;
-        a.params_rev = msg.params_rev;
-        let lines_due = a.lines_ns.is_none_or(|s| msg.stamp_ns < s || msg.stamp_ns - s >= scene_period);
-        if lines_due {
-            a.lines_ns = Some(msg.stamp_ns);
-        }
-        a.status = Some(msg.clone());
-        // Per link: the smallest distance of its critical points.
-        let mut per_link: BTreeMap<u16, f64> = BTreeMap::new();
-        let (mut act, mut alpha_h) = (0.0f64, 0.0f64);
-        for c in &msg.critical {
-            let e = per_link.entry(c.link).or_insert(f64::INFINITY);
-            *e = e.min(c.distance_m);
-            act = act.max(c.activation);
-            alpha_h = alpha_h.max(c.alpha_h);
-        }
-        self.at(msg.stamp_ns);
-        let rec = &self.rec;
-        for (link, d) in &per_link {
-            rec.log(format!("{}/link_{link}", paths.distance), &Scalars::single(*d))?;
-        }
-        if lines_due {
-            rec.log(paths.d_m.as_str(), &Scalars::single(th.d_m_m))?;
-            rec.log(paths.d_b.as_str(), &Scalars::single(th.d_b_m))?;
-            rec.log(paths.q_limits.as_str(), &Scalars::new([-1.0, 1.0]))?;
-            rec.log(paths.qd_limits.as_str(), &Scalars::new([-1.0, 1.0]))?;
-        }
-        rec.log(paths.tracking_error.as_str(), &Scalars::single(msg.tracking_error))?;
-        let gain = match msg.method {
-            Method::Ex | Method::Ap => Some("alpha_v"),
-            Method::Pt => Some("lambda"),
-            Method::Vf => Some("alpha_f"),
-            Method::Tf => Some("alpha_t"),
-            Method::Cf => None,
-        };
-        if let Some(g) = gain {
-            rec.log(format!("{}/{g}", paths.activation), &Scalars::single(act))?;
-        }
-        if msg.method == Method::Ex {
-            rec.log(format!("{}/alpha_h", paths.activation), &Scalars::single(alpha_h))?;
-        }
-        rec.log(paths.compute_time.as_str(), &Scalars::single(msg.compute_time_ns as f64 / 1e3))?;
-        for d in &grown {
+        for d in grown {
             self.drops(msg.stamp_ns, &d.topic, d.count, &d.last_reason)?;
         }
         for (level, text) in events {
             self.event(msg.stamp_ns, level, &text)?;
         }
-        self.rate(&paths.topics[1], msg.stamp_ns)
+        Ok(())
     }
 
     /// The command answering a state of arm `arm`.
@@ -397,10 +533,10 @@ impl Bridge {
         if repeated(&mut a.last_seq[2], msg.seq) {
             return Ok(());
         }
-        let paths = Arc::clone(&a.paths);
-        self.at(msg.stamp_ns);
-        self.rec.log(paths.command.as_str(), &Scalars::new(msg.values.iter().copied()))?;
-        self.rate(&paths.topics[2], msg.stamp_ns)
+        self.batch_due(msg.stamp_ns)?;
+        let id = self.arms[arm].series.command;
+        self.batch.push(id, msg.stamp_ns, msg.values.iter().copied())?;
+        self.arm_rate(arm, 2, msg.stamp_ns)
     }
 
     /// The task target of arm `arm` (Cartesian targets are drawn; joint targets plotted by
@@ -411,41 +547,41 @@ impl Bridge {
             TargetKind::Cartesian { x_m, .. } => Some(*x_m),
             _ => None,
         };
-        let paths = Arc::clone(&a.paths);
+        let id = a.series.q_target;
         if let TargetKind::Joint { q_rad, .. } = &msg.target
             && q_rad.len() == a.model.dof()
         {
             // The same scale as the measured q/fraction: desired against actual.
-            let fq: Vec<f64> = a
-                .model
-                .joints
-                .iter()
-                .zip(q_rad)
-                .map(|(j, q)| {
-                    let (mid, half) = (
-                        0.5 * (j.limits.q_max_rad + j.limits.q_min_rad),
-                        0.5 * (j.limits.q_max_rad - j.limits.q_min_rad),
-                    );
-                    if half > 0.0 { (q - mid) / half } else { 0.0 }
-                })
-                .collect();
-            self.at(msg.stamp_ns);
-            self.rec.log(paths.q_target.as_str(), &Scalars::new(fq))?;
+            self.batch_due(msg.stamp_ns)?;
+            let a = &self.arms[arm];
+            let fq = a.model.joints.iter().zip(q_rad).map(|(j, q)| {
+                let (mid, half) =
+                    (0.5 * (j.limits.q_max_rad + j.limits.q_min_rad), 0.5 * (j.limits.q_max_rad - j.limits.q_min_rad));
+                if half > 0.0 { (q - mid) / half } else { 0.0 }
+            });
+            self.batch.push(id, msg.stamp_ns, fq)?;
         }
-        self.rate(&paths.topics[3], msg.stamp_ns)
+        self.arm_rate(arm, 3, msg.stamp_ns)
     }
 
     /// Obstacles (drawn with the next scene).
     pub fn obstacles(&mut self, msg: &ObstacleSet) -> Result<(), ViewerError> {
         let stamp = msg.stamp_ns;
-        self.obstacles = Some(msg.clone());
+        self.batch_due(stamp)?;
+        copy::keep(&mut self.obstacles, msg);
         self.rate("perception/obstacles", stamp)
     }
 
     /// A person's skeleton (drawn with the next scene; a person not seen for 1 s goes).
     pub fn skeleton(&mut self, msg: &Skeleton) -> Result<(), ViewerError> {
         let stamp = msg.stamp_ns;
-        self.humans.insert(msg.person_id, msg.clone());
+        self.batch_due(stamp)?;
+        match self.humans.get_mut(&msg.person_id) {
+            Some(h) => copy::Reuse::copy_from(h, msg),
+            None => {
+                self.humans.insert(msg.person_id, msg.clone());
+            }
+        }
         self.humans.retain(|_, h| h.stamp_ns.saturating_add(1_000_000_000) >= stamp);
         self.rate("perception/skeleton", stamp)
     }
@@ -456,16 +592,28 @@ impl Bridge {
             // Published again by a waiting lockstep simulator.
             return Ok(());
         }
-        self.at(msg.stamp_ns);
+        self.batch_due(msg.stamp_ns)?;
         let total: f64 = msg.contacts.iter().map(|c| Vector3::from(c.force_n).norm()).sum();
-        self.rec.log(layout::CONTACT_FORCE, &Scalars::single(total))?;
-        self.rec.log(layout::SENSOR_FORCE, &Scalars::single(Vector3::from(msg.sensor_force_n).norm()))?;
-        self.contacts = Some(msg.clone());
+        self.batch.push1(self.contact_force, msg.stamp_ns, total)?;
+        self.batch.push1(self.sensor_force, msg.stamp_ns, Vector3::from(msg.sensor_force_n).norm())?;
+        copy::keep(&mut self.contacts, msg);
         self.rate("sim/contacts", msg.stamp_ns)
     }
 
-    /// Flush everything logged so far to the sinks (blocking).
-    pub fn flush(&self) -> Result<(), ViewerError> {
+    /// Send the buffered scalars and flush everything logged so far to the sinks
+    /// (blocking).
+    pub fn flush(&mut self) -> Result<(), ViewerError> {
+        self.send_batch()?;
         self.rec.flush_blocking().map_err(|e| ViewerError::Rerun(e.to_string()))
+    }
+}
+
+impl Drop for Bridge {
+    /// The scalars still buffered go out with the recording (a bridge dropped without
+    /// [`Bridge::flush`] loses none).
+    fn drop(&mut self) {
+        if let Err(e) = self.send_batch() {
+            tracing::warn!("viewer: sending the last scalars: {e}");
+        }
     }
 }

@@ -71,8 +71,14 @@ pub struct ViewArgs {
     /// Where the recording goes.
     #[command(flatten)]
     pub sinks: SinkArgs,
-    /// Scheduling niceness of the bridge process (0 to 19; higher yields the CPU to the
-    /// control loop's processes on the same machine). Default 10.
+    /// How the bridge process is scheduled: `idle` (Linux SCHED_IDLE: it runs only on CPU
+    /// time nothing else wants, so the control loop's processes on the same machine are
+    /// never held up by it; on a saturated machine the bridge falls behind and drops its
+    /// oldest messages) or `normal` (at `--nice`).
+    #[arg(long, value_enum, default_value_t = Sched::Idle)]
+    pub sched: Sched,
+    /// Scheduling niceness with `--sched normal` (0 to 19; higher yields the CPU to the
+    /// control loop's processes). Default 10.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u8).range(0..=19))]
     pub nice: u8,
     /// The bus flags.
@@ -80,19 +86,32 @@ pub struct ViewArgs {
     pub bus: bus::BusArgs,
 }
 
-/// Lower this process's scheduling priority by `nice` (Linux `renice`; threads started
-/// afterwards inherit it). Says why when it cannot.
-pub fn lower_priority(nice: u8) {
-    if nice == 0 {
-        return;
-    }
-    let pid = std::process::id().to_string();
-    match std::process::Command::new("renice").args(["-n", &nice.to_string(), "-p", &pid]).output() {
+/// How `veer view` is scheduled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Sched {
+    /// SCHED_IDLE: only CPU time nothing else wants.
+    Idle,
+    /// The normal scheduler, at `--nice`.
+    Normal,
+}
+
+/// Lower this process's scheduling priority: SCHED_IDLE (`chrt --idle`) or niceness `nice`
+/// (`renice`); threads started afterwards inherit it. Says why when it cannot.
+pub fn lower_priority(sched: Sched, nice: u8) {
+    let (pid, nice_s) = (std::process::id().to_string(), nice.to_string());
+    let (tool, args): (&str, Vec<&str>) = match sched {
+        Sched::Idle => ("chrt", vec!["--idle", "-p", "0", &pid]),
+        Sched::Normal if nice == 0 => return,
+        Sched::Normal => ("renice", vec!["-n", &nice_s, "-p", &pid]),
+    };
+    match std::process::Command::new(tool).args(&args).output() {
         Ok(o) if o.status.success() => {}
-        Ok(o) => {
-            eprintln!("veer view: renice failed, running at normal priority: {}", String::from_utf8_lossy(&o.stderr))
-        }
-        Err(e) => eprintln!("veer view: no renice ({e}), running at normal priority"),
+        Ok(o) => eprintln!(
+            "veer view: `{tool} {}` failed, running at normal priority: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&o.stderr).trim()
+        ),
+        Err(e) => eprintln!("veer view: no `{tool}` ({e}), running at normal priority"),
     }
 }
 

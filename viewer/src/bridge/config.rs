@@ -49,7 +49,8 @@ pub struct BridgeParams {
     /// Rate of the 3D scene (Hz of simulated time). Scalars go at the full message rate.
     /// Default 50.
     pub scene_rate_hz: f64,
-    /// Points kept in each end-effector trail and target path. Default 1000.
+    /// Points kept in each end-effector trail and target path, one per scene frame.
+    /// Default 100 (2 s at the default scene rate).
     pub trail_points: usize,
     /// Arrow length per newton of the force arrows (m/N). Default 0.002.
     pub force_scale_m_per_n: f64,
@@ -58,16 +59,21 @@ pub struct BridgeParams {
     pub max_arrow_m: f64,
     /// Length of the joint-frame axes (m). Default 0.05.
     pub frame_axis_m: f64,
+    /// Scalars are buffered per entity and sent as one Rerun chunk every this much
+    /// simulated time (s). Default 0.05. Shorter: plots lag less behind a live run; longer:
+    /// fewer chunks, less CPU.
+    pub batch_period_s: f64,
 }
 
 impl Default for BridgeParams {
     fn default() -> Self {
         Self {
             scene_rate_hz: 50.0,
-            trail_points: 1000,
+            trail_points: 100,
             force_scale_m_per_n: 0.002,
             max_arrow_m: 0.4,
             frame_axis_m: 0.05,
+            batch_period_s: 0.1,
         }
     }
 }
@@ -80,6 +86,8 @@ impl BridgeParams {
         };
         let r = self.scene_rate_hz;
         check("scene_rate_hz", r, r.is_finite() && r > 0.0 && r <= 10_000.0, "finite, above 0, at most 10000")?;
+        let b = self.batch_period_s;
+        check("batch_period_s", b, (0.0..=10.0).contains(&b), "finite, from 0 to 10")?;
         let n = self.trail_points as f64;
         check("trail_points", n, self.trail_points <= 1_000_000, "at most 1000000")?;
         for (name, v) in [

@@ -9,9 +9,23 @@ use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use protocol::{Avoided, BodyJoint, Contacts, ControllerStatus, Method, ShapeMsg, SkeletonJoint};
 use rerun::{Arrows3D, Boxes3D, Capsules3D, Color, Ellipsoids3D, LineStrips3D, Points3D};
 
+use super::batch::Frames;
 use super::palette::{ARM_COLORS, GREY, ORANGE, RED, YELLOW, a3, activation_color, rgb, v3};
 use super::{ArmTrack, Bridge, Thresholds};
 use crate::{ViewerError, layout};
+
+/// Where a scene frame goes: the batch's frames, at the frame's stamp.
+struct Out<'a> {
+    frames: &'a mut Frames,
+    stamp_ns: u64,
+}
+
+impl Out<'_> {
+    fn log(&mut self, path: impl AsRef<str>, archetype: &impl rerun::AsComponents) -> Result<(), ViewerError> {
+        self.frames.log(path.as_ref(), self.stamp_ns, archetype);
+        Ok(())
+    }
+}
 
 impl Bridge {
     fn arrow(&self, f: &Vector3<f64>) -> [f32; 3] {
@@ -45,20 +59,46 @@ impl Bridge {
     }
 
     pub(super) fn scene(&mut self, stamp_ns: u64) -> Result<(), ViewerError> {
-        self.at(stamp_ns);
         self.scenes += 1;
-        for (i, a) in self.arms.iter().enumerate() {
-            if a.state.is_some() {
-                self.arm_scene(i, a)?;
+        // The arms' poses at their newest states, and one more point of each trail.
+        let trail = self.params.trail_points.max(1);
+        for a in self.arms.iter_mut() {
+            let Some(st) = &a.state else { continue };
+            a.model.forward_kinematics(&mut a.data, &st.q_rad);
+            a.geometry.update(&a.data);
+            a.ee_trail.push_back(v3(&a.data.ee_pose.p));
+            while a.ee_trail.len() > trail {
+                a.ee_trail.pop_front();
+            }
+            if let Some(t) = a.target_m {
+                a.target_path.push_back(a3(&t));
+                while a.target_path.len() > trail {
+                    a.target_path.pop_front();
+                }
             }
         }
-        self.obstacle_scene()?;
-        self.human_scene()?;
-        self.contact_scene()
+        let mut frames = std::mem::take(&mut self.frames);
+        let before = frames.rows();
+        let r = self.draw(&mut Out { frames: &mut frames, stamp_ns });
+        for _ in before..frames.rows() {
+            self.batch.touch(stamp_ns);
+        }
+        self.frames = frames;
+        r
     }
 
-    fn arm_scene(&self, i: usize, a: &ArmTrack) -> Result<(), ViewerError> {
-        let rec = &self.rec;
+    fn draw(&self, out: &mut Out<'_>) -> Result<(), ViewerError> {
+        for (i, a) in self.arms.iter().enumerate() {
+            if a.state.is_some() {
+                self.arm_scene(out, i, a)?;
+            }
+        }
+        self.obstacle_scene(out)?;
+        self.human_scene(out)?;
+        self.contact_scene(out)
+    }
+
+    fn arm_scene(&self, out: &mut Out<'_>, i: usize, a: &ArmTrack) -> Result<(), ViewerError> {
         let base = ARM_COLORS[i % ARM_COLORS.len()];
         // Links, tinted by the activation of their critical points.
         let caps = a.geometry.capsules();
@@ -76,7 +116,7 @@ impl Bridge {
                 _ => base,
             })
             .collect();
-        rec.log(
+        out.log(
             a.paths.links.as_str(),
             &Capsules3D::from_endpoints_and_radii(
                 caps.iter().map(|c| v3(&c.1)),
@@ -97,22 +137,22 @@ impl Bridge {
                 frame_colors.push(c);
             }
         }
-        rec.log(
+        out.log(
             a.paths.joints.as_str(),
             &Arrows3D::from_vectors(vectors).with_origins(origins).with_colors(frame_colors),
         )?;
-        rec.log(a.paths.ee.as_str(), &Points3D::new([v3(&a.data.ee_pose.p)]).with_radii([0.012]).with_colors([base]))?;
+        out.log(a.paths.ee.as_str(), &Points3D::new([v3(&a.data.ee_pose.p)]).with_radii([0.012]).with_colors([base]))?;
         if a.ee_trail.len() >= 2 {
-            rec.log(
+            out.log(
                 a.paths.ee_trail.as_str(),
                 &LineStrips3D::new([a.ee_trail.iter().copied().collect::<Vec<_>>()]).with_colors([base]),
             )?;
         }
         if let Some(t) = &a.target_m {
-            rec.log(a.paths.target.as_str(), &Points3D::new([a3(t)]).with_radii([0.01]).with_colors([RED]))?;
+            out.log(a.paths.target.as_str(), &Points3D::new([a3(t)]).with_radii([0.01]).with_colors([RED]))?;
         }
         if a.target_path.len() >= 2 {
-            rec.log(
+            out.log(
                 a.paths.target_path.as_str(),
                 &LineStrips3D::new([a.target_path.iter().copied().collect::<Vec<_>>()]).with_colors([rgb(230, 90, 90)]),
             )?;
@@ -147,9 +187,9 @@ impl Bridge {
                 })
                 .collect();
             let cols: Vec<Color> = s.critical.iter().map(|c| activation_color(c.activation)).collect();
-            rec.log(a.paths.critical.as_str(), &Arrows3D::from_vectors(d).with_origins(from).with_colors(cols))?;
+            out.log(a.paths.critical.as_str(), &Arrows3D::from_vectors(d).with_origins(from).with_colors(cols))?;
             let forced: Vec<_> = s.critical.iter().filter(|c| Vector3::from(c.virtual_force_n).norm() > 0.0).collect();
-            rec.log(
+            out.log(
                 a.paths.virtual_forces.as_str(),
                 &Arrows3D::from_vectors(forced.iter().map(|c| self.arrow(&Vector3::from(c.virtual_force_n))))
                     .with_origins(forced.iter().map(|c| a3(&c.point_robot_m)))
@@ -173,14 +213,13 @@ impl Bridge {
                     cols.push(if sides[side] { rgb(255, 230, 0) } else { rgb(70, 70, 70) });
                 }
             }
-            rec.log(a.paths.bumpers.as_str(), &Points3D::new(pads).with_radii([0.01]).with_colors(cols))?;
+            out.log(a.paths.bumpers.as_str(), &Points3D::new(pads).with_radii([0.01]).with_colors(cols))?;
         }
         Ok(())
     }
 
-    fn obstacle_scene(&self) -> Result<(), ViewerError> {
+    fn obstacle_scene(&self, out: &mut Out<'_>) -> Result<(), ViewerError> {
         let Some(set) = &self.obstacles else { return Ok(()) };
-        let rec = &self.rec;
         let (mut sph_c, mut sph_r, mut sph_col) = (Vec::new(), Vec::new(), Vec::new());
         let (mut cap_a, mut cap_b, mut cap_r, mut cap_col) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let (mut box_c, mut box_h, mut box_q, mut box_col) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -219,33 +258,33 @@ impl Bridge {
                 }
             }
         }
-        rec.log(
+        out.log(
             layout::obstacles("spheres"),
             &Ellipsoids3D::from_centers_and_half_sizes(sph_c, sph_r)
                 .with_colors(sph_col)
                 .with_fill_mode(rerun::FillMode::Solid),
         )?;
-        rec.log(
+        out.log(
             layout::obstacles("capsules"),
             &Capsules3D::from_endpoints_and_radii(cap_a, cap_b, cap_r).with_colors(cap_col),
         )?;
-        rec.log(
+        out.log(
             layout::obstacles("boxes"),
             &Boxes3D::from_centers_and_half_sizes(box_c, box_h)
                 .with_quaternions(box_q)
                 .with_colors(box_col)
                 .with_fill_mode(rerun::FillMode::Solid),
         )?;
-        rec.log(layout::obstacles("hulls"), &Points3D::new(hull_p).with_radii([0.006]).with_colors(hull_col))?;
+        out.log(layout::obstacles("hulls"), &Points3D::new(hull_p).with_radii([0.006]).with_colors(hull_col))?;
         Ok(())
     }
 
-    fn human_scene(&self) -> Result<(), ViewerError> {
+    fn human_scene(&self, out: &mut Out<'_>) -> Result<(), ViewerError> {
         if self.humans.is_empty() {
             return Ok(());
         }
         let joints: Vec<&SkeletonJoint> = self.humans.values().flat_map(|h| h.joints.iter()).collect();
-        self.rec.log(
+        out.log(
             layout::human("joints"),
             &Points3D::new(joints.iter().map(|j| a3(&j.position_m))).with_radii([0.02]).with_colors(joints.iter().map(
                 |j| {
@@ -262,19 +301,15 @@ impl Bridge {
                 }
             }
         }
-        self.rec.log(
-            layout::human("bones"),
-            &LineStrips3D::new(bones).with_colors([rgb(230, 150, 60)]).with_radii([0.01]),
-        )?;
+        out.log(layout::human("bones"), &LineStrips3D::new(bones).with_colors([rgb(230, 150, 60)]).with_radii([0.01]))?;
         Ok(())
     }
 
-    fn contact_scene(&self) -> Result<(), ViewerError> {
+    fn contact_scene(&self, out: &mut Out<'_>) -> Result<(), ViewerError> {
         let none =
             Contacts { version: protocol::SCHEMA_VERSION, stamp_ns: 0, contacts: vec![], sensor_force_n: [0.0; 3] };
         let c = self.contacts.as_ref().unwrap_or(&none);
-        let rec = &self.rec;
-        rec.log(
+        out.log(
             layout::contacts(),
             &Arrows3D::from_vectors(c.contacts.iter().map(|k| self.arrow(&Vector3::from(k.force_n))))
                 .with_origins(c.contacts.iter().map(|k| a3(&k.point_m)))
@@ -291,7 +326,7 @@ impl Bridge {
             .collect();
         if let Some(p) = at.first() {
             let f = Vector3::from(c.sensor_force_n);
-            rec.log(
+            out.log(
                 layout::sensor(),
                 &Arrows3D::from_vectors([self.arrow(&f)])
                     .with_origins([*p])
