@@ -309,17 +309,48 @@ pub async fn run_bridge(s: &Scenario, bus: Bus, mut bridge: Bridge, stop: Stop) 
                 note(bridge.camera_detections(&m), &mut logged);
                 any = true;
             }
-            // Bad messages the bridge itself received.
-            let mut drops =
-                vec![obstacles.drops(), human.drops(), contacts.drops(), camera_image.drops(), camera_found.drops()];
-            for subs in &arms {
-                drops.extend([subs.state.drops(), subs.status.drops(), subs.command.drops(), subs.target.drops()]);
-            }
-            bad.resize(drops.len(), 0);
-            for (i, d) in drops.iter().enumerate() {
-                if d.count > bad[i] {
-                    bad[i] = d.count;
+            // Bad messages the bridge itself received: the counts are cheap to read, the
+            // reasons are copied only when a count grew.
+            bad.resize(5 + 4 * arms.len(), 0);
+            let cell_counts = [
+                obstacles.drop_count(),
+                human.drop_count(),
+                contacts.drop_count(),
+                camera_image.drop_count(),
+                camera_found.drop_count(),
+            ];
+            for (i, c) in cell_counts.into_iter().enumerate() {
+                if c > bad[i] {
+                    bad[i] = c;
+                    let d = match i {
+                        0 => obstacles.drops(),
+                        1 => human.drops(),
+                        2 => contacts.drops(),
+                        3 => camera_image.drops(),
+                        _ => camera_found.drops(),
+                    };
                     note(bridge.drops(last_stamp, &d.topic, d.count, &d.last_reason), &mut logged);
+                }
+            }
+            for (a, subs) in arms.iter().enumerate() {
+                let counts = [
+                    subs.state.drop_count(),
+                    subs.status.drop_count(),
+                    subs.command.drop_count(),
+                    subs.target.drop_count(),
+                ];
+                for (j, c) in counts.into_iter().enumerate() {
+                    let i = 5 + 4 * a + j;
+                    if c > bad[i] {
+                        bad[i] = c;
+                        let d = match j {
+                            0 => subs.state.drops(),
+                            1 => subs.status.drops(),
+                            2 => subs.command.drops(),
+                            _ => subs.target.drops(),
+                        };
+                        note(bridge.drops(last_stamp, &d.topic, d.count, &d.last_reason), &mut logged);
+                    }
                 }
             }
             if !any {
