@@ -98,6 +98,26 @@ enum BenchCommand {
         #[arg(long)]
         scene_rate_hz: Option<f64>,
     },
+    /// Draw the scaling curves of `cargo bench -p avoidance --bench scaling` (control step
+    /// and distance query against the number of obstacles) from criterion's results, and
+    /// print them as markdown tables.
+    PlotScaling {
+        /// Criterion's output directory.
+        #[arg(long, value_name = "DIR", default_value = "target/criterion")]
+        criterion: std::path::PathBuf,
+        /// Where the PNGs go.
+        #[arg(long, value_name = "DIR", default_value = "docs")]
+        out: std::path::PathBuf,
+    },
+    /// The scenario runner's throughput: each built-in scenario (or those named) in this
+    /// process, no recording, no plots; simulated seconds per wall second (median).
+    Scenarios {
+        /// Scenarios (built-in names or .toml files); default every built-in one.
+        names: Vec<String>,
+        /// Runs of each (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+    },
     /// (internal) Echo `veer/<cell>/bench/ping` to `veer/<cell>/bench/pong`.
     #[command(hide = true)]
     Echo {
@@ -125,7 +145,10 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
         | BenchCommand::Camera { rate_hz, duration_s, .. } => {
             check_run(*rate_hz, *duration_s).map_err(crate::CliError::input)?
         }
-        BenchCommand::Echo { .. } | BenchCommand::Bridge { .. } => {}
+        BenchCommand::Echo { .. }
+        | BenchCommand::Bridge { .. }
+        | BenchCommand::PlotScaling { .. }
+        | BenchCommand::Scenarios { .. } => {}
     }
     Ok(match args.command {
         BenchCommand::Echo { bus } => crate::runtime_anyhow(async move {
@@ -158,6 +181,8 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             bench_loop(rate_hz, duration_s, &scenario, view.as_deref(), record.as_deref(), &bus)
         }
         BenchCommand::Clock { rate_hz, duration_s } => bench_clock(rate_hz, duration_s),
+        BenchCommand::Scenarios { names, repeat } => crate::bench_throughput::bench_scenarios(&names, repeat),
+        BenchCommand::PlotScaling { criterion, out } => crate::bench_plot::plot_scaling(&criterion, &out),
         BenchCommand::Bridge { scenario, repeat, out, batch_period_s, scene_rate_hz } => {
             let mut p = viewer::BridgeParams::default();
             p.batch_period_s = batch_period_s.unwrap_or(p.batch_period_s);

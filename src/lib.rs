@@ -10,7 +10,9 @@
 mod bench_bridge;
 pub mod bench_camera;
 pub mod bench_cmd;
+mod bench_plot;
 mod bench_proc;
+mod bench_throughput;
 pub mod calibrate_cmd;
 pub mod certs_cmd;
 pub mod inprocess;

@@ -158,3 +158,52 @@ fn dual_lwr_pt_with_ten_obstacles_does_not_allocate() {
     assert!(!out.status.critical.is_empty(), "the other arm is within d_i");
     assert_eq!(n, 0, "{n} heap allocations in 199 steps");
 }
+
+#[test]
+fn a_thousand_obstacles_through_the_hierarchy_do_not_allocate() {
+    // 1000 obstacles (the broad phase's hierarchy is in use), many of them within d_i: more
+    // pairs than MAX_CRITICAL, so the nearest are selected too.
+    let arm = sim::robots::lab_arm();
+    let set = obstacles(1000, 0.35);
+    assert!(set.len() >= sim::distance::INDEXED_FROM);
+    let q = [0.2, 0.9, 0.7, 0.5];
+    let mut d = ArmData::new(&arm);
+    arm.forward_kinematics(&mut d, &q);
+    let qd = [0.1, -0.2, 0.3, 0.1];
+    for method in Method::ALL {
+        let mut c = Controller::new(
+            arm.clone(),
+            ControllerParams { method, d_m_m: 0.3, d_i_m: 0.4, ..ControllerParams::default() },
+        )
+        .unwrap();
+        let mut out = StepOutput::with_capacity(avoidance::MAX_CRITICAL);
+        let mut step = |k: usize| {
+            let input = StepInput {
+                t_s: k as f64 * 0.0025,
+                q: &q,
+                qd: &qd,
+                obstacles: &set,
+                other_arms: &[],
+                bumpers: &[],
+                contact_points: &[],
+                target: TaskTarget::Cartesian {
+                    x_m: d.ee_pose.p + Vector3::new(0.01, 0.0, 0.0),
+                    xd_m_s: Vector3::new(0.1, 0.0, 0.0),
+                    xdd_m_s2: Vector3::zeros(),
+                },
+            };
+            c.step(&input, &mut out).unwrap();
+        };
+        step(0);
+        let n = count(|| {
+            for k in 1..50 {
+                step(k);
+            }
+        });
+        if method != Method::Tf {
+            // TF senses by touch: it has no critical points.
+            assert_eq!(out.status.critical.len(), avoidance::MAX_CRITICAL, "{method:?}: more pairs than kept");
+        }
+        assert_eq!(n, 0, "{method:?}: {n} heap allocations in 49 steps");
+    }
+}

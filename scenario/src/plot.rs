@@ -256,3 +256,80 @@ fn time_plot(
     root.present().map_err(err)?;
     Ok(())
 }
+
+/// The colours of [`log_log`]'s curves, in order.
+const CURVES: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// A log–log plot of `series` (name, points (x, y) with x, y > 0) into `path` (PNG), with
+/// horizontal `levels` (name, y) drawn dashed grey (targets). Used by `veer bench
+/// plot-scaling` for step time against the number of obstacles.
+pub fn log_log(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+    levels: &[(String, f64)],
+) -> PlotResult {
+    register_font();
+    let pts = || series.iter().flat_map(|(_, v)| v.iter()).filter(|(x, y)| *x > 0.0 && *y > 0.0);
+    let (mut x0, mut x1) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (x, y) in pts().copied().chain(levels.iter().map(|l| (f64::NAN, l.1))) {
+        if x.is_finite() {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+        }
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !(x0.is_finite() && y0.is_finite() && y0 > 0.0) {
+        return Err(format!("{title}: no positive points to plot"));
+    }
+    let root = BitMapBackend::new(path, (1000, 640)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d((x0 / 1.5..x1 * 1.5).log_scale(), (y0 / 1.5..y1 * 1.5).log_scale())
+        .map_err(err)?;
+    chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).draw().map_err(err)?;
+    for (k, (name, v)) in series.iter().enumerate() {
+        let c = CURVES[k % CURVES.len()];
+        let v: Vec<(f64, f64)> = v.iter().copied().filter(|(x, y)| *x > 0.0 && *y > 0.0).collect();
+        chart
+            .draw_series(LineSeries::new(v.clone(), c.stroke_width(2)))
+            .map_err(err)?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+        chart.draw_series(v.into_iter().map(|p| Circle::new(p, 3, c.filled()))).map_err(err)?;
+    }
+    for (name, level) in levels {
+        let c = RGBColor(120, 120, 120);
+        chart
+            .draw_series(DashedLineSeries::new(vec![(x0 / 1.5, *level), (x1 * 1.5, *level)], 6, 4, c.into()))
+            .map_err(err)?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}

@@ -9,8 +9,14 @@
 //! Narrow phase via parry: capsule/sphere pairs use its segment–segment closest points;
 //! boxes and convex hulls use its contact query (GJK, EPA when penetrating). A broad phase
 //! of axis-aligned boxes inflated by the query cut-off skips every pair that cannot be
-//! within the cut-off, so 50 far obstacles cost 50 box tests per link, not 50 queries.
+//! within the cut-off, so 50 far obstacles cost 50 box tests per link, not 50 queries; from
+//! [`INDEXED_FROM`] obstacles on, a bounding-volume hierarchy over their boxes ([`index`]) finds the
+//! overlapping ones without testing every box. Each (link, obstacle) pair is computed once
+//! over the link's capsules, so the cost grows linearly with the obstacles near the arm.
 //! parry's math is glam; the conversion happens only in this module.
+
+mod index;
+pub use index::INDEXED_FROM;
 
 use nalgebra::Vector3;
 use parry3d_f64::math::{Pose as PPose, Vector as PVec};
@@ -109,6 +115,10 @@ struct PreparedObstacle {
     pose: PPose,
     aabb_min: Vector3<f64>,
     aabb_max: Vector3<f64>,
+    /// A sphere around the obstacle (world): centre and radius, for a cheap lower bound on
+    /// its distance before the exact query.
+    bound_c: Vector3<f64>,
+    bound_r: f64,
 }
 
 /// Obstacles prepared for repeated queries: shapes converted once, poses updatable
@@ -116,6 +126,8 @@ struct PreparedObstacle {
 #[derive(Debug, Clone, Default)]
 pub struct ObstacleSet {
     items: Vec<PreparedObstacle>,
+    /// The hierarchy over the items' boxes, from [`INDEXED_FROM`] items on.
+    index: Option<index::Index>,
 }
 
 fn to_p(v: &Vector3<f64>) -> PVec {
@@ -185,11 +197,16 @@ impl ObstacleSet {
                 pose: PPose::IDENTITY,
                 aabb_min: Vector3::zeros(),
                 aabb_max: Vector3::zeros(),
+                bound_c: Vector3::zeros(),
+                bound_r: 0.0,
             });
         }
-        let mut set = Self { items };
+        let mut set = Self { items, index: None };
         for (i, o) in obstacles.iter().enumerate() {
             set.set_pose(i, &o.pose)?;
+        }
+        if set.items.len() >= INDEXED_FROM {
+            set.index = Some(index::Index::new(set.items.iter().map(|o| (&o.aabb_min, &o.aabb_max))));
         }
         Ok(set)
     }
@@ -209,7 +226,17 @@ impl ObstacleSet {
         self.items[i].id
     }
 
-    /// Move obstacle `i` to `pose` (no allocation).
+    /// Bring the broad phase's hierarchy up to date after [`ObstacleSet::set_pose`] calls
+    /// (no allocation). Until then the queries test every obstacle's box: right, but slower
+    /// for large sets.
+    pub fn refit(&mut self) {
+        if let Some(ix) = &mut self.index {
+            ix.refit();
+        }
+    }
+
+    /// Move obstacle `i` to `pose` (no allocation); call [`ObstacleSet::refit`] after the
+    /// moves of a step.
     pub fn set_pose(&mut self, i: usize, pose: &Pose) -> Result<(), GeometryError> {
         let item = &mut self.items[i];
         if !pose.r.iter().chain(pose.p.iter()).all(|x| x.is_finite()) {
@@ -222,6 +249,8 @@ impl ObstacleSet {
                 item.aabb_min = wa.inf(&wb).add_scalar(-r);
                 item.aabb_max = wa.sup(&wb).add_scalar(*r);
                 item.world = Prepared::Swept { a: wa, b: wb, r: *r };
+                item.bound_c = 0.5 * (wa + wb);
+                item.bound_r = 0.5 * (wb - wa).norm() + r;
             }
             Prepared::Cuboid(c) => {
                 let aabb = pshape::Shape::compute_aabb(c, &item.pose);
@@ -231,6 +260,13 @@ impl ObstacleSet {
                 let aabb = pshape::Shape::compute_aabb(h, &item.pose);
                 (item.aabb_min, item.aabb_max) = (from_p(aabb.mins), from_p(aabb.maxs));
             }
+        }
+        if !matches!(item.local, Prepared::Swept { .. }) {
+            item.bound_c = 0.5 * (item.aabb_min + item.aabb_max);
+            item.bound_r = 0.5 * (item.aabb_max - item.aabb_min).norm();
+        }
+        if let Some(ix) = &mut self.index {
+            ix.update(i, &item.aabb_min, &item.aabb_max);
         }
         Ok(())
     }
@@ -358,58 +394,104 @@ fn aabb_overlap(min1: &Vector3<f64>, max1: &Vector3<f64>, min2: &Vector3<f64>, m
     min1.x <= max2.x && min2.x <= max1.x && min1.y <= max2.y && min2.y <= max1.y && min1.z <= max2.z && min2.z <= max1.z
 }
 
-fn keep_nearest(out: &mut Vec<Proximity>, start: usize, p: Proximity) {
-    if let Some(existing) = out[start..].iter_mut().find(|e| e.link == p.link && e.other == p.other) {
-        if p.distance_m < existing.distance_m {
-            *existing = p;
-        }
-    } else {
-        out.push(p);
-    }
-}
-
 /// Append to `out` one [`Proximity`] per (link, obstacle) pair closer than `cutoff_m`
 /// (the nearest over the link's colliders). Does not allocate while `out` has capacity.
 pub fn arm_obstacle_proximities(arm: &ArmGeometry, obstacles: &ObstacleSet, cutoff_m: f64, out: &mut Vec<Proximity>) {
-    // Capsules are stored link by link, so one link's results are contiguous in `out`.
-    let mut start = out.len();
-    let mut current = usize::MAX;
-    for &(link, a, b, r) in &arm.capsules {
-        if link != current {
-            current = link;
-            start = out.len();
+    each_arm_obstacle_proximity(arm, obstacles, cutoff_m, |p| out.push(p));
+}
+
+/// [`arm_obstacle_proximities`], handing each pair to `f` instead of a vector: no buffer,
+/// so no allocation however many pairs there are.
+pub fn each_arm_obstacle_proximity(
+    arm: &ArmGeometry,
+    obstacles: &ObstacleSet,
+    cutoff_m: f64,
+    mut f: impl FnMut(Proximity),
+) {
+    // Capsules are stored link by link: one group per link.
+    let caps = &arm.capsules;
+    let mut first = 0;
+    while first < caps.len() {
+        let link = caps[first].0;
+        let end = first + caps[first..].iter().take_while(|c| c.0 == link).count();
+        let group = &caps[first..end];
+        let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+        for &(_, a, b, r) in group {
+            let m = r + cutoff_m;
+            lo = lo.inf(&a.inf(&b).add_scalar(-m));
+            hi = hi.sup(&a.sup(&b).add_scalar(m));
         }
-        let m = r + cutoff_m;
-        let lo = a.inf(&b).add_scalar(-m);
-        let hi = a.sup(&b).add_scalar(m);
-        for (k, o) in obstacles.items.iter().enumerate() {
-            if !aabb_overlap(&lo, &hi, &o.aabb_min, &o.aabb_max) {
+        let mut visit = |k: usize| {
+            let o = &obstacles.items[k];
+            if let Some(p) = link_obstacle(link, group, k, o, cutoff_m) {
+                f(p);
+            }
+        };
+        let indexed = obstacles.index.as_ref().is_some_and(|ix| ix.overlapping(&lo, &hi, &mut visit));
+        if !indexed {
+            for (k, o) in obstacles.items.iter().enumerate() {
+                if aabb_overlap(&lo, &hi, &o.aabb_min, &o.aabb_max) {
+                    visit(k);
+                }
+            }
+        }
+        first = end;
+    }
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+#[inline]
+fn point_segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let ab = b - a;
+    let l2 = ab.norm_squared();
+    let t = if l2 > 0.0 { ((p - a).dot(&ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    (a + ab * t - p).norm()
+}
+
+/// The nearest approach of obstacle `k` to the capsules of one link, if closer than
+/// `cutoff_m`.
+fn link_obstacle(
+    link: usize,
+    group: &[(usize, Vector3<f64>, Vector3<f64>, f64)],
+    k: usize,
+    o: &PreparedObstacle,
+    cutoff_m: f64,
+) -> Option<Proximity> {
+    let mut best: Option<Hit> = None;
+    for &(_, a, b, r) in group {
+        if group.len() > 1 {
+            let m = r + cutoff_m;
+            if !aabb_overlap(&a.inf(&b).add_scalar(-m), &a.sup(&b).add_scalar(m), &o.aabb_min, &o.aabb_max) {
                 continue;
             }
-            let hit = match &o.world {
-                Prepared::Swept { a: oa, b: ob, r: or } => {
-                    let (d, pr, po, n) = capsule_capsule(&a, &b, r, oa, ob, *or);
-                    (d < cutoff_m).then_some((d, pr, po, n))
-                }
-                Prepared::Cuboid(c) => parry_contact(&a, &b, r, &o.pose, c, cutoff_m),
-                Prepared::Hull(h) => parry_contact(&a, &b, r, &o.pose, h, cutoff_m),
-            };
-            if let Some((d, pr, po, n)) = hit {
-                keep_nearest(
-                    out,
-                    start,
-                    Proximity {
-                        link,
-                        other: Other::Obstacle(k),
-                        distance_m: d,
-                        point_robot: pr,
-                        point_other: po,
-                        normal: n,
-                    },
-                );
+        }
+        // The bounding sphere's distance is a lower bound of the obstacle's: far ones end
+        // here, at the cost of a point–segment distance.
+        if point_segment_distance(&o.bound_c, &a, &b) - r - o.bound_r >= cutoff_m {
+            continue;
+        }
+        let hit = match &o.world {
+            Prepared::Swept { a: oa, b: ob, r: or } => {
+                let (d, pr, po, n) = capsule_capsule(&a, &b, r, oa, ob, *or);
+                (d < cutoff_m).then_some((d, pr, po, n))
             }
+            Prepared::Cuboid(c) => parry_contact(&a, &b, r, &o.pose, c, cutoff_m),
+            Prepared::Hull(h) => parry_contact(&a, &b, r, &o.pose, h, cutoff_m),
+        };
+        if let Some(h) = hit
+            && best.is_none_or(|b| h.0 < b.0)
+        {
+            best = Some(h);
         }
     }
+    best.map(|(d, pr, po, n)| Proximity {
+        link,
+        other: Other::Obstacle(k),
+        distance_m: d,
+        point_robot: pr,
+        point_other: po,
+        normal: n,
+    })
 }
 
 fn parry_contact(
@@ -423,6 +505,18 @@ fn parry_contact(
     let cap = pshape::Capsule::new(to_p(a), to_p(b), r);
     let c = query::contact(&PPose::IDENTITY, &cap, pose, shape, cutoff_m).ok().flatten()?;
     (c.dist < cutoff_m).then(|| (c.dist, from_p(c.point1), from_p(c.point2), -from_p(c.normal1)))
+}
+
+/// Keep the nearest of the results for one (link, other) pair: the other arm has a few
+/// links, so a search among the link's results is short.
+fn keep_nearest(out: &mut Vec<Proximity>, start: usize, p: Proximity) {
+    if let Some(existing) = out[start..].iter_mut().find(|e| e.link == p.link && e.other == p.other) {
+        if p.distance_m < existing.distance_m {
+            *existing = p;
+        }
+    } else {
+        out.push(p);
+    }
 }
 
 /// Append to `out` one [`Proximity`] per (link of `arm`, link of `other`) pair closer than

@@ -341,6 +341,7 @@ impl World {
             let (pose, _) = self.obstacle_state(i);
             self.set.set_pose(i, &pose)?;
         }
+        self.set.refit();
         Ok(())
     }
 

@@ -3,7 +3,7 @@
 //! reduced Jacobians `J_do = n_oᵀ J_o` of eq. (15).
 
 use nalgebra::Vector3;
-use sim::distance::{Other, Proximity, arm_arm_proximities, arm_obstacle_proximities};
+use sim::distance::{Other, Proximity, arm_arm_proximities, each_arm_obstacle_proximity};
 
 use super::Controller;
 use crate::io::{Avoided, CriticalPoint, StepInput, StepOutput};
@@ -18,35 +18,36 @@ impl Controller {
         let crit = &mut out.status.critical;
         crit.clear();
         let cutoff = self.params.d_i_m;
-        self.prox.clear();
-        arm_obstacle_proximities(&self.geometry, input.obstacles, cutoff, &mut self.prox);
         // One critical point per (link, body) pair: the paper's critical points are every
         // point of the arm near an obstacle (Fig. 1). Keeping adjacent links apart (rather
-        // than only the nearest link per obstacle) avoids switching between them.
-        let merge = |p: &Proximity, avoided: Avoided, crit: &mut Vec<CriticalPoint>| {
-            if let Some(c) = crit.iter_mut().find(|c| c.avoided == avoided && c.link == p.link) {
-                if p.distance_m < c.distance_m {
-                    *c = critical_from(p, avoided);
-                }
-            } else if crit.len() < MAX_CRITICAL {
+        // than only the nearest link per obstacle) avoids switching between them. The
+        // distance queries give each pair once; past MAX_CRITICAL the nearest are kept (the
+        // farthest kept is replaced by a nearer one, found again only after a replacement),
+        // so the cost stays linear in the pairs within d_i.
+        let mut farthest: Option<usize> = None;
+        let mut keep = |p: &Proximity, avoided: Avoided, crit: &mut Vec<CriticalPoint>| {
+            if crit.len() < MAX_CRITICAL {
                 crit.push(critical_from(p, avoided));
-            } else if let Some(far) = crit.iter_mut().max_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
-                && p.distance_m < far.distance_m
-            {
-                *far = critical_from(p, avoided);
+                return;
+            }
+            let f = *farthest.get_or_insert_with(|| farthest_of(crit));
+            if p.distance_m < crit[f].distance_m {
+                crit[f] = critical_from(p, avoided);
+                farthest = None;
             }
         };
-        for p in &self.prox {
+        // The obstacles' pairs go straight to `keep` (no buffer: no allocation however many).
+        each_arm_obstacle_proximity(&self.geometry, input.obstacles, cutoff, |p| {
             if let Other::Obstacle(k) = p.other {
-                merge(p, Avoided::Obstacle(k), crit);
+                keep(&p, Avoided::Obstacle(k), crit);
             }
-        }
+        });
         for (a, other) in input.other_arms.iter().enumerate() {
             self.prox.clear();
             arm_arm_proximities(&self.geometry, other, cutoff, &mut self.prox);
             for p in &self.prox {
                 if let Other::Link(l) = p.other {
-                    merge(p, Avoided::ArmLink(a, l), crit);
+                    keep(p, Avoided::ArmLink(a, l), crit);
                 }
             }
         }
@@ -68,6 +69,17 @@ impl Controller {
             }
         }
     }
+}
+
+/// Index of the farthest of `crit` (not empty).
+fn farthest_of(crit: &[CriticalPoint]) -> usize {
+    let mut f = 0;
+    for (i, c) in crit.iter().enumerate() {
+        if c.distance_m > crit[f].distance_m {
+            f = i;
+        }
+    }
+    f
 }
 
 fn critical_from(p: &Proximity, avoided: Avoided) -> CriticalPoint {

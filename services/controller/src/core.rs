@@ -137,6 +137,7 @@ impl ControlCore {
                 self.obstacles
                     .set_pose(i, &Pose { r: rotation(&o.orientation_xyzw), p: Vector3::from(o.position_m) })?;
             }
+            self.obstacles.refit();
         }
         self.obstacles_stamp_ns = Some(msg.stamp_ns);
         Ok(())
