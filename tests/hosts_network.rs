@@ -78,7 +78,9 @@ fn five_percent_loss_on_the_controllers_link_holds_the_arm_at_times_and_the_loop
     );
     // The loop goes on (TCP resends what was lost), the arm held while a resend is awaited.
     assert!(of > 2000 && n as f64 >= 0.5 * of as f64, "answered {n} of {of}: {log}");
-    assert!(holds >= 1 && holds as usize == times(&log, "holding the arm").len(), "holds {holds}: {log}");
+    // Every hold is in the total; the log reports a storm's holds as one line per second.
+    let lines = times(&log, "holding the arm").len() + times(&log, "watchdog held").len();
+    assert!(holds >= 1 && holds as usize >= times(&log, "holding the arm").len() && lines >= 1, "holds {holds}: {log}");
 }
 
 #[test]

@@ -52,7 +52,7 @@ fn pairs(set: &ObstacleSet, out: &[Proximity]) -> Vec<(usize, u32, f64)> {
             Other::Link(_) => unreachable!("obstacle queries give obstacles"),
         })
         .collect();
-    v.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+    v.sort_by_key(|a| (a.0, a.1));
     v
 }
 
@@ -65,7 +65,7 @@ fn one_by_one(geom: &ArmGeometry, list: &[Obstacle], cutoff: f64) -> Vec<(usize,
         arm_obstacle_proximities(geom, &set, cutoff, &mut out);
         all.extend(pairs(&set, &out));
     }
-    all.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+    all.sort_by_key(|a| (a.0, a.1));
     all
 }
 

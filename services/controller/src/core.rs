@@ -52,6 +52,8 @@ pub struct ControlCore {
     obstacles: ObstacleSet,
     shapes: Vec<(u32, ShapeMsg)>,
     obstacles_stamp_ns: Option<u64>,
+    /// Stamp of the first state stepped (perception's age counts from it until it arrives).
+    first_state_ns: Option<u64>,
     target: TaskTarget,
     target_stamp_ns: Option<u64>,
     others: Vec<OtherArm>,
@@ -74,6 +76,7 @@ impl ControlCore {
             obstacles: ObstacleSet::default(),
             shapes: Vec::new(),
             obstacles_stamp_ns: None,
+            first_state_ns: None,
             target: TaskTarget::None,
             target_stamp_ns: None,
             other_geometry: other_models.iter().map(ArmGeometry::new).collect(),
@@ -180,10 +183,14 @@ impl ControlCore {
         Ok(())
     }
 
-    /// Whether perception is older than allowed at state time `stamp_ns`.
+    /// Whether perception is older than allowed at state time `stamp_ns`. Before the first
+    /// obstacles or target arrived, perception is judged from the first state on: it is
+    /// stale only once that long has passed without it (at start-up the first states come
+    /// before perception's first answer; the task waits, but nothing is reported stale).
     pub fn perception_stale(&self, stamp_ns: u64) -> bool {
         let max_age_ns = (self.controller.params().max_perception_age_s * 1e9).round() as u64;
-        let old = |s: Option<u64>| s.is_none_or(|s| stamp_ns.saturating_sub(s) > max_age_ns);
+        let first = self.first_state_ns.unwrap_or(stamp_ns);
+        let old = |s: Option<u64>| stamp_ns.saturating_sub(s.unwrap_or(first)) > max_age_ns;
         old(self.obstacles_stamp_ns) || old(self.target_stamp_ns)
     }
 
@@ -193,8 +200,11 @@ impl ControlCore {
         if state.q_rad.len() != n {
             return Err(CoreError::Joints { what: "state", got: state.q_rad.len(), expected: n });
         }
+        self.first_state_ns.get_or_insert(state.stamp_ns);
         let stale = self.perception_stale(state.stamp_ns);
-        let target = if stale { TaskTarget::None } else { self.target };
+        // No task before perception has been heard from (its obstacles may not be known).
+        let waiting = self.obstacles_stamp_ns.is_none() || self.target_stamp_ns.is_none();
+        let target = if stale || waiting { TaskTarget::None } else { self.target };
         // Other arms count once every one of them has reported a state.
         let others: &[ArmGeometry] = if self.others.iter().all(|o| o.seen) { &self.other_geometry } else { &[] };
         let bumpers: &[[bool; 2]] = &state.bumpers;

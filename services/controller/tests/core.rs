@@ -90,3 +90,23 @@ fn accepted_parameter_changes_show_in_the_status_refused_ones_do_not() {
     let (_, s2) = c.step(&state(2_000_000)).unwrap();
     assert_eq!((s2.params_rev, s2.method), (1, protocol::Method::Ap), "a refused change leaves the revision");
 }
+
+#[test]
+fn at_start_up_perception_is_awaited_before_it_is_called_stale() {
+    let mut c = ControlCore::new(
+        sim::robots::lab_arm(),
+        ControllerParams { method: Method::Ex, ..ControllerParams::default() },
+        vec![],
+    )
+    .unwrap();
+    let max_age_ns = (ControllerParams::default().max_perception_age_s * 1e9) as u64;
+    // The first states before perception's first answer: not stale, but no task either.
+    let (_, first) = c.step(&state(1_000_000_000)).unwrap();
+    assert!(!first.stale_perception, "stale before perception could answer");
+    assert_eq!(first.tracking_error, 0.0, "a task driven without perception");
+    let (_, still) = c.step(&state(1_000_000_000 + max_age_ns / 2)).unwrap();
+    assert!(!still.stale_perception);
+    // Never heard from within the allowed age: stale.
+    let (_, late) = c.step(&state(1_000_000_000 + max_age_ns + 1_000_000)).unwrap();
+    assert!(late.stale_perception, "perception that never came is stale");
+}

@@ -6,6 +6,7 @@
 //! [`SimParams`] are its tunables.
 
 pub mod core;
+pub mod holds;
 pub mod params;
 pub mod run;
 

@@ -45,31 +45,42 @@ pub struct SimArgs {
     pub max_command_age_periods: u32,
 }
 
-/// Logs watchdog holds and resumes as they change.
+/// Logs watchdog holds and resumes, storms aggregated ([`crate::holds`]).
 struct HoldLog {
     names: Vec<String>,
-    held: Vec<bool>,
-    holds: u64,
+    holds: crate::holds::Holds,
 }
 
 impl HoldLog {
     fn new(names: &[String]) -> Self {
-        Self { names: names.to_vec(), held: vec![false; names.len()], holds: 0 }
+        Self { names: names.to_vec(), holds: crate::holds::Holds::new(names.len()) }
+    }
+
+    /// Holds since start.
+    fn total(&self) -> u64 {
+        self.holds.total
     }
 
     fn update(&mut self, core: &SimCore) {
-        for (a, logged) in self.held.iter_mut().enumerate() {
-            let held = core.held(a);
-            if held != *logged {
-                if held {
-                    self.holds += 1;
-                    tracing::warn!(arm = %self.names[a], t_s = core.t_s(), "no command for 3 periods: holding the arm");
-                } else {
-                    tracing::info!(arm = %self.names[a], t_s = core.t_s(), "commands back: resuming");
+        use crate::holds::HoldEvent;
+        let names = &self.names;
+        let t_s = core.t_s();
+        self.holds.update(
+            t_s,
+            |a| core.held(a),
+            |e| match e {
+                HoldEvent::Held { arm } => {
+                    tracing::warn!(arm = %names[arm], t_s, "no command for 3 periods: holding the arm")
                 }
-                *logged = held;
-            }
-        }
+                HoldEvent::Resumed { arm } => tracing::info!(arm = %names[arm], t_s, "commands back: resuming"),
+                HoldEvent::Storm { arm, holds, window_s, held_now } => tracing::warn!(
+                    arm = %names[arm],
+                    t_s,
+                    "watchdog held {holds} times in the last {window_s:.1} s ({})",
+                    if held_now { "held now" } else { "moving now" }
+                ),
+            },
+        );
     }
 }
 
@@ -224,7 +235,7 @@ fn realtime(
         wall_s = started.elapsed().as_secs_f64(),
         late_periods,
         slipped_s = slipped.as_secs_f64(),
-        watchdog_holds = holds.holds,
+        watchdog_holds = holds.total(),
         stale_commands = (0..io.names.len()).map(|a| core.stale_commands(a)).sum::<u64>(),
         answered = %answered(&core, io.names.len()),
         "simulator stopped"

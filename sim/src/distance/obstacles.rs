@@ -1,0 +1,110 @@
+//! Link–obstacle distances: one [`Proximity`] per (link, obstacle) pair within the cut-off,
+//! the nearest over the link's capsules. Broad phase: the link's box grown by the cut-off
+//! against the obstacles' boxes (scanned, or through the hierarchy of [`super::index`]),
+//! then each obstacle's bounding sphere; narrow phase: segment–segment closest points for
+//! spheres and capsules, parry's contact query for boxes and hulls.
+
+use nalgebra::Vector3;
+
+use super::{ArmGeometry, Hit, ObstacleSet, Other, Prepared, PreparedObstacle, Proximity};
+use super::{aabb_overlap, capsule_capsule, parry_contact};
+
+/// Append to `out` one [`Proximity`] per (link, obstacle) pair closer than `cutoff_m`
+/// (the nearest over the link's colliders). Does not allocate while `out` has capacity.
+pub fn arm_obstacle_proximities(arm: &ArmGeometry, obstacles: &ObstacleSet, cutoff_m: f64, out: &mut Vec<Proximity>) {
+    each_arm_obstacle_proximity(arm, obstacles, cutoff_m, |p| out.push(p));
+}
+
+/// [`arm_obstacle_proximities`], handing each pair to `f` instead of a vector: no buffer,
+/// so no allocation however many pairs there are.
+pub fn each_arm_obstacle_proximity(
+    arm: &ArmGeometry,
+    obstacles: &ObstacleSet,
+    cutoff_m: f64,
+    mut f: impl FnMut(Proximity),
+) {
+    // Capsules are stored link by link: one group per link.
+    let caps = &arm.capsules;
+    let mut first = 0;
+    while first < caps.len() {
+        let link = caps[first].0;
+        let end = first + caps[first..].iter().take_while(|c| c.0 == link).count();
+        let group = &caps[first..end];
+        let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+        for &(_, a, b, r) in group {
+            let m = r + cutoff_m;
+            lo = lo.inf(&a.inf(&b).add_scalar(-m));
+            hi = hi.sup(&a.sup(&b).add_scalar(m));
+        }
+        let mut visit = |k: usize| {
+            let o = &obstacles.items[k];
+            if let Some(p) = link_obstacle(link, group, k, o, cutoff_m) {
+                f(p);
+            }
+        };
+        let indexed = obstacles.index.as_ref().is_some_and(|ix| ix.overlapping(&lo, &hi, &mut visit));
+        if !indexed {
+            for (k, o) in obstacles.items.iter().enumerate() {
+                if aabb_overlap(&lo, &hi, &o.aabb_min, &o.aabb_max) {
+                    visit(k);
+                }
+            }
+        }
+        first = end;
+    }
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+#[inline]
+fn point_segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let ab = b - a;
+    let l2 = ab.norm_squared();
+    let t = if l2 > 0.0 { ((p - a).dot(&ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    (a + ab * t - p).norm()
+}
+
+/// The nearest approach of obstacle `k` to the capsules of one link, if closer than
+/// `cutoff_m`.
+fn link_obstacle(
+    link: usize,
+    group: &[(usize, Vector3<f64>, Vector3<f64>, f64)],
+    k: usize,
+    o: &PreparedObstacle,
+    cutoff_m: f64,
+) -> Option<Proximity> {
+    let mut best: Option<Hit> = None;
+    for &(_, a, b, r) in group {
+        if group.len() > 1 {
+            let m = r + cutoff_m;
+            if !aabb_overlap(&a.inf(&b).add_scalar(-m), &a.sup(&b).add_scalar(m), &o.aabb_min, &o.aabb_max) {
+                continue;
+            }
+        }
+        // The bounding sphere's distance is a lower bound of the obstacle's: far ones end
+        // here, at the cost of a point–segment distance.
+        if point_segment_distance(&o.bound_c, &a, &b) - r - o.bound_r >= cutoff_m {
+            continue;
+        }
+        let hit = match &o.world {
+            Prepared::Swept { a: oa, b: ob, r: or } => {
+                let (d, pr, po, n) = capsule_capsule(&a, &b, r, oa, ob, *or);
+                (d < cutoff_m).then_some((d, pr, po, n))
+            }
+            Prepared::Cuboid(c) => parry_contact(&a, &b, r, &o.pose, c, cutoff_m),
+            Prepared::Hull(h) => parry_contact(&a, &b, r, &o.pose, h, cutoff_m),
+        };
+        if let Some(h) = hit
+            && best.is_none_or(|b| h.0 < b.0)
+        {
+            best = Some(h);
+        }
+    }
+    best.map(|(d, pr, po, n)| Proximity {
+        link,
+        other: Other::Obstacle(k),
+        distance_m: d,
+        point_robot: pr,
+        point_other: po,
+        normal: n,
+    })
+}

@@ -1,0 +1,102 @@
+//! What a person (or a supervisor) reads from the services: with the output redirected to a
+//! file there are no ANSI escapes, a storm of watchdog holds is aggregated into a line a
+//! second instead of a pair of lines per hold, and at start-up the controller does not call
+//! perception stale before perception could answer (issue 13, point 3).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
+mod common;
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use common::{free_port, spawn};
+
+#[test]
+fn redirected_logs_are_plain_and_hold_storms_come_aggregated() {
+    let dir = common::tmp("console", "storm");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let cellname = format!("c{port}");
+    let scen = "fig4a-ex";
+    let sim_log = dir.join("sim.log");
+    let mut sim =
+        spawn(&["sim", "--scenario", scen, "--listen", &ep, "--cell", &cellname, "--duration-s", "600"], &sim_log);
+    let _p = spawn(&["perceive", "--scenario", scen, "--connect", &ep, "--cell", &cellname], &dir.join("perceive.log"));
+    let control_log = dir.join("control.log");
+    let control = spawn(&["control", "--scenario", scen, "--connect", &ep, "--cell", &cellname], &control_log);
+    // The loop runs once the controller's commands are applied.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !std::fs::read_to_string(&sim_log).unwrap_or_default().contains("commands back: resuming") {
+        assert!(Instant::now() < deadline, "the loop never ran: {}", common::plain(&sim_log));
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    // A storm: the controller stopped for 30 ms every 80 ms, for 3 s (each stop is more
+    // than 3 periods at 400 Hz: a hold).
+    let before = std::fs::read_to_string(&sim_log).unwrap();
+    let pid = control.0.id().to_string();
+    let t0 = Instant::now();
+    let mut stops = 0;
+    while t0.elapsed() < Duration::from_secs(3) {
+        assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
+        std::thread::sleep(Duration::from_millis(30));
+        assert!(Command::new("kill").args(["-CONT", &pid]).status().unwrap().success());
+        stops += 1;
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    let status = common::interrupt(&mut sim, Duration::from_secs(10));
+    assert!(status.success(), "{}", common::plain(&sim_log));
+    let raw = std::fs::read_to_string(&sim_log).unwrap();
+    assert!(!raw.contains('\u{1b}'), "ANSI escapes in a redirected log:\n{raw}");
+    let storm = &raw[before.len()..];
+    let hold_lines = storm.lines().filter(|l| l.contains("holding the arm")).count();
+    let storm_lines: Vec<&str> = storm.lines().filter(|l| l.contains("watchdog held")).collect();
+    let resume_lines = storm.lines().filter(|l| l.contains("commands back: resuming")).count();
+    // The total the simulator counted at the end, over its whole run.
+    let total: u64 = raw
+        .lines()
+        .find_map(|l| l.split("watchdog_holds=").nth(1))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no watchdog_holds in the final line: {raw}"));
+    let reported: u64 = storm_lines
+        .iter()
+        .filter_map(|l| l.split("watchdog held ").nth(1)?.split(' ').next()?.parse::<u64>().ok())
+        .sum();
+    eprintln!(
+        "{stops} stops: {total} holds in all, {hold_lines} hold lines, {resume_lines} resume lines, storm lines: \
+         {storm_lines:?}"
+    );
+    assert!(total as usize >= stops / 2, "only {total} holds for {stops} stops of the controller");
+    assert!(!storm_lines.is_empty(), "no aggregated line for {total} holds:\n{storm}");
+    assert!(reported >= total / 2, "the storm lines account for {reported} of {total} holds");
+    // A line a second at most per kind, not one per hold: 3 s of storm and its end.
+    assert!(hold_lines <= 6 && resume_lines <= 6 && storm_lines.len() <= 6, "{storm}");
+    let control = std::fs::read_to_string(&control_log).unwrap();
+    assert!(!control.contains('\u{1b}'), "{control}");
+}
+
+#[test]
+fn veer_up_does_not_call_perception_stale_at_start_up() {
+    // The simulator starts once the others are up; its first states still reach the
+    // controller before perception's first answer, which used to be reported as stale
+    // perception (and fresh again 2 ms later).
+    let dir = common::tmp("console", "up");
+    let port = free_port();
+    let log = dir.join("up.log");
+    let f = std::fs::File::create(&log).unwrap();
+    let st = common::veer()
+        .args(["up", "fig4a-ex", "--duration-s", "1.5", "--listen", &format!("tcp/127.0.0.1:{port}")])
+        .args(["--cell", &format!("u{port}")])
+        .stdout(f.try_clone().unwrap())
+        .stderr(f)
+        .status()
+        .unwrap();
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(st.success(), "{text}");
+    assert!(!text.contains('\u{1b}'), "ANSI escapes in a redirected log:\n{text}");
+    assert!(text.contains("controller running"), "{text}");
+    assert!(!text.contains("perception is stale"), "stale at start-up:\n{text}");
+}
