@@ -25,12 +25,40 @@ pub mod up;
 
 use anyhow::Context;
 
+/// How the commands log to stderr (`--log-format`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    /// One line per event; coloured on a terminal, plain text to a file or a pipe.
+    #[default]
+    Text,
+    /// One JSON object per line (timestamp, level, target, fields), for a supervisor or a
+    /// log collector.
+    Json,
+}
+
+static LOGS: std::sync::OnceLock<(LogFormat, bool)> = std::sync::OnceLock::new();
+
+/// Set how the logs look, once, before any command runs: `format`, and `quiet` (warnings
+/// and errors only, whatever `RUST_LOG` says; without it `RUST_LOG` sets the levels).
+pub fn set_logs(format: LogFormat, quiet: bool) {
+    let _ = LOGS.set((format, quiet));
+}
+
 fn init_logs() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    // Colours only for a person at a terminal: a file or a pipe gets plain text.
-    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(ansi).try_init();
+    let (format, quiet) = LOGS.get().copied().unwrap_or_default();
+    // `--quiet` wins over RUST_LOG: the flag is the more specific wish.
+    let filter = if quiet {
+        tracing_subscriber::EnvFilter::new("warn")
+    } else {
+        tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"))
+    };
+    let logs = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let _ = match format {
+        // Colours only for a person at a terminal: a file or a pipe gets plain text.
+        LogFormat::Text => logs.with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())).try_init(),
+        LogFormat::Json => logs.json().try_init(),
+    };
 }
 
 /// Run `cmd` on a fresh multi-threaded runtime with logging set up.

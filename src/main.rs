@@ -14,6 +14,13 @@ use veer::{
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// How to log to stderr: `text` (coloured on a terminal, plain to a file or a pipe) or
+    /// `json` (one object per line, for a supervisor).
+    #[arg(long, global = true, value_enum, default_value_t = veer::LogFormat::Text)]
+    log_format: veer::LogFormat,
+    /// Log warnings and errors only (RUST_LOG is then ignored).
+    #[arg(long, global = true)]
+    quiet: bool,
 }
 
 /// `veer up`.
@@ -99,6 +106,7 @@ struct RouterArgs {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    veer::set_logs(cli.log_format, cli.quiet);
     let result = match cli.command {
         Command::Model(args) => model_cmd::run(args),
         Command::Bench(args) => bench_cmd::run(args),

@@ -86,14 +86,29 @@ pub fn run(args: ScenarioArgs) -> Result<(), CliError> {
             let live = Live { record: !no_recording, viewer, spawn };
             let mut runs = std::collections::BTreeMap::new();
             let mut rows = Vec::new();
+            let total = scenario::catalog::BUILTIN.len();
+            // A bar on a terminal; a line per scenario to a file or a pipe.
+            let bar = indicatif::ProgressBar::new(total as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30.cyan/blue} {pos}/{len} {msg:26} {elapsed} (ETA {eta})",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
             for (k, (name, _)) in scenario::catalog::BUILTIN.iter().enumerate() {
                 let s = scenario::catalog::load(name).with_context(|| format!("built-in {name}"))?;
-                eprintln!("[{}/{}] {name}", k + 1, scenario::catalog::BUILTIN.len());
+                bar.set_message(name.to_string());
+                if bar.is_hidden() {
+                    eprintln!("[{}/{total}] {name}", k + 1);
+                }
                 let r = run_one(&s, &out.join(name), !no_plots, &live, false)?;
                 rows.push(r.metrics.clone());
                 runs.insert(name.to_string(), r);
+                bar.inc(1);
             }
+            bar.finish_and_clear();
             print_table(&rows);
+            eprintln!("checking the paper's findings (their variants run too) …");
             let findings = scenario::findings::evaluate(&runs, &mut |s| crate::inprocess::run(s, |_| {}))
                 .context("running the findings' variants")?;
             println!("\nThe paper's findings:");

@@ -100,3 +100,35 @@ fn veer_up_does_not_call_perception_stale_at_start_up() {
     assert!(text.contains("controller running"), "{text}");
     assert!(!text.contains("perception is stale"), "stale at start-up:\n{text}");
 }
+
+#[test]
+fn json_logs_are_one_object_per_line_and_quiet_keeps_only_warnings() {
+    let dir = common::tmp("console", "json");
+    let run = |extra: &[&str], name: &str| {
+        let port = free_port();
+        let log = dir.join(name);
+        let f = std::fs::File::create(&log).unwrap();
+        let st = common::veer()
+            .args(["up", "fig4a-ex", "--duration-s", "0.5", "--listen", &format!("tcp/127.0.0.1:{port}")])
+            .args(["--cell", &format!("j{port}")])
+            .args(extra)
+            .stdout(f.try_clone().unwrap())
+            .stderr(f)
+            .status()
+            .unwrap();
+        let text = std::fs::read_to_string(&log).unwrap();
+        assert!(st.success(), "{text}");
+        text
+    };
+    let json = run(&["--log-format", "json"], "json.log");
+    let mut messages = Vec::new();
+    for line in json.lines().filter(|l| !l.trim().is_empty()) {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"));
+        assert!(v["level"].is_string() && v["timestamp"].is_string(), "{line}");
+        messages.push(v["fields"]["message"].as_str().unwrap_or_default().to_string());
+    }
+    assert!(messages.iter().any(|m| m == "controller running"), "{json}");
+    let quiet = run(&["--quiet"], "quiet.log");
+    assert!(!quiet.contains(" INFO "), "info lines with --quiet:\n{quiet}");
+    assert!(!quiet.contains("controller running"), "{quiet}");
+}
