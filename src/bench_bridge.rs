@@ -13,7 +13,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{Context, anyhow};
+use anyhow::Context;
 use protocol::{ArmCommand, ArmState, CameraDetections, CameraImage, Contacts, ControllerStatus, ObstacleSet};
 use protocol::{Skeleton, TaskTargetMsg};
 
@@ -127,9 +127,6 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// Run the benchmark on scenario `name`, `repeat` times each way, writing into `dir`.
 pub fn bench_bridge(name: &str, repeat: usize, dir: &Path, params: &viewer::BridgeParams) -> anyhow::Result<()> {
     params.validate()?;
-    if !(1..=100).contains(&repeat) {
-        return Err(anyhow!("--repeat {repeat} is invalid: from 1 to 100"));
-    }
     let s = scenario::catalog::load(name)?;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let rrd = dir.join("bench-bridge.rrd");

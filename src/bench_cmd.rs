@@ -145,10 +145,18 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
         | BenchCommand::Camera { rate_hz, duration_s, .. } => {
             check_run(*rate_hz, *duration_s).map_err(crate::CliError::input)?
         }
-        BenchCommand::Echo { .. }
-        | BenchCommand::Bridge { .. }
-        | BenchCommand::PlotScaling { .. }
-        | BenchCommand::Scenarios { .. } => {}
+        BenchCommand::Bridge { scenario, repeat, batch_period_s, scene_rate_hz, .. } => {
+            check_repeat(*repeat).map_err(crate::CliError::input)?;
+            bridge_params(*batch_period_s, *scene_rate_hz).map_err(crate::CliError::input)?;
+            scenario::catalog::load(scenario).map_err(crate::CliError::input)?;
+        }
+        BenchCommand::Scenarios { names, repeat } => {
+            check_repeat(*repeat).map_err(crate::CliError::input)?;
+            for n in names {
+                scenario::catalog::load(n).map_err(crate::CliError::input)?;
+            }
+        }
+        BenchCommand::Echo { .. } | BenchCommand::PlotScaling { .. } => {}
     }
     Ok(match args.command {
         BenchCommand::Echo { bus } => crate::runtime_anyhow(async move {
@@ -182,11 +190,11 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
         }
         BenchCommand::Clock { rate_hz, duration_s } => bench_clock(rate_hz, duration_s),
         BenchCommand::Scenarios { names, repeat } => crate::bench_throughput::bench_scenarios(&names, repeat),
-        BenchCommand::PlotScaling { criterion, out } => crate::bench_plot::plot_scaling(&criterion, &out),
+        BenchCommand::PlotScaling { criterion, out } => {
+            return crate::bench_plot::plot_scaling(&criterion, &out).map_err(crate::CliError::input);
+        }
         BenchCommand::Bridge { scenario, repeat, out, batch_period_s, scene_rate_hz } => {
-            let mut p = viewer::BridgeParams::default();
-            p.batch_period_s = batch_period_s.unwrap_or(p.batch_period_s);
-            p.scene_rate_hz = scene_rate_hz.unwrap_or(p.scene_rate_hz);
+            let p = bridge_params(batch_period_s, scene_rate_hz)?;
             crate::bench_bridge::bench_bridge(&scenario, repeat, &out, &p)
         }
         BenchCommand::Camera { rate_hz, duration_s, scenario } => {
@@ -207,6 +215,22 @@ fn wait_reply(rx: &mpsc::Receiver<(u64, Instant)>, id: u64, timeout: Duration) -
             Err(_) => return None,
         }
     }
+}
+
+fn check_repeat(repeat: usize) -> anyhow::Result<()> {
+    if !(1..=100).contains(&repeat) {
+        return Err(anyhow!("--repeat {repeat} is invalid: from 1 to 100"));
+    }
+    Ok(())
+}
+
+/// The bridge's default parameters with the flags given, checked.
+fn bridge_params(batch_period_s: Option<f64>, scene_rate_hz: Option<f64>) -> anyhow::Result<viewer::BridgeParams> {
+    let mut p = viewer::BridgeParams::default();
+    p.batch_period_s = batch_period_s.unwrap_or(p.batch_period_s);
+    p.scene_rate_hz = scene_rate_hz.unwrap_or(p.scene_rate_hz);
+    p.validate()?;
+    Ok(p)
 }
 
 fn check_run(rate_hz: f64, duration_s: f64) -> anyhow::Result<()> {

@@ -4,14 +4,9 @@
 
 use std::time::Instant;
 
-use anyhow::anyhow;
-
 /// Run each of `names` (every built-in when empty) `repeat` times; print the median
 /// throughput of each.
 pub fn bench_scenarios(names: &[String], repeat: usize) -> anyhow::Result<()> {
-    if !(1..=100).contains(&repeat) {
-        return Err(anyhow!("--repeat {repeat} is invalid: from 1 to 100"));
-    }
     let all: Vec<String> = if names.is_empty() {
         scenario::catalog::BUILTIN.iter().map(|(n, _)| n.to_string()).collect()
     } else {

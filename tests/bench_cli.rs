@@ -20,6 +20,16 @@ fn bad_flags_exit_2_naming_the_value() {
             &["bench", "loop", "--connect", "tcp/10.0.0.1:7447", "--view", "x.rrd"][..],
             "with --connect the cell's services run elsewhere",
         ),
+        (&["bench", "bridge", "--repeat", "0"][..], "--repeat 0 is invalid"),
+        (&["bench", "bridge", "--batch-period-s=-1"][..], "`batch_period_s` = -1"),
+        (&["bench", "bridge", "--scene-rate-hz", "nan"][..], "`scene_rate_hz` = NaN"),
+        (&["bench", "bridge", "--scenario", "no-such-scenario"][..], "no-such-scenario"),
+        (&["bench", "scenarios", "no-such-scenario"][..], "no-such-scenario"),
+        (&["bench", "scenarios", "--repeat", "1000"][..], "--repeat 1000 is invalid"),
+        (
+            &["bench", "plot-scaling", "--criterion", "/nonexistent/criterion"][..],
+            "run `cargo bench -p avoidance --bench scaling` first",
+        ),
     ] {
         let out = veer(args);
         let err = String::from_utf8_lossy(&out.stderr);
@@ -55,4 +65,24 @@ fn the_camera_bench_follows_frames_to_commands() {
     assert!(text.contains("obstacles in the controller's set at most 3"), "{text}");
     let no_camera = veer(&["bench", "camera", "--scenario", "fig4a-ex", "--duration-s", "1"]);
     assert!(String::from_utf8_lossy(&no_camera.stderr).contains("fig4a-ex has no [camera]"));
+}
+
+#[test]
+fn the_scenario_throughput_and_the_bridge_bench_report_their_figures() {
+    let out = veer(&["bench", "scenarios", "fig4a-ex", "--repeat", "1"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let line = text.lines().find(|l| l.starts_with("fig4a-ex")).unwrap_or_else(|| panic!("{text}"));
+    let rate: f64 = line.split_whitespace().last().unwrap().parse().unwrap();
+    assert!(rate > 1.0, "fig4a-ex runs faster than real time in process: {line}");
+    let dir = common::tmp("bench", "bridge");
+    let out = common::veer()
+        .args(["bench", "bridge", "--scenario", "fig4a-ex", "--repeat", "1", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("ratio with / without: wall") && text.contains("µs CPU per arm and step"), "{text}");
+    assert!(dir.join("bench-bridge.rrd").exists(), "the recording was written");
 }
