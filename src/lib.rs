@@ -53,12 +53,38 @@ fn init_logs() {
         tracing_subscriber::EnvFilter::try_from_default_env()
             .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"))
     };
-    let logs = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    // Through the live console's writer: a line goes above its status lines, if shown.
+    let logs = tracing_subscriber::fmt().with_env_filter(filter).with_writer(|| panel::LogOut);
     let _ = match format {
         // Colours only for a person at a terminal: a file or a pipe gets plain text.
         LogFormat::Text => logs.with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())).try_init(),
         LogFormat::Json => logs.json().try_init(),
     };
+}
+
+/// Whether the live console is for a person: stderr is a terminal and the logs are text,
+/// not `--quiet`.
+fn console_for_a_person() -> bool {
+    let (format, quiet) = LOGS.get().copied().unwrap_or_default();
+    format == LogFormat::Text && !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr())
+}
+
+/// Run services with the live console ([`panel`]): `run` gets the board its services write
+/// to; while it runs, a terminal shows a status line per arm (logs above them); when it
+/// ends, the summary is logged (also to a file, a pipe or as JSON; not with `--quiet`).
+pub async fn with_console<F, Fut>(run: F) -> anyhow::Result<()>
+where
+    F: FnOnce(std::sync::Arc<panel::Board>) -> Fut,
+    Fut: std::future::Future<Output = anyhow::Result<()>>,
+{
+    let board = panel::Board::new();
+    let live = panel::Live::start(board.clone(), console_for_a_person());
+    let result = run(board.clone()).await;
+    live.finish();
+    for line in panel::summary(&board) {
+        tracing::info!("{line}");
+    }
+    result
 }
 
 /// Run `cmd` on a fresh multi-threaded runtime with logging set up.

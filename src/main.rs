@@ -6,6 +6,7 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use veer::{
     bench_cmd, calibrate_cmd, certs_cmd, model_cmd, relay_cmd, runtime, scenario_cmd, service, soak_cmd, status_cmd,
+    with_console,
 };
 
 /// On-line obstacle avoidance for redundant robot arms (Žlajpah & Petrič).
@@ -116,8 +117,12 @@ fn main() -> ExitCode {
         Command::Certs(args) => certs_cmd::run(args),
         Command::Relay(args) => relay_cmd::run(args),
         Command::Soak(args) => soak_cmd::run(args),
-        Command::Sim(args) => runtime(service(args.common.bus.clone(), |b, s| simulator::run(args, b, s))),
-        Command::Control(args) => runtime(service(args.common.bus.clone(), |b, s| controller::run(args, b, s))),
+        Command::Sim(args) => {
+            runtime(with_console(|board| service(args.common.bus.clone(), |b, s| simulator::run(args, b, s, board))))
+        }
+        Command::Control(args) => {
+            runtime(with_console(|board| service(args.common.bus.clone(), |b, s| controller::run(args, b, s, board))))
+        }
         Command::Perceive(args) => runtime(service(args.common.bus.clone(), |b, s| perception::run(args, b, s))),
         Command::Record(args) => runtime(service(args.bus.clone(), |b, s| recorder::record(args, b, s))),
         Command::Replay(args) => {
@@ -156,7 +161,7 @@ fn main() -> ExitCode {
                 rate_hz: None,
                 max_command_age_periods: 3,
             };
-            veer::up::run(sim, up.bus, viewer, stop).await
+            with_console(|board| veer::up::run(sim, up.bus, viewer, stop, board)).await
         }),
     };
     match result {

@@ -50,12 +50,14 @@ pub async fn wait_alive(
 }
 
 /// Run the cell: `args` for the simulator (scenario, lockstep, duration, metrics), `bus_args`
-/// for every session, `viewer` the bridge's sinks and parameters when it is to run too.
+/// for every session, `viewer` the bridge's sinks and parameters when it is to run too;
+/// the simulator and the controller write their figures to `board`.
 pub async fn run(
     args: SimArgs,
     bus_args: BusArgs,
     viewer: Option<(viewer::sink::Sinks, viewer::BridgeParams)>,
     stop: Stop,
+    board: std::sync::Arc<panel::Board>,
 ) -> anyhow::Result<()> {
     // The viewer's sinks first: a missing viewer is reported before anything runs.
     let bridge = match &viewer {
@@ -91,6 +93,7 @@ pub async fn run(
         ControlArgs { common: common.clone(), max_perception_age_ms: None },
         control_bus.clone(),
         end.clone(),
+        board.clone(),
     ));
     let p = tokio::spawn(perception::run(
         PerceiveArgs {
@@ -143,7 +146,7 @@ pub async fn run(
         }
     };
     let result = match wait_alive(&sim_bus, &needed, READY_TIMEOUT, gone).await {
-        Ok(()) => simulator::run(SimArgs { common, ..args }, sim_bus.clone(), end).await.context("simulator"),
+        Ok(()) => simulator::run(SimArgs { common, ..args }, sim_bus.clone(), end, board).await.context("simulator"),
         Err(e) => Err(e),
     };
     let _ = end_tx.send(true);

@@ -78,48 +78,89 @@ fn redirected_logs_are_plain_and_hold_storms_come_aggregated() {
     assert!(!control.contains('\u{1b}'), "{control}");
 }
 
-#[test]
-fn veer_up_does_not_call_perception_stale_at_start_up() {
-    // The simulator starts once the others are up; its first states still reach the
-    // controller before perception's first answer, which used to be reported as stale
-    // perception (and fresh again 2 ms later).
-    let dir = common::tmp("console", "up");
+/// `veer up fig4a-ex` for `duration_s` of simulated time with `extra` flags, its output
+/// (stdout and stderr) in `dir/name`; the log, once it succeeded.
+fn up_to_log(dir: &std::path::Path, name: &str, duration_s: &str, extra: &[&str]) -> String {
     let port = free_port();
-    let log = dir.join("up.log");
+    let log = dir.join(name);
     let f = std::fs::File::create(&log).unwrap();
     let st = common::veer()
-        .args(["up", "fig4a-ex", "--duration-s", "1.5", "--listen", &format!("tcp/127.0.0.1:{port}")])
+        .args(["up", "fig4a-ex", "--duration-s", duration_s, "--listen", &format!("tcp/127.0.0.1:{port}")])
         .args(["--cell", &format!("u{port}")])
+        .args(extra)
         .stdout(f.try_clone().unwrap())
         .stderr(f)
         .status()
         .unwrap();
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(st.success(), "{text}");
+    text
+}
+
+#[test]
+fn veer_up_does_not_call_perception_stale_at_start_up() {
+    // The simulator starts once the others are up; its first states still reach the
+    // controller before perception's first answer, which used to be reported as stale
+    // perception (and fresh again 2 ms later).
+    let dir = common::tmp("console", "up");
+    let text = up_to_log(&dir, "up.log", "1.5", &[]);
     assert!(!text.contains('\u{1b}'), "ANSI escapes in a redirected log:\n{text}");
     assert!(text.contains("controller running"), "{text}");
     assert!(!text.contains("perception is stale"), "stale at start-up:\n{text}");
+    // Redirected: no status lines, but the summary at the end.
+    assert!(!text.contains("/400 Hz"), "status lines in a redirected log:\n{text}");
+    assert!(summary_of_one_arm(&text) >= 590, "{text}");
+}
+
+/// The steps of the summary's arm line (`<arm>: N steps, …`), checked for its parts.
+fn summary_of_one_arm(text: &str) -> u64 {
+    let head = text.lines().find(|l| l.contains("summary: ")).unwrap_or_else(|| panic!("no summary:\n{text}"));
+    assert!(head.contains("s simulated in") && head.contains("late periods"), "{head}");
+    let arm = text.lines().find(|l| l.contains(" steps, ")).unwrap_or_else(|| panic!("no arm line:\n{text}"));
+    for part in ["watchdog holds", "states answered", "lost", "bad messages dropped", "closest"] {
+        assert!(arm.contains(part), "`{part}` missing: {arm}");
+    }
+    let steps = arm.split(" steps, ").next().and_then(|s| s.rsplit(' ').next()).and_then(|n| n.parse().ok());
+    steps.unwrap_or_else(|| panic!("no step count: {arm}"))
+}
+
+#[test]
+fn a_terminal_shows_a_status_line_per_arm_and_the_summary() {
+    // `script` gives the command a pseudo-terminal (made 200 columns wide: the lines are cut
+    // to the terminal's width) and keeps what it drew.
+    let dir = common::tmp("console", "tty");
+    let port = free_port();
+    let typescript = dir.join("typescript");
+    let cmd = format!(
+        "stty cols 200 rows 40; {} up fig4a-ex --duration-s 2 --listen tcp/127.0.0.1:{port} --cell t{port}",
+        env!("CARGO_BIN_EXE_veer")
+    );
+    let st = Command::new("script")
+        .args(["-qfec", &cmd])
+        .arg(&typescript)
+        .env("RUST_LOG", "info,zenoh=warn")
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .status()
+        .expect("`script` (util-linux) runs the command on a pseudo-terminal");
+    let raw = std::fs::read_to_string(&typescript).unwrap();
+    assert!(st.success(), "{raw}");
+    // Redrawn every 0.25 s for 2 s: several frames of the arm's line (the first may be
+    // empty of controller figures).
+    let frames: Vec<&str> = raw.split(['\r', '\n']).filter(|l| l.contains("/400 Hz")).collect();
+    assert!(frames.len() >= 4, "{} status frames:\n{raw}", frames.len());
+    let full =
+        frames.iter().filter(|l| l.contains(" EX ") && l.contains("perception ok") && l.contains("holds ")).count();
+    assert!(full >= 3, "frames lack the method, perception or holds:\n{frames:#?}");
+    // Logs still come, coloured (a terminal), and the summary after the lines are cleared.
+    assert!(raw.contains("controller running") && raw.contains('\u{1b}'), "{raw}");
+    assert!(summary_of_one_arm(&raw) >= 790, "{raw}");
 }
 
 #[test]
 fn json_logs_are_one_object_per_line_and_quiet_keeps_only_warnings() {
     let dir = common::tmp("console", "json");
-    let run = |extra: &[&str], name: &str| {
-        let port = free_port();
-        let log = dir.join(name);
-        let f = std::fs::File::create(&log).unwrap();
-        let st = common::veer()
-            .args(["up", "fig4a-ex", "--duration-s", "0.5", "--listen", &format!("tcp/127.0.0.1:{port}")])
-            .args(["--cell", &format!("j{port}")])
-            .args(extra)
-            .stdout(f.try_clone().unwrap())
-            .stderr(f)
-            .status()
-            .unwrap();
-        let text = std::fs::read_to_string(&log).unwrap();
-        assert!(st.success(), "{text}");
-        text
-    };
+    let run = |extra: &[&str], name: &str| up_to_log(&dir, name, "0.5", extra);
     let json = run(&["--log-format", "json"], "json.log");
     let mut messages = Vec::new();
     for line in json.lines().filter(|l| !l.trim().is_empty()) {
@@ -128,6 +169,7 @@ fn json_logs_are_one_object_per_line_and_quiet_keeps_only_warnings() {
         messages.push(v["fields"]["message"].as_str().unwrap_or_default().to_string());
     }
     assert!(messages.iter().any(|m| m == "controller running"), "{json}");
+    assert!(messages.iter().any(|m| m.starts_with("summary: ")), "no summary event:\n{json}");
     let quiet = run(&["--quiet"], "quiet.log");
     assert!(!quiet.contains(" INFO "), "info lines with --quiet:\n{quiet}");
     assert!(!quiet.contains("controller running"), "{quiet}");

@@ -31,8 +31,9 @@ pub struct ControlArgs {
     pub max_perception_age_ms: Option<f64>,
 }
 
-/// The controller service: one core per arm of the scenario's cell.
-pub async fn run(args: ControlArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
+/// The controller service: one core per arm of the scenario's cell; each arm's figures go
+/// to `board` (the live console's, [`panel`]).
+pub async fn run(args: ControlArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) -> anyhow::Result<()> {
     let mut s = scenario::catalog::load(&args.common.scenario)?;
     if let Some(ms) = args.max_perception_age_ms {
         s.controller.max_perception_age_s = ms / 1e3;
@@ -49,7 +50,9 @@ pub async fn run(args: ControlArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> 
     let c = bus.cell().to_string();
     let mut loops = Vec::new();
     for (a, core) in cores.into_iter().enumerate() {
-        loops.push(ArmLoop::new(a, core, &names, &bus, &c, params.clone()).await?);
+        let mut lp = ArmLoop::new(a, core, &names, &bus, &c, params.clone()).await?;
+        lp.figures.slot = Some((board.arm(&names[a]), s.control_rate_hz));
+        loops.push(lp);
     }
     let lockstep = args.common.lockstep;
     let mut tasks = Vec::new();
@@ -98,6 +101,7 @@ struct ArmLoop {
     stale_logged: bool,
     refused: Throttled,
     drop_counts: [u64; 3],
+    figures: Figures,
     cmd_pub: Pub<ArmCommand>,
     status_pub: Pub<ControllerStatus>,
 }
@@ -132,6 +136,7 @@ impl ArmLoop {
             stale_logged: false,
             refused: Throttled::new(),
             drop_counts: [0; 3],
+            figures: Figures::default(),
             cmd_pub: bus.publisher(&arm::COMMAND.topic(c, &name)).await?,
             status_pub: bus.publisher(&arm::STATUS.topic(c, &name)).await?,
             name,
@@ -210,6 +215,7 @@ impl ArmLoop {
         status.compute_time_ns = started.elapsed().as_nanos() as u64;
         self.cmd_pub.put_blocking(&cmd)?;
         self.status_pub.put_blocking(&status)?;
+        self.figures.write(&status, self.drop_counts.iter().sum());
         if status.stale_perception != self.stale_logged {
             if status.stale_perception {
                 tracing::warn!(arm = %self.name, "perception is stale: task stopped, avoidance goes on");
@@ -228,6 +234,62 @@ impl ArmLoop {
             let name = &self.name;
             self.refused.warn(|n| tracing::warn!(arm = %name, suppressed = n, "{e:#}"));
         }
+    }
+}
+
+/// What the arm's loop tells the live console ([`panel`]): the figures of each step, and
+/// the states it never saw.
+#[derive(Default)]
+struct Figures {
+    /// The board's slot and the nominal rate (Hz), once the service is wired to a board.
+    slot: Option<(panel::Slot, f64)>,
+    answered: u64,
+    last_seq: Option<u64>,
+    lost_states: u64,
+    /// The nearest distance of the run (m) and its link; the distance means nothing
+    /// while the link is `None`.
+    closest: (f64, Option<u16>),
+}
+
+impl Figures {
+    fn write(&mut self, status: &ControllerStatus, drops: u64) {
+        let Some((slot, nominal_hz)) = &self.slot else { return };
+        self.answered += 1;
+        if let Some(last) = self.last_seq
+            && status.seq > last + 1
+        {
+            self.lost_states += status.seq - last - 1;
+        }
+        self.last_seq = Some(status.seq);
+        let nearest = status.critical.iter().min_by(|a, b| a.distance_m.total_cmp(&b.distance_m));
+        let activation = status.critical.iter().map(|c| c.activation).fold(0.0, f64::max);
+        if let Some(n) = nearest
+            && (self.closest.1.is_none() || n.distance_m < self.closest.0)
+        {
+            self.closest = (n.distance_m, Some(n.link));
+        }
+        let f = panel::ControlFigures {
+            answered: self.answered,
+            nominal_hz: *nominal_hz,
+            method: status.method.label(),
+            min_distance_m: nearest.map_or(f64::INFINITY, |n| n.distance_m),
+            link: nearest.map(|n| n.link),
+            avoided: match nearest.map(|n| n.avoided) {
+                Some(protocol::Avoided::Obstacle { .. }) => "obstacle",
+                Some(protocol::Avoided::ArmLink { .. }) => "other arm",
+                Some(protocol::Avoided::Bumper { .. }) => "bumper",
+                None => "",
+            },
+            activation,
+            closest_m: if self.closest.1.is_some() { self.closest.0 } else { f64::INFINITY },
+            closest_link: self.closest.1,
+            stale: status.stale_perception,
+            aborted: status.aborted,
+            drops,
+            lost_states: self.lost_states,
+            compute_ns: status.compute_time_ns,
+        };
+        slot.control(|c| *c = f);
     }
 }
 

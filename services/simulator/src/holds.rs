@@ -44,6 +44,8 @@ struct Arm {
     in_window: u32,
     /// Of them, those reported one by one (the window's first, when it opened it).
     reported: u32,
+    /// Holds since start.
+    total: u64,
 }
 
 /// The holds of every arm.
@@ -55,6 +57,11 @@ pub struct Holds {
 }
 
 impl Holds {
+    /// Holds of arm `arm` since start (0 for an arm that does not exist).
+    pub fn of(&self, arm: usize) -> u64 {
+        self.arms.get(arm).map_or(0, |a| a.total)
+    }
+
     /// For `arms` arms, none held.
     pub fn new(arms: usize) -> Self {
         Self { arms: vec![Arm::default(); arms], total: 0 }
@@ -68,6 +75,7 @@ impl Holds {
                 arm.held = now;
                 if now {
                     self.total += 1;
+                    arm.total += 1;
                     if arm.window_start_s.is_none() {
                         emit(HoldEvent::Held { arm: a });
                         arm.window_start_s = Some(t_s);
@@ -111,6 +119,11 @@ mod tests {
     #[test]
     fn a_long_hold_is_one_hold_and_one_resume() {
         let ev = run(&[(0.0, true), (1.5, true), (7.0, true), (15.0, false), (20.0, false)]);
+        let mut h = Holds::new(2);
+        for (t, held) in [(0.0, true), (1.5, true), (2.0, false), (2.1, true)] {
+            h.update(t, |a| a == 1 && held, |_| {});
+        }
+        assert_eq!((h.of(0), h.of(1), h.total), (0, 2, 2));
         assert_eq!(ev, vec![HoldEvent::Held { arm: 0 }, HoldEvent::Resumed { arm: 0 }]);
     }
 

@@ -45,15 +45,18 @@ pub struct SimArgs {
     pub max_command_age_periods: u32,
 }
 
-/// Logs watchdog holds and resumes, storms aggregated ([`crate::holds`]).
+/// Logs watchdog holds and resumes, storms aggregated ([`crate::holds`]), and writes each
+/// arm's figures to the console's board.
 struct HoldLog {
     names: Vec<String>,
     holds: crate::holds::Holds,
+    slots: Vec<panel::Slot>,
 }
 
 impl HoldLog {
-    fn new(names: &[String]) -> Self {
-        Self { names: names.to_vec(), holds: crate::holds::Holds::new(names.len()) }
+    fn new(names: &[String], board: &panel::Board) -> Self {
+        let slots = names.iter().map(|n| board.arm(n)).collect();
+        Self { names: names.to_vec(), holds: crate::holds::Holds::new(names.len()), slots }
     }
 
     /// Holds since start.
@@ -81,6 +84,19 @@ impl HoldLog {
                 ),
             },
         );
+        let nominal_hz = 1.0 / core.dt_s();
+        for (a, slot) in self.slots.iter().enumerate() {
+            slot.sim(|f| {
+                *f = panel::SimFigures {
+                    steps: core.seq(),
+                    t_s,
+                    nominal_hz,
+                    holds: self.holds.of(a),
+                    held: core.held(a),
+                    stale_commands: core.stale_commands(a),
+                }
+            });
+        }
     }
 }
 
@@ -100,8 +116,9 @@ impl SimIo {
     }
 }
 
-/// The simulator service: the scenario's world on the bus until `stop` (or the duration).
-pub async fn run(args: SimArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
+/// The simulator service: the scenario's world on the bus until `stop` (or the duration);
+/// each arm's figures go to `board` (the live console's, [`panel`]).
+pub async fn run(args: SimArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) -> anyhow::Result<()> {
     let mut s = scenario::catalog::load(&args.common.scenario)?;
     if let Some(hz) = args.rate_hz {
         SimCore::check_rate_hz(hz).with_context(|| format!("--rate-hz {hz}"))?;
@@ -129,7 +146,7 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
         for n in &io.names {
             cmd_subs.push(bus.subscriber(&arm::COMMAND.topic(&c, n)).await?);
         }
-        tokio::task::spawn_blocking(move || realtime(core, &io, cmd_subs, &stop, steps, &params))
+        tokio::task::spawn_blocking(move || realtime(core, &io, cmd_subs, &stop, steps, &params, &board))
             .await
             .context("simulator thread")??;
         return Ok(());
@@ -143,7 +160,7 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
     let rt = tokio::runtime::Handle::current();
     let steps = steps.unwrap_or(u64::MAX);
     let (core, metrics) = tokio::task::spawn_blocking(move || -> anyhow::Result<_> {
-        let holds = HoldLog::new(&io.names);
+        let holds = HoldLog::new(&io.names, &board);
         let mut ex = Lockstep { io: &io, cmd_subs, status_subs, stop: &stop, holds, rt };
         let mut stepper = Stepper::new(&s, setup.tasks, core);
         stepper.run(steps, &mut ex, |_| {})?;
@@ -174,8 +191,9 @@ fn realtime(
     stop: &Stop,
     steps: Option<u64>,
     params: &Mutex<SimParams>,
+    board: &panel::Board,
 ) -> anyhow::Result<()> {
-    let mut holds = HoldLog::new(&io.names);
+    let mut holds = HoldLog::new(&io.names, board);
     let mut refused: Vec<Throttled> = io.names.iter().map(|_| Throttled::new()).collect();
     let mut behind = Throttled::new();
     let mut late_periods = 0u64;
@@ -207,6 +225,7 @@ fn realtime(
         let late = Instant::now().saturating_duration_since(next);
         if late > dt {
             late_periods += 1;
+            board.late_period();
             slipped += late;
             if late > dt * 5 {
                 behind.warn(|n| {
