@@ -405,7 +405,7 @@ fn parry_contact(
     cutoff_m: f64,
 ) -> Option<Hit> {
     let cap = pshape::Capsule::new(to_p(a), to_p(b), r);
-    let c = query::contact(&PPose::IDENTITY, &cap, pose, shape, cutoff_m).ok().flatten()?;
+    let c = query::contact(&PPose::IDENTITY, &cap, pose, shape, cutoff_m.max(0.0)).ok().flatten()?;
     (c.dist < cutoff_m).then(|| (c.dist, from_p(c.point1), from_p(c.point2), -from_p(c.normal1)))
 }
 

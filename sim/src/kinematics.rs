@@ -139,6 +139,23 @@ impl ArmModel {
         }
     }
 
+    /// `vᵀ J_o` without the matrix: the linear rows of [`Self::point_jacobian`] projected on
+    /// `v`, handed column by column to `put(j, value)` for the joints `j ≤ link` that move
+    /// the point (the other columns are zero). For a unit `v` the reduced Jacobian
+    /// `n_oᵀ J_o` of eq. (15); for a force `f`, the joint torques `J_oᵀ f`.
+    pub fn point_jacobian_along(
+        &self,
+        data: &ArmData,
+        link: usize,
+        p_world: &Vector3<f64>,
+        v: &Vector3<f64>,
+        mut put: impl FnMut(usize, f64),
+    ) {
+        for j in 0..=link {
+            put(j, v.dot(&data.axis[j].point_velocity(p_world)));
+        }
+    }
+
     /// Linear velocity of the point `p` (world) fixed on `link`, from joint velocities `qd`
     /// (uses the joint axes of the last forward kinematics): `J_o q̇` without the matrix.
     pub fn velocity_at(&self, data: &ArmData, link: usize, p: &Vector3<f64>, qd: &[f64]) -> Vector3<f64> {

@@ -114,3 +114,50 @@ fn each_link_and_obstacle_pair_appears_once() {
     assert_eq!(keys.len(), p.len(), "a (link, obstacle) pair twice");
     assert!(p.len() > 30, "{} pairs", p.len());
 }
+
+#[test]
+fn a_visitor_lowering_the_cut_off_gets_the_k_nearest_pairs() {
+    // The controller's search for its nearest critical points: once it holds k pairs it
+    // lowers the cut-off to the farthest of them. The k it ends with are the k nearest of
+    // the full query, with and without the hierarchy.
+    let geom = lwr();
+    let mut rng = Lcg(13);
+    for n in [100, 1000] {
+        let list = obstacles(n, &mut rng);
+        let set = ObstacleSet::new(&list).unwrap();
+        let mut full = Vec::new();
+        arm_obstacle_proximities(&geom, &set, 0.4, &mut full);
+        let mut want = pairs(&set, &full);
+        want.sort_by(|a, b| a.2.total_cmp(&b.2));
+        for k in [1, 10, 40] {
+            assert!(want.len() > 2 * k, "{n}: {} pairs only", want.len());
+            let mut kept: Vec<Proximity> = Vec::new();
+            let mut visited = 0;
+            sim::distance::each_arm_obstacle_proximity(&geom, &set, 0.4, |p| {
+                visited += 1;
+                if kept.len() < k {
+                    kept.push(p);
+                } else {
+                    let far = (0..k).max_by(|&i, &j| kept[i].distance_m.total_cmp(&kept[j].distance_m)).unwrap();
+                    assert!(
+                        p.distance_m < kept[far].distance_m,
+                        "a pair beyond the lowered cut-off came: {} vs {} ({n}, k {k}, link {})",
+                        p.distance_m,
+                        kept[far].distance_m,
+                        p.link
+                    );
+                    kept[far] = p;
+                }
+                if kept.len() < k { 0.4 } else { kept.iter().map(|q| q.distance_m).fold(f64::NEG_INFINITY, f64::max) }
+            });
+            let mut got = pairs(&set, &kept);
+            got.sort_by(|a, b| a.2.total_cmp(&b.2));
+            assert_eq!(got.iter().map(|g| g.2).collect::<Vec<_>>(), want[..k].iter().map(|w| w.2).collect::<Vec<_>>());
+            assert!(
+                visited < want.len(),
+                "{n} obstacles, k {k}: {visited} visits of {} pairs: nothing pruned",
+                want.len()
+            );
+        }
+    }
+}

@@ -74,6 +74,12 @@ proptest! {
             let qd: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
             let v = j.fixed_rows::<3>(0) * nalgebra::DVector::from_column_slice(&qd);
             prop_assert!(((&jd * nalgebra::DVector::from_column_slice(&qd))[0] - n_o.dot(&v)).abs() < 1e-12);
+            // And so is the matrix-free projection, zero past the link.
+            let mut along = vec![0.0; n];
+            arm.point_jacobian_along(&d, link, &p, &n_o, |c, x| along[c] = x);
+            for c in 0..n {
+                prop_assert!((along[c] - jd[c]).abs() < 1e-12, "{} col {c}: {} vs {}", arm.name, along[c], jd[c]);
+            }
         }
     }
 

@@ -6,7 +6,7 @@
 //! and VF ([`super::vf`]) add virtual forces projected by `N̄ᵀ`. Torques are clamped to
 //! the joint limits.
 
-use nalgebra::{DVector, Matrix6xX, Vector3};
+use nalgebra::{DVector, Vector3};
 use sim::ArmData;
 use sim::ArmModel;
 use sim::dynamics::Gravity;
@@ -131,11 +131,7 @@ pub(super) fn add_jt_f(
     link: usize,
     point: &Vector3<f64>,
     f: &Vector3<f64>,
-    jo6: &mut Matrix6xX<f64>,
     tau: &mut DVector<f64>,
 ) {
-    model.point_jacobian(data, link, point, jo6);
-    for i in 0..model.dof() {
-        tau[i] += jo6[(0, i)] * f.x + jo6[(1, i)] * f.y + jo6[(2, i)] * f.z;
-    }
+    model.point_jacobian_along(data, link, point, f, |i, x| tau[i] += x);
 }

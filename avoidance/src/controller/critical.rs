@@ -22,32 +22,35 @@ impl Controller {
         // point of the arm near an obstacle (Fig. 1). Keeping adjacent links apart (rather
         // than only the nearest link per obstacle) avoids switching between them. The
         // distance queries give each pair once; past MAX_CRITICAL the nearest are kept (the
-        // farthest kept is replaced by a nearer one, found again only after a replacement),
-        // so the cost stays linear in the pairs within d_i.
-        let mut farthest: Option<usize> = None;
-        let mut keep = |p: &Proximity, avoided: Avoided, crit: &mut Vec<CriticalPoint>| {
+        // farthest kept, on top of a heap, is replaced by a nearer one), so the cost stays
+        // linear in the pairs within d_i. `keep` answers the distance a pair must beat to be
+        // kept from then on: the obstacle query prunes with it (a pair it skips could not
+        // have replaced one kept), a search for the MAX_CRITICAL nearest.
+        let mut heap = FarthestFirst::new();
+        let mut keep = |p: &Proximity, avoided: Avoided, crit: &mut Vec<CriticalPoint>| -> f64 {
             if crit.len() < MAX_CRITICAL {
                 crit.push(critical_from(p, avoided));
-                return;
+                if crit.len() < MAX_CRITICAL {
+                    return cutoff;
+                }
+                heap.build(crit);
+            } else if p.distance_m < crit[heap.top()].distance_m {
+                crit[heap.top()] = critical_from(p, avoided);
+                heap.sift_down(crit, 0);
             }
-            let f = *farthest.get_or_insert_with(|| farthest_of(crit));
-            if p.distance_m < crit[f].distance_m {
-                crit[f] = critical_from(p, avoided);
-                farthest = None;
-            }
+            crit[heap.top()].distance_m
         };
         // The obstacles' pairs go straight to `keep` (no buffer: no allocation however many).
-        each_arm_obstacle_proximity(&self.geometry, input.obstacles, cutoff, |p| {
-            if let Other::Obstacle(k) = p.other {
-                keep(&p, Avoided::Obstacle(k), crit);
-            }
+        each_arm_obstacle_proximity(&self.geometry, input.obstacles, cutoff, |p| match p.other {
+            Other::Obstacle(k) => keep(&p, Avoided::Obstacle(k), crit),
+            Other::Link(_) => cutoff,
         });
         for (a, other) in input.other_arms.iter().enumerate() {
             self.prox.clear();
             arm_arm_proximities(&self.geometry, other, cutoff, &mut self.prox);
             for p in &self.prox {
                 if let Other::Link(l) = p.other {
-                    keep(p, Avoided::ArmLink(a, l), crit);
+                    let _ = keep(p, Avoided::ArmLink(a, l), crit);
                 }
             }
         }
@@ -62,24 +65,57 @@ impl Controller {
     pub(super) fn reduced_jacobians(&mut self, out: &StepOutput) {
         let n = self.model.dof();
         for (k, c) in out.status.critical.iter().enumerate() {
-            self.model.point_jacobian(&self.data, c.link, &c.point_robot, &mut self.jo6);
-            for col in 0..n {
-                self.jdo[(k, col)] =
-                    c.normal.x * self.jo6[(0, col)] + c.normal.y * self.jo6[(1, col)] + c.normal.z * self.jo6[(2, col)];
+            for col in c.link + 1..n {
+                self.jdo[(k, col)] = 0.0;
             }
+            let jdo = &mut self.jdo;
+            self.model.point_jacobian_along(&self.data, c.link, &c.point_robot, &c.normal, |col, x| jdo[(k, col)] = x);
         }
     }
 }
 
-/// Index of the farthest of `crit` (not empty).
-fn farthest_of(crit: &[CriticalPoint]) -> usize {
-    let mut f = 0;
-    for (i, c) in crit.iter().enumerate() {
-        if c.distance_m > crit[f].distance_m {
-            f = i;
+/// The indices of a full set of critical points, a binary max-heap on their distance: the
+/// farthest on top, replaced and sifted down in log₂ [`MAX_CRITICAL`] steps.
+struct FarthestFirst {
+    idx: [usize; MAX_CRITICAL],
+}
+
+impl FarthestFirst {
+    fn new() -> Self {
+        Self { idx: std::array::from_fn(|i| i) }
+    }
+
+    /// Index (into the critical points) of the farthest.
+    fn top(&self) -> usize {
+        self.idx[0]
+    }
+
+    /// Order the heap over `crit` (MAX_CRITICAL of them).
+    fn build(&mut self, crit: &[CriticalPoint]) {
+        for i in (0..MAX_CRITICAL / 2).rev() {
+            self.sift_down(crit, i);
         }
     }
-    f
+
+    /// Restore the order below heap position `i` after its point changed.
+    fn sift_down(&mut self, crit: &[CriticalPoint], mut i: usize) {
+        let d = |h: &Self, k: usize| crit[h.idx[k]].distance_m;
+        loop {
+            let (l, r) = (2 * i + 1, 2 * i + 2);
+            let mut big = i;
+            if l < MAX_CRITICAL && d(self, l) > d(self, big) {
+                big = l;
+            }
+            if r < MAX_CRITICAL && d(self, r) > d(self, big) {
+                big = r;
+            }
+            if big == i {
+                return;
+            }
+            self.idx.swap(i, big);
+            i = big;
+        }
+    }
 }
 
 fn critical_from(p: &Proximity, avoided: Avoided) -> CriticalPoint {
@@ -94,5 +130,50 @@ fn critical_from(p: &Proximity, avoided: Avoided) -> CriticalPoint {
         alpha_h: 0.0,
         weight: 0.0,
         virtual_force_n: Vector3::zeros(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(d: f64) -> CriticalPoint {
+        let p = Proximity {
+            link: 0,
+            other: Other::Obstacle(0),
+            distance_m: d,
+            point_robot: Vector3::zeros(),
+            point_other: Vector3::zeros(),
+            normal: Vector3::x(),
+        };
+        critical_from(&p, Avoided::Obstacle(0))
+    }
+
+    #[test]
+    fn the_heap_keeps_the_nearest_and_tops_the_farthest_of_them() {
+        // 500 distances in a scrambled order (a multiplicative walk modulo a prime).
+        let all: Vec<f64> = (1..=500u64).map(|k| ((k * 7919) % 503) as f64 * 1e-3).collect();
+        let mut crit: Vec<CriticalPoint> = Vec::new();
+        let mut heap = FarthestFirst::new();
+        for &d in &all {
+            if crit.len() < MAX_CRITICAL {
+                crit.push(point(d));
+                if crit.len() == MAX_CRITICAL {
+                    heap.build(&crit);
+                }
+            } else if d < crit[heap.top()].distance_m {
+                crit[heap.top()] = point(d);
+                heap.sift_down(&crit, 0);
+            }
+            if crit.len() == MAX_CRITICAL {
+                let max = crit.iter().map(|c| c.distance_m).fold(f64::NEG_INFINITY, f64::max);
+                assert_eq!(crit[heap.top()].distance_m, max);
+            }
+        }
+        let mut kept: Vec<f64> = crit.iter().map(|c| c.distance_m).collect();
+        kept.sort_by(f64::total_cmp);
+        let mut sorted = all.clone();
+        sorted.sort_by(f64::total_cmp);
+        assert_eq!(kept, sorted[..MAX_CRITICAL]);
     }
 }

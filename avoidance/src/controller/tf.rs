@@ -53,7 +53,7 @@ impl Controller {
                     ContactPointModel::Measured => input.contact_points.get(link).copied().unwrap_or((a + b) * 0.5),
                 };
                 let f = normal * (alpha_t * p.f0);
-                add_jt_f(model, &self.data, link, &point, &f, &mut self.jo6, &mut self.tau_o);
+                add_jt_f(model, &self.data, link, &point, &f, &mut self.tau_o);
                 any = true;
                 if out.status.critical.len() < MAX_CRITICAL {
                     out.status.critical.push(CriticalPoint {

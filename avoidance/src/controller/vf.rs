@@ -26,7 +26,7 @@ impl Controller {
             let f = c.normal * (alpha_f * p.f0);
             c.virtual_force_n = f;
             let (link, point) = (c.link, c.point_robot);
-            add_jt_f(model, &self.data, link, &point, &f, &mut self.jo6, &mut self.tau_o);
+            add_jt_f(model, &self.data, link, &point, &f, &mut self.tau_o);
             any = true;
         }
         any

@@ -2,7 +2,9 @@
 //! the nearest over the link's capsules. Broad phase: the link's box grown by the cut-off
 //! against the obstacles' boxes (scanned, or through the hierarchy of [`super::index`]),
 //! then each obstacle's bounding sphere; narrow phase: segment–segment closest points for
-//! spheres and capsules, parry's contact query for boxes and hulls.
+//! spheres and capsules, parry's contact query for boxes and hulls. A visitor may lower the
+//! cut-off as it goes (the search for the k nearest pairs: once it holds k, only nearer ones
+//! matter), and every phase then prunes with the lowered one.
 
 use nalgebra::Vector3;
 
@@ -12,17 +14,24 @@ use super::{aabb_overlap, capsule_capsule, parry_contact};
 /// Append to `out` one [`Proximity`] per (link, obstacle) pair closer than `cutoff_m`
 /// (the nearest over the link's colliders). Does not allocate while `out` has capacity.
 pub fn arm_obstacle_proximities(arm: &ArmGeometry, obstacles: &ObstacleSet, cutoff_m: f64, out: &mut Vec<Proximity>) {
-    each_arm_obstacle_proximity(arm, obstacles, cutoff_m, |p| out.push(p));
+    each_arm_obstacle_proximity(arm, obstacles, cutoff_m, |p| {
+        out.push(p);
+        cutoff_m
+    });
 }
 
 /// [`arm_obstacle_proximities`], handing each pair to `f` instead of a vector: no buffer,
-/// so no allocation however many pairs there are.
+/// so no allocation however many pairs there are. `f` returns the cut-off for the pairs
+/// still to come: `cutoff_m` to get every pair, less to get only pairs nearer than that (a
+/// value above `cutoff_m` counts as `cutoff_m`). A pair is then handed over only if its
+/// distance is below the cut-off in force when it is reached.
 pub fn each_arm_obstacle_proximity(
     arm: &ArmGeometry,
     obstacles: &ObstacleSet,
     cutoff_m: f64,
-    mut f: impl FnMut(Proximity),
+    mut f: impl FnMut(Proximity) -> f64,
 ) {
+    let mut cut_m = cutoff_m;
     // Capsules are stored link by link: one group per link.
     let caps = &arm.capsules;
     let mut first = 0;
@@ -31,15 +40,17 @@ pub fn each_arm_obstacle_proximity(
         let end = first + caps[first..].iter().take_while(|c| c.0 == link).count();
         let group = &caps[first..end];
         let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+        // The boxes grow by the cut-off, never shrink: a lowered one may be negative (the
+        // nearest pairs penetrate), and a box shrunk by it could miss a deeper penetration.
         for &(_, a, b, r) in group {
-            let m = r + cutoff_m;
+            let m = r + cut_m.max(0.0);
             lo = lo.inf(&a.inf(&b).add_scalar(-m));
             hi = hi.sup(&a.sup(&b).add_scalar(m));
         }
         let mut visit = |k: usize| {
             let o = &obstacles.items[k];
-            if let Some(p) = link_obstacle(link, group, k, o, cutoff_m) {
-                f(p);
+            if let Some(p) = link_obstacle(link, group, k, o, cut_m) {
+                cut_m = f(p).min(cut_m);
             }
         };
         let indexed = obstacles.index.as_ref().is_some_and(|ix| ix.overlapping(&lo, &hi, &mut visit));
@@ -73,16 +84,18 @@ fn link_obstacle(
     cutoff_m: f64,
 ) -> Option<Proximity> {
     let mut best: Option<Hit> = None;
+    // The broad tests prune with a cut-off of at least zero (see the link's box above).
+    let prune_m = cutoff_m.max(0.0);
     for &(_, a, b, r) in group {
         if group.len() > 1 {
-            let m = r + cutoff_m;
+            let m = r + prune_m;
             if !aabb_overlap(&a.inf(&b).add_scalar(-m), &a.sup(&b).add_scalar(m), &o.aabb_min, &o.aabb_max) {
                 continue;
             }
         }
         // The bounding sphere's distance is a lower bound of the obstacle's: far ones end
         // here, at the cost of a point–segment distance.
-        if point_segment_distance(&o.bound_c, &a, &b) - r - o.bound_r >= cutoff_m {
+        if point_segment_distance(&o.bound_c, &a, &b) - r - o.bound_r >= prune_m {
             continue;
         }
         let hit = match &o.world {
