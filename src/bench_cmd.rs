@@ -300,6 +300,8 @@ fn bench_loop(
         }
         let mut core = simulator::SimCore::new(setup.world, rate_hz, s.substeps);
         let state_pub = hub.publisher(&arm::STATE.topic(&cell, &names[0])).await?;
+        // As the simulator does: the states batched for watchers too (the bridge reads them).
+        let state_batch = bus::Batcher::new(&hub, &arm::STATE_BATCH.topic(&cell, &names[0]), bus::WATCH_PERIOD).await?;
         let (cmd_tx, cmd_rx) = mpsc::channel();
         let cmds: Arc<Mutex<Option<protocol::ArmCommand>>> = Arc::default();
         let latest = cmds.clone();
@@ -380,6 +382,7 @@ fn bench_loop(
                         }
                         None => missed += 1,
                     }
+                    state_batch.push(st);
                     core.step()?;
                     // The raw round trip, in the same conditions (controller and perception busy
                     // with the same stream), after the loop's traffic of this period.

@@ -81,8 +81,10 @@ pub async fn run(
     let control_bus = bus::open(&peer).await.context("opening the controller's session")?;
     let perceive_bus = bus::open(&peer).await.context("opening the perception session")?;
     tracing::info!(listen = ?hub.listen, "veer up: simulator, controller and perception in one process");
-    // One stop for all: Ctrl-C, or the simulator's end.
+    // One stop for all: Ctrl-C, or the simulator's end; the viewer stops a little later,
+    // once the last batches of states and commands have reached it.
     let (end_tx, end) = watch::channel(false);
+    let (view_end_tx, view_end) = watch::channel(false);
     let forward = end_tx.clone();
     tokio::spawn(async move {
         wait_stop(stop).await;
@@ -124,9 +126,8 @@ pub async fn run(
         Some((s, b)) => {
             needed.push("view");
             let view_bus = bus::open(&peer).await.context("opening the viewer's session")?;
-            let end = end.clone();
             Some(tokio::spawn(async move {
-                let r = viewer::run::run_bridge(&s, view_bus.clone(), b, end).await;
+                let r = viewer::run::run_bridge(&s, view_bus.clone(), b, view_end, false).await;
                 let _ = view_bus.close().await;
                 r
             }))
@@ -150,6 +151,10 @@ pub async fn run(
         Err(e) => Err(e),
     };
     let _ = end_tx.send(true);
+    if v.is_some() {
+        tokio::time::sleep(bus::WATCH_PERIOD * 3).await;
+    }
+    let _ = view_end_tx.send(true);
     for (what, task) in [("controller", Some(c)), ("perception", Some(p)), ("viewer", v)] {
         let Some(task) = task else { continue };
         match tokio::time::timeout(Duration::from_secs(5), task).await {

@@ -10,6 +10,7 @@
 //! message never reaches a controller. Golden-byte tests pin the format.
 
 pub mod any;
+mod batch;
 mod body;
 mod camera;
 pub mod foxglove;
@@ -18,6 +19,7 @@ mod shape;
 mod topic;
 mod vocabulary;
 
+pub use batch::{Batch, MAX_BATCH};
 pub use body::BodyJoint;
 pub use camera::{
     BlobMsg, CameraDetections, CameraImage, ImageEncoding, MAX_BLOBS, MAX_CAMERA_NAME, MAX_CLOUD_POINTS,

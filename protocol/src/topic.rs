@@ -3,6 +3,7 @@
 use std::marker::PhantomData;
 
 use crate::Message;
+use crate::batch::Batch;
 use crate::camera::{CameraDetections, CameraImage};
 use crate::messages::{ArmCommand, ArmState, Contacts, ControllerStatus, ObstacleSet, Skeleton, TaskTargetMsg};
 
@@ -102,6 +103,11 @@ pub mod arm {
     pub const COMMAND: ArmTopic<ArmCommand> = ArmTopic::new("command");
     /// Controller status.
     pub const STATUS: ArmTopic<ControllerStatus> = ArmTopic::new("status");
+    /// The states of the last ~0.1 s, simulator → watchers (the viewer bridge): off the
+    /// control path.
+    pub const STATE_BATCH: ArmTopic<Batch<ArmState>> = ArmTopic::new("batch/state");
+    /// The commands of the last ~0.1 s, controller → watchers.
+    pub const COMMAND_BATCH: ArmTopic<Batch<ArmCommand>> = ArmTopic::new("batch/command");
 }
 
 #[cfg(test)]
@@ -114,5 +120,6 @@ mod tests {
         assert_eq!(arm::COMMAND.topic("lab", "a0").key(), "veer/lab/arm/a0/command");
         assert_eq!(cell::OBSTACLES.topic("cell2").key(), "veer/cell2/perception/obstacles");
         assert_eq!(cell::health("lab", "sim"), "veer/lab/health/sim");
+        assert_eq!(arm::STATE_BATCH.topic("lab", "left").key(), "veer/lab/arm/left/batch/state");
     }
 }

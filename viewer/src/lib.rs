@@ -27,6 +27,7 @@
 //! in-process scenario run.
 
 mod bridge;
+mod feed;
 pub mod layout;
 pub mod run;
 pub mod sink;

@@ -14,6 +14,7 @@ use clap::Args;
 use protocol::{ArmCommand, ArmState, ControllerStatus, TaskTargetMsg, arm, cell};
 use scenario::Scenario;
 
+use crate::feed::Feed;
 use crate::sink::{DEFAULT_URL, Sinks};
 use crate::{ArmView, Bridge, BridgeParams, CellView, Thresholds, ViewerError};
 
@@ -81,6 +82,12 @@ pub struct ViewArgs {
     /// control loop's processes). Default 10.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u8).range(0..=19))]
     pub nice: u8,
+    /// Take the arms' states and commands message by message (as the controller and the
+    /// simulator receive them) instead of from their batches (`arm/<arm>/batch/…`, ten a
+    /// second, off the control path). For a replayed recording (recordings keep the
+    /// messages, not the batches) or a cell whose publishers do not batch.
+    #[arg(long)]
+    pub every_message: bool,
     /// The bus flags.
     #[command(flatten)]
     pub bus: bus::BusArgs,
@@ -200,9 +207,9 @@ impl scenario::Observer for RunObserver {
 }
 
 struct ArmSubs {
-    state: Sub<ArmState>,
+    state: Feed<ArmState>,
     status: Sub<ControllerStatus>,
-    command: Sub<ArmCommand>,
+    command: Feed<ArmCommand>,
     target: Sub<TaskTargetMsg>,
 }
 
@@ -215,20 +222,29 @@ pub async fn run(args: ViewArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
     let sinks = args.sinks.sinks();
     let bridge = open_bridge(&s, &sinks, args.sinks.params()?)?;
     tracing::info!(?sinks, "viewer sinks open");
-    run_bridge(&s, bus, bridge, stop).await
+    run_bridge(&s, bus, bridge, stop, args.every_message).await
 }
 
 /// The bridge on the bus: subscribe to every topic of the cell and log to Rerun until
-/// `stop`.
-pub async fn run_bridge(s: &Scenario, bus: Bus, mut bridge: Bridge, stop: Stop) -> anyhow::Result<()> {
+/// `stop`. States and commands come from their batches ([`Feed`]), or message by message
+/// with `every_message`.
+pub async fn run_bridge(
+    s: &Scenario,
+    bus: Bus,
+    mut bridge: Bridge,
+    stop: Stop,
+    every_message: bool,
+) -> anyhow::Result<()> {
     let names = scenario::build(s)?.arm_names();
     let c = bus.cell().to_string();
     let mut arms = Vec::new();
     for n in &names {
+        let (state, command) = (arm::STATE.topic(&c, n), arm::COMMAND.topic(&c, n));
+        let (state_batch, command_batch) = (arm::STATE_BATCH.topic(&c, n), arm::COMMAND_BATCH.topic(&c, n));
         arms.push(ArmSubs {
-            state: bus.queue_subscriber(&arm::STATE.topic(&c, n), QUEUE).await?,
+            state: Feed::new(&bus, &state, &state_batch, every_message, QUEUE).await?,
             status: bus.queue_subscriber(&arm::STATUS.topic(&c, n), QUEUE).await?,
-            command: bus.queue_subscriber(&arm::COMMAND.topic(&c, n), QUEUE).await?,
+            command: Feed::new(&bus, &command, &command_batch, every_message, QUEUE).await?,
             target: bus.queue_subscriber(&arm::TARGET.topic(&c, n), QUEUE).await?,
         });
     }
@@ -275,15 +291,11 @@ pub async fn run_bridge(s: &Scenario, bus: Bus, mut bridge: Bridge, stop: Stop) 
                     note(bridge.target(a, &m), &mut logged);
                     any = true;
                 }
-                while let Some(m) = subs.state.try_next() {
+                any |= subs.state.drain(|m| {
                     last_stamp = last_stamp.max(m.stamp_ns);
-                    note(bridge.state(a, &m), &mut logged);
-                    any = true;
-                }
-                while let Some(m) = subs.command.try_next() {
-                    note(bridge.command(a, &m), &mut logged);
-                    any = true;
-                }
+                    note(bridge.state(a, m), &mut logged);
+                });
+                any |= subs.command.drain(|m| note(bridge.command(a, m), &mut logged));
                 while let Some(m) = subs.status.try_next() {
                     if revs[a].is_some_and(|r| r != m.params_rev) {
                         // Parameters changed: the distances of the plots and colours follow.

@@ -4,12 +4,14 @@
 //! ([`BusArgs`]), typed publishers and latest-value subscribers over `protocol` topics
 //! ([`Bus::publisher`], [`Bus::subscriber`]) that decode, validate and count bad messages
 //! instead of passing them on ([`Drops`]), liveliness tokens at `veer/<cell>/health/<service>`,
-//! and a parameters queryable at `veer/<cell>/params/<service>` ([`serve_params`]).
+//! a parameters queryable at `veer/<cell>/params/<service>` ([`serve_params`]), and batches
+//! of a topic's messages for watchers ([`Batcher`]).
 //!
 //! Also the plumbing every bus node shares: a stop signal flipped by Ctrl-C ([`stop`]),
 //! warnings logged at most once a second ([`Throttled`]), and a Zenoh router ([`router`]).
 
 mod args;
+mod batch;
 mod params;
 mod pubsub;
 mod raw;
@@ -18,6 +20,7 @@ pub mod stop;
 mod throttle;
 
 pub use args::{BusArgs, LEASE_MS, Mode, ServiceArgs};
+pub use batch::{Batcher, WATCH_PERIOD};
 pub use params::{latest, serve_params};
 pub use pubsub::{Drops, Handler, Pub, Sub};
 pub use raw::{RawPub, RawSample, RawSub};

@@ -103,6 +103,8 @@ struct ArmLoop {
     drop_counts: [u64; 3],
     figures: Figures,
     cmd_pub: Pub<ArmCommand>,
+    /// The commands again, batched for watchers (off the control path).
+    cmd_batch: bus::Batcher<ArmCommand>,
     status_pub: Pub<ControllerStatus>,
 }
 
@@ -138,6 +140,7 @@ impl ArmLoop {
             drop_counts: [0; 3],
             figures: Figures::default(),
             cmd_pub: bus.publisher(&arm::COMMAND.topic(c, &name)).await?,
+            cmd_batch: bus::Batcher::new(bus, &arm::COMMAND_BATCH.topic(c, &name), bus::WATCH_PERIOD).await?,
             status_pub: bus.publisher(&arm::STATUS.topic(c, &name)).await?,
             name,
         })
@@ -215,6 +218,7 @@ impl ArmLoop {
         status.compute_time_ns = started.elapsed().as_nanos() as u64;
         self.cmd_pub.put_blocking(&cmd)?;
         self.status_pub.put_blocking(&status)?;
+        self.cmd_batch.push(cmd);
         self.figures.write(&status, self.drop_counts.iter().sum());
         if status.stale_perception != self.stale_logged {
             if status.stale_perception {

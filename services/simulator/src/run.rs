@@ -100,19 +100,42 @@ impl HoldLog {
     }
 }
 
-/// The state and contact publishers.
+/// The state and contact publishers, and the states' batches for watchers.
 struct SimIo {
     names: Vec<String>,
     state_pubs: Vec<Pub<ArmState>>,
+    state_batches: Vec<bus::Batcher<ArmState>>,
     contacts_pub: Pub<protocol::Contacts>,
 }
 
 impl SimIo {
+    /// Publish the state of every arm (batched too) and the contacts.
     fn publish(&self, core: &SimCore) -> Result<(), bus::BusError> {
+        self.put(core, true)
+    }
+
+    /// Publish the same state again (lockstep, for a controller started late): watchers
+    /// have it already, the batches do not take it twice.
+    fn republish(&self, core: &SimCore) -> Result<(), bus::BusError> {
+        self.put(core, false)
+    }
+
+    fn put(&self, core: &SimCore, batch: bool) -> Result<(), bus::BusError> {
         for (a, p) in self.state_pubs.iter().enumerate() {
-            p.put_blocking(&core.state(a))?;
+            let s = core.state(a);
+            p.put_blocking(&s)?;
+            if batch {
+                self.state_batches[a].push(s);
+            }
         }
         self.contacts_pub.put_blocking(&core.contacts())
+    }
+
+    /// Send the states still batched (the run's end).
+    fn flush(&self) {
+        for b in &self.state_batches {
+            b.flush();
+        }
     }
 }
 
@@ -128,8 +151,10 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) 
     let names = setup.arm_names();
     let c = bus.cell().to_string();
     let mut state_pubs = Vec::new();
+    let mut state_batches = Vec::new();
     for n in &names {
         state_pubs.push(bus.publisher(&arm::STATE.topic(&c, n)).await?);
+        state_batches.push(bus::Batcher::new(&bus, &arm::STATE_BATCH.topic(&c, n), bus::WATCH_PERIOD).await?);
     }
     let contacts_pub = bus.publisher(&cell::CONTACTS.topic(&c)).await?;
     let _token = bus.liveliness("sim").await?;
@@ -140,7 +165,7 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) 
     tracing::info!(scenario = %s.name, arms = ?names, lockstep = args.common.lockstep, rate_hz = s.control_rate_hz, "simulator running");
     let mut core = SimCore::new(setup.world, s.control_rate_hz, s.substeps);
     core.max_command_age_periods = args.max_command_age_periods;
-    let io = SimIo { names, state_pubs, contacts_pub };
+    let io = SimIo { names, state_pubs, state_batches, contacts_pub };
     if !args.common.lockstep {
         let mut cmd_subs = Vec::new();
         for n in &io.names {
@@ -164,6 +189,7 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) 
         let mut ex = Lockstep { io: &io, cmd_subs, status_subs, stop: &stop, holds, rt };
         let mut stepper = Stepper::new(&s, setup.tasks, core);
         stepper.run(steps, &mut ex, |_| {})?;
+        io.flush();
         let (core, metrics, _) = stepper.finish();
         Ok((core, metrics))
     })
@@ -249,6 +275,7 @@ fn realtime(
         core.step().map_err(|e| anyhow!(e).context(format!("simulation failed at t = {t:.4} s")))?;
         holds.update(&core);
     }
+    io.flush();
     tracing::info!(
         steps = core.seq(),
         wall_s = started.elapsed().as_secs_f64(),
@@ -341,7 +368,7 @@ async fn wait_seq<M: protocol::Message>(
             Some(m) if seq_of(&m) == seq => return Some(m),
             Some(_) => {}
             None => {
-                if let Err(e) = io.publish(core) {
+                if let Err(e) = io.republish(core) {
                     tracing::warn!("cannot publish state: {e}");
                 }
                 if !warned && started.elapsed() > Duration::from_secs(2) {
