@@ -110,10 +110,23 @@ fn scenario_run_writes_a_recording_with_every_step() {
 
 #[test]
 fn veer_view_records_the_services_with_events() {
+    // States and commands from their batches (the default).
+    view_a_lockstep_run("view", &[]);
+}
+
+#[test]
+fn veer_view_every_message_records_the_same() {
+    // States and commands message by message, as for a replay: the same rows.
+    view_a_lockstep_run("view-each", &["--every-message"]);
+}
+
+/// `veer view` (with `flags`) beside a lockstep run of fig4b-ap: every step once in the
+/// plots, the scenes at their rate, the events of a parameter change and a bad message.
+fn view_a_lockstep_run(name: &str, flags: &[&str]) {
     if !have_rerun() {
         return;
     }
-    let dir = common::tmp("viewer", "view");
+    let dir = common::tmp("viewer", name);
     let port = common::free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
     let cellname = format!("v{port}");
@@ -121,7 +134,8 @@ fn veer_view_records_the_services_with_events() {
     let rrd_path = dir.join("view.rrd");
     let bus = ["--cell", cellname.as_str()];
     let mut view = spawn(
-        &[&["view", "--scenario", scen, "--listen", &ep, "--save", rrd_path.to_str().unwrap()][..], &bus[..]].concat(),
+        &[&["view", "--scenario", scen, "--listen", &ep, "--save", rrd_path.to_str().unwrap()][..], &bus[..], flags]
+            .concat(),
         &dir.join("view.log"),
     );
     let connect = ["--connect", ep.as_str(), "--cell", cellname.as_str()];
