@@ -88,28 +88,11 @@ fn feed(b: &mut viewer::Bridge, msgs: &[Msg]) -> Result<(), viewer::ViewerError>
     Ok(())
 }
 
-/// CPU time of this process so far (s): user + system, all threads (those that ended
-/// included), from `getrusage`.
-pub(crate) fn cpu_s() -> anyhow::Result<f64> {
-    cpu_of(nix::sys::resource::UsageWho::RUSAGE_SELF)
-}
-
-/// CPU time of the calling thread so far (s).
-fn thread_cpu_s() -> anyhow::Result<f64> {
-    cpu_of(nix::sys::resource::UsageWho::RUSAGE_THREAD)
-}
-
-fn cpu_of(who: nix::sys::resource::UsageWho) -> anyhow::Result<f64> {
-    let u = nix::sys::resource::getrusage(who).context("getrusage")?;
-    let s = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
-    Ok(s(u.user_time()) + s(u.system_time()))
-}
-
 /// Wall and CPU time of `f` (s).
 fn timed<T>(f: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<(T, f64, f64)> {
-    let (c0, t0) = (cpu_s()?, Instant::now());
+    let (c0, t0) = (crate::bench_proc::cpu_s()?, Instant::now());
     let out = f()?;
-    Ok((out, t0.elapsed().as_secs_f64(), cpu_s()? - c0))
+    Ok((out, t0.elapsed().as_secs_f64(), crate::bench_proc::cpu_s()? - c0))
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -173,11 +156,11 @@ pub fn bench_bridge(name: &str, repeat: usize, dir: &Path, params: &viewer::Brid
             Ok(())
         })?;
         fixed.push(c0);
-        let t0 = thread_cpu_s()?;
+        let t0 = crate::bench_proc::thread_cpu_s()?;
         let ((), _, c) = timed(|| {
             let mut b = viewer::run::open_bridge(&s, &sinks, params.clone())?;
             feed(&mut b, &cap.msgs)?;
-            here.push((thread_cpu_s()? - t0) / states * 1e6);
+            here.push((crate::bench_proc::thread_cpu_s()? - t0) / states * 1e6);
             b.flush()?;
             Ok(())
         })?;
@@ -215,15 +198,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn cpu_time_is_read_and_grows() {
-        let a = cpu_s().unwrap();
-        let t = Instant::now();
-        let mut x = 0u64;
-        while t.elapsed().as_millis() < 60 {
-            x = x.wrapping_add(std::hint::black_box(1));
-        }
-        let b = cpu_s().unwrap();
-        assert!(b >= a + 0.03, "{a} → {b} after 60 ms of spinning ({x})");
+    fn the_median_of_odd_and_even_counts() {
         assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
         assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
     }

@@ -1,5 +1,7 @@
 //! What the benches share: child services (stopped with Ctrl-C first, so they end
-//! cleanly), percentiles, and sleeping to a deadline.
+//! cleanly), the figures of processes (CPU time of this process and thread from
+//! `getrusage`, of another from `/proc`, resident memory), percentiles, and sleeping to a
+//! deadline.
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -57,6 +59,31 @@ pub(crate) fn child(args: &[&str]) -> anyhow::Result<Kill> {
     ))
 }
 
+/// CPU time of this process so far (s): user + system, all threads (those that ended
+/// included), from `getrusage`.
+pub(crate) fn cpu_s() -> anyhow::Result<f64> {
+    cpu_of(nix::sys::resource::UsageWho::RUSAGE_SELF)
+}
+
+/// CPU time of the calling thread so far (s).
+pub(crate) fn thread_cpu_s() -> anyhow::Result<f64> {
+    cpu_of(nix::sys::resource::UsageWho::RUSAGE_THREAD)
+}
+
+fn cpu_of(who: nix::sys::resource::UsageWho) -> anyhow::Result<f64> {
+    let u = nix::sys::resource::getrusage(who).context("getrusage")?;
+    let s = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
+    Ok(s(u.user_time()) + s(u.system_time()))
+}
+
+/// Resident memory of process `pid` (MB), from /proc.
+pub(crate) fn rss_mb(pid: u32) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
 /// CPU time (user + system, s) process `pid` has used so far, from `/proc/<pid>/stat`
 /// (clock ticks of 10 ms); `None` when it cannot be read.
 pub(crate) fn cpu_of_pid(pid: u32) -> Option<f64> {
@@ -82,5 +109,26 @@ pub(crate) fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
 pub(crate) fn sleep_until(t: Instant) {
     if let Some(d) = t.checked_duration_since(Instant::now()) {
         std::thread::sleep(d);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn process_figures_are_read_and_grow() {
+        let (a, ta) = (cpu_s().unwrap(), thread_cpu_s().unwrap());
+        let t = Instant::now();
+        let mut x = 0u64;
+        while t.elapsed().as_millis() < 60 {
+            x = x.wrapping_add(std::hint::black_box(1));
+        }
+        let (b, tb) = (cpu_s().unwrap(), thread_cpu_s().unwrap());
+        assert!(b >= a + 0.03 && tb >= ta + 0.03, "{a} → {b}, thread {ta} → {tb} after 60 ms of spinning ({x})");
+        let me = std::process::id();
+        assert!(cpu_of_pid(me).is_some_and(|c| c >= 0.0));
+        assert!(rss_mb(me).is_some_and(|m| m > 1.0), "{:?}", rss_mb(me));
+        assert_eq!(rss_mb(u32::MAX), None);
     }
 }

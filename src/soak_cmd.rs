@@ -87,14 +87,6 @@ impl ArmCount {
     }
 }
 
-/// Resident memory of process `pid` (MB), from /proc.
-fn rss_mb(pid: u32) -> Option<f64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1024.0)
-}
-
 /// Start `veer ARGS` as a child service logging (info) to `log`.
 fn service<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &std::path::Path) -> anyhow::Result<Kill> {
     let exe = std::env::current_exe().context("locating the veer binary")?;
@@ -217,7 +209,7 @@ async fn soak(args: SoakArgs) -> anyhow::Result<()> {
             }
         }
         let t = start.elapsed().as_secs_f64();
-        let rss: Vec<f64> = pids.iter().map(|(_, p)| rss_mb(*p).unwrap_or(f64::NAN)).collect();
+        let rss: Vec<f64> = pids.iter().map(|(_, p)| crate::bench_proc::rss_mb(*p).unwrap_or(f64::NAN)).collect();
         let snapshot = counts.lock().map_err(|_| anyhow!("the counters' lock is poisoned"))?.clone();
         let drops: u64 = handlers.iter().map(|h| h.drops().count).sum();
         print_row(t, &snapshot, args.rate_hz, drops, &rss);
