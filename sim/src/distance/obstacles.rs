@@ -47,6 +47,34 @@ pub fn each_arm_obstacle_proximity(
             lo = lo.inf(&a.inf(&b).add_scalar(-m));
             hi = hi.sup(&a.sup(&b).add_scalar(m));
         }
+        if group.len() == 1 && obstacles.index.is_none() {
+            // One capsule and a short list: a tight loop of the box test, the bounding sphere
+            // and the exact query (the visitor below costs 2–3× as much per pair here).
+            let (_, a, b, r) = group[0];
+            let ball = Ball::around(&a, &b, r);
+            for (k, o) in obstacles.items.iter().enumerate() {
+                let prune_m = cut_m.max(0.0);
+                let m = r + prune_m;
+                if !aabb_overlap(&a.inf(&b).add_scalar(-m), &a.sup(&b).add_scalar(m), &o.aabb_min, &o.aabb_max)
+                    || ball.farther(o, prune_m)
+                {
+                    continue;
+                }
+                if let Some((d, pr, po, n)) = exact(&a, &b, r, o, cut_m) {
+                    let p = Proximity {
+                        link,
+                        other: Other::Obstacle(k),
+                        distance_m: d,
+                        point_robot: pr,
+                        point_other: po,
+                        normal: n,
+                    };
+                    cut_m = f(p).min(cut_m);
+                }
+            }
+            first = end;
+            continue;
+        }
         let mut visit = |k: usize| {
             let o = &obstacles.items[k];
             if let Some(p) = link_obstacle(link, group, k, o, cut_m) {
@@ -65,13 +93,39 @@ pub fn each_arm_obstacle_proximity(
     }
 }
 
-/// Distance from `p` to the segment `a`–`b`.
+/// A ball around a capsule: its centre and radius (half the segment plus the capsule's).
+struct Ball {
+    c: Vector3<f64>,
+    r: f64,
+}
+
+impl Ball {
+    fn around(a: &Vector3<f64>, b: &Vector3<f64>, r: f64) -> Self {
+        Self { c: 0.5 * (a + b), r: 0.5 * (b - a).norm() + r }
+    }
+
+    /// Whether obstacle `o` is at least `cut_m` away from the capsule for sure: the two
+    /// balls are (a lower bound of the distance, a squared comparison: no root, no
+    /// division).
+    #[inline]
+    fn farther(&self, o: &PreparedObstacle, cut_m: f64) -> bool {
+        let reach = cut_m + self.r + o.bound_r;
+        (o.bound_c - self.c).norm_squared() >= reach * reach
+    }
+}
+
+/// The exact distance of the capsule `a`–`b` of radius `r` to obstacle `o`, if below
+/// `cutoff_m`.
 #[inline]
-fn point_segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    let ab = b - a;
-    let l2 = ab.norm_squared();
-    let t = if l2 > 0.0 { ((p - a).dot(&ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
-    (a + ab * t - p).norm()
+fn exact(a: &Vector3<f64>, b: &Vector3<f64>, r: f64, o: &PreparedObstacle, cutoff_m: f64) -> Option<Hit> {
+    match &o.world {
+        Prepared::Swept { a: oa, b: ob, r: or } => {
+            let (d, pr, po, n) = capsule_capsule(a, b, r, oa, ob, *or);
+            (d < cutoff_m).then_some((d, pr, po, n))
+        }
+        Prepared::Cuboid(c) => parry_contact(a, b, r, &o.pose, c, cutoff_m),
+        Prepared::Hull(h) => parry_contact(a, b, r, &o.pose, h, cutoff_m),
+    }
 }
 
 /// The nearest approach of obstacle `k` to the capsules of one link, if closer than
@@ -93,20 +147,11 @@ fn link_obstacle(
                 continue;
             }
         }
-        // The bounding sphere's distance is a lower bound of the obstacle's: far ones end
-        // here, at the cost of a point–segment distance.
-        if point_segment_distance(&o.bound_c, &a, &b) - r - o.bound_r >= prune_m {
+        // The bounding balls' distance is a lower bound of the obstacle's: far ones end here.
+        if Ball::around(&a, &b, r).farther(o, prune_m) {
             continue;
         }
-        let hit = match &o.world {
-            Prepared::Swept { a: oa, b: ob, r: or } => {
-                let (d, pr, po, n) = capsule_capsule(&a, &b, r, oa, ob, *or);
-                (d < cutoff_m).then_some((d, pr, po, n))
-            }
-            Prepared::Cuboid(c) => parry_contact(&a, &b, r, &o.pose, c, cutoff_m),
-            Prepared::Hull(h) => parry_contact(&a, &b, r, &o.pose, h, cutoff_m),
-        };
-        if let Some(h) = hit
+        if let Some(h) = exact(&a, &b, r, o, cutoff_m)
             && best.is_none_or(|b| h.0 < b.0)
         {
             best = Some(h);
