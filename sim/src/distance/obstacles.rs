@@ -60,16 +60,8 @@ pub fn each_arm_obstacle_proximity(
                 {
                     continue;
                 }
-                if let Some((d, pr, po, n)) = exact(&a, &b, r, o, cut_m) {
-                    let p = Proximity {
-                        link,
-                        other: Other::Obstacle(k),
-                        distance_m: d,
-                        point_robot: pr,
-                        point_other: po,
-                        normal: n,
-                    };
-                    cut_m = f(p).min(cut_m);
+                if let Some(hit) = exact(&a, &b, r, o, cut_m) {
+                    cut_m = f(proximity(link, k, hit)).min(cut_m);
                 }
             }
             first = end;
@@ -157,12 +149,11 @@ fn link_obstacle(
             best = Some(h);
         }
     }
-    best.map(|(d, pr, po, n)| Proximity {
-        link,
-        other: Other::Obstacle(k),
-        distance_m: d,
-        point_robot: pr,
-        point_other: po,
-        normal: n,
-    })
+    best.map(|hit| proximity(link, k, hit))
+}
+
+/// The pair (`link`, obstacle `k`) at `hit`.
+#[inline]
+fn proximity(link: usize, k: usize, (d, pr, po, n): Hit) -> Proximity {
+    Proximity { link, other: Other::Obstacle(k), distance_m: d, point_robot: pr, point_other: po, normal: n }
 }
