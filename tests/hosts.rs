@@ -12,8 +12,8 @@
 mod common;
 
 use common::cell::{
-    answered, bench_loop, client_of, count, first_after, now_day_s, one_at_a_time, start_services, strs, times,
-    wait_end, watched,
+    answered, bench_loop, client_of, count, first_after, hold_times, now_day_s, one_at_a_time, start_services, strs,
+    times, wait_end, watched,
 };
 use common::netns::{Lan, ready};
 
@@ -150,7 +150,7 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
     assert!(status.success(), "{log}");
     // Held for the cut and for the dead controller, resumed after each; the restarted
     // controller's commands were taken.
-    let holds = times(&log, "holding the arm");
+    let holds = hold_times(&log);
     assert!(holds.iter().any(|&t| (1.5..3.5).contains(&t)), "no hold during the cut: {holds:?}\n{log}");
     assert!(holds.iter().any(|&t| (3.5..6.5).contains(&t)), "no hold for the killed controller: {holds:?}\n{log}");
     assert!(count(&log, "commands back: resuming") >= count(&log, "holding the arm"), "{log}");
@@ -252,7 +252,7 @@ fn killed_perception_and_router_come_back_and_the_loop_resumes() {
     assert!(control.contains("perception fresh again: task resumed"), "{control}");
     // Router gone: every link is; the arm is held, and the loop resumes once the router is
     // back (the clients retry at most every second).
-    let holds = times(&log, "holding the arm");
+    let holds = hold_times(&log);
     let resumed = times(&log, "commands back: resuming");
     let router_hold = holds.iter().copied().find(|&t| (4.0..6.5).contains(&t));
     let router_hold = router_hold.unwrap_or_else(|| panic!("no hold when the router died: {holds:?}\n{log}"));

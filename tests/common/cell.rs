@@ -83,6 +83,22 @@ pub fn times(log: &str, what: &str) -> Vec<f64> {
         .collect()
 }
 
+/// Times (`t_s=`, sim time) at which the simulator's log shows an arm held: a hold reported
+/// as it happened ("holding the arm"), or a hold still on at the end of a storm window
+/// ("watchdog held N times … (held now)", stamped at the window's end, at most
+/// `simulator::holds::STORM_WINDOW_S` after the hold began; the hold aggregation reports a
+/// hold inside a window that way only).
+pub fn hold_times(log: &str) -> Vec<f64> {
+    let mut t = times(log, "holding the arm");
+    t.extend(
+        log.lines()
+            .filter(|l| l.contains("watchdog held") && l.contains("(held now)"))
+            .flat_map(|l| times(l, "watchdog held")),
+    );
+    t.sort_by(f64::total_cmp);
+    t
+}
+
 /// Wall-clock times (s since midnight UTC, from the log's own stamps) of the lines of `log`
 /// containing `what`.
 pub fn wall_times(log: &str, what: &str) -> Vec<f64> {
