@@ -156,8 +156,15 @@ fn view_a_lockstep_run(name: &str, flags: &[&str]) {
         let key = protocol::cell::params(&cellname, "control");
         let replies = b.session().get(key.as_str()).payload(r#"{"d_m_m": 0.15}"#).await.unwrap();
         assert!(replies.recv_async().await.unwrap().result().is_ok());
-        let raw = b.publisher(&protocol::arm::STATUS.topic(&cellname, "lab-arm")).await.unwrap();
-        raw.put_raw(vec![0xde, 0xad]).await.unwrap();
+        // On the status topic the bridge reads: the per-step one, or the batches.
+        let bad = vec![0xde, 0xad];
+        if flags.contains(&"--every-message") {
+            let raw = b.publisher(&protocol::arm::STATUS.topic(&cellname, "lab-arm")).await.unwrap();
+            raw.put_raw(bad).await.unwrap();
+        } else {
+            let raw = b.publisher(&protocol::arm::STATUS_BATCH.topic(&cellname, "lab-arm")).await.unwrap();
+            raw.put_raw(bad).await.unwrap();
+        }
         tokio::time::sleep(Duration::from_millis(300)).await;
     });
     let st = veer()
@@ -172,9 +179,18 @@ fn view_a_lockstep_run(name: &str, flags: &[&str]) {
     assert!(st.success(), "exit {st} on Ctrl-C");
     let (rows, _) = rrd(&rrd_path);
     let steps = 200;
-    for e in ["/plots/lab-arm/q/fraction", "/plots/lab-arm/tracking_error", "/plots/lab-arm/command"] {
+    // From the simulator's states and contacts, the controller's statuses and commands.
+    for e in [
+        "/plots/lab-arm/q/fraction",
+        "/plots/lab-arm/tracking_error",
+        "/plots/lab-arm/command",
+        "/plots/forces/contact_n",
+    ] {
         assert_eq!(rows.get(e).copied(), Some(steps), "{e}: every lockstep step once ({:?})", rows.get(e));
     }
+    // Perception's targets with every frame of the scene (fig4b's target is Cartesian: a
+    // point in the scene): a frame is drawn once the target of its state is in.
+    assert_eq!(rows.get("/world/lab-arm/target").copied(), Some(scenes(steps as u64, 2_500_000)), "{rows:?}");
     assert_eq!(rows.get("/world/lab-arm/links").copied(), Some(scenes(steps as u64, 2_500_000)));
     assert!(rows.get("/events").is_some_and(|&n| n >= 2), "{rows:?}");
     let ev = events(&rrd_path);

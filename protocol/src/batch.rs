@@ -1,15 +1,20 @@
-//! Batches for watchers: the states and commands of the last ~0.1 s in one message.
+//! Batches for watchers: the states, commands, controller statuses, task targets and
+//! contacts of the last ~0.1 s in one message.
 //!
 //! The state and command topics are the control path: every subscriber to them is one more
 //! delivery in the publisher's step (measured: the 1 kHz loop's p50 rose by 44 µs with the
 //! viewer bridge subscribed to both, by 17 µs without them; BENCHMARKS.md). A watcher that
 //! needs every message but not at once (the viewer bridge) takes them from the batch topics
-//! instead ([`crate::arm::STATE_BATCH`], [`crate::arm::COMMAND_BATCH`]), which their
-//! publishers fill as they publish and send a few times a second.
+//! instead ([`crate::arm::STATE_BATCH`], [`crate::arm::COMMAND_BATCH`],
+//! [`crate::arm::STATUS_BATCH`], [`crate::arm::TARGET_BATCH`],
+//! [`crate::cell::CONTACTS_BATCH`]), which their publishers fill as they publish and send a
+//! few times a second.
 
 use serde::{Deserialize, Serialize};
 
-use crate::{ArmCommand, ArmState, Message, SCHEMA_VERSION, ValidationError};
+use crate::{
+    ArmCommand, ArmState, Contacts, ControllerStatus, Message, SCHEMA_VERSION, TaskTargetMsg, ValidationError,
+};
 
 /// Most messages in one batch (4 s at 1 kHz).
 pub const MAX_BATCH: usize = 4096;
@@ -50,6 +55,9 @@ impl<M: Message> Batch<M> {
 
 crate::messages::message!(Batch<ArmState>, "veer.StateBatch");
 crate::messages::message!(Batch<ArmCommand>, "veer.CommandBatch");
+crate::messages::message!(Batch<ControllerStatus>, "veer.StatusBatch");
+crate::messages::message!(Batch<TaskTargetMsg>, "veer.TargetBatch");
+crate::messages::message!(Batch<Contacts>, "veer.ContactsBatch");
 
 #[cfg(test)]
 mod tests {

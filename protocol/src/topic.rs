@@ -76,6 +76,8 @@ pub mod cell {
     pub const SKELETON: CellTopic<Skeleton> = CellTopic::new("perception/skeleton");
     /// True contacts of the simulator.
     pub const CONTACTS: CellTopic<Contacts> = CellTopic::new("sim/contacts");
+    /// The contacts of the last ~0.1 s, simulator → watchers (the viewer bridge).
+    pub const CONTACTS_BATCH: CellTopic<Batch<Contacts>> = CellTopic::new("sim/batch/contacts");
     /// Frames of perception's camera (decimated, for viewers and recordings).
     pub const CAMERA_IMAGE: CellTopic<CameraImage> = CellTopic::new("perception/camera/image");
     /// What perception's camera pipeline found in its frames.
@@ -108,6 +110,10 @@ pub mod arm {
     pub const STATE_BATCH: ArmTopic<Batch<ArmState>> = ArmTopic::new("batch/state");
     /// The commands of the last ~0.1 s, controller → watchers.
     pub const COMMAND_BATCH: ArmTopic<Batch<ArmCommand>> = ArmTopic::new("batch/command");
+    /// The controller statuses of the last ~0.1 s, controller → watchers.
+    pub const STATUS_BATCH: ArmTopic<Batch<ControllerStatus>> = ArmTopic::new("batch/status");
+    /// The task targets of the last ~0.1 s, perception → watchers.
+    pub const TARGET_BATCH: ArmTopic<Batch<TaskTargetMsg>> = ArmTopic::new("batch/target");
 }
 
 #[cfg(test)]
@@ -121,5 +127,6 @@ mod tests {
         assert_eq!(cell::OBSTACLES.topic("cell2").key(), "veer/cell2/perception/obstacles");
         assert_eq!(cell::health("lab", "sim"), "veer/lab/health/sim");
         assert_eq!(arm::STATE_BATCH.topic("lab", "left").key(), "veer/lab/arm/left/batch/state");
+        assert_eq!(arm::STATUS_BATCH.topic("lab", "left").key(), "veer/lab/arm/left/batch/status");
     }
 }

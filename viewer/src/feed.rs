@@ -1,6 +1,9 @@
-//! Where the bridge takes the per-step streams of the control path (states, commands) from:
-//! their batches ([`protocol::arm::STATE_BATCH`], [`protocol::arm::COMMAND_BATCH`]) by
-//! default, so that watching adds no delivery to the control loop's publishers; or every
+//! Where the bridge takes the streams published with every state (states, commands,
+//! controller statuses, task targets, contacts) from: their batches
+//! ([`protocol::arm::STATE_BATCH`], [`protocol::arm::COMMAND_BATCH`],
+//! [`protocol::arm::STATUS_BATCH`], [`protocol::arm::TARGET_BATCH`],
+//! [`protocol::cell::CONTACTS_BATCH`]) by default, so that watching adds no per-step delivery
+//! to the control loop's publishers; or every
 //! message (`veer view --every-message`: a replayed recording, or a cell whose publishers
 //! do not batch).
 
@@ -37,18 +40,18 @@ where
     }
 
     /// Hand every message waiting to `f`, oldest first; whether there was any.
-    pub(crate) fn drain(&mut self, mut f: impl FnMut(&M)) -> bool {
+    pub(crate) fn drain(&mut self, mut f: impl FnMut(M)) -> bool {
         let mut any = false;
         match self {
             Self::Each(s) => {
                 while let Some(m) = s.try_next() {
-                    f(&m);
+                    f(m);
                     any = true;
                 }
             }
             Self::Batched(s) => {
                 while let Some(b) = s.try_next() {
-                    for m in &b.items {
+                    for m in b.items {
                         f(m);
                     }
                     any = true;

@@ -29,6 +29,7 @@
 mod bridge;
 mod feed;
 pub mod layout;
+mod merge;
 pub mod run;
 pub mod sink;
 

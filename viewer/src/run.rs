@@ -9,12 +9,13 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
-use bus::{Bus, Stop, Sub};
+use bus::{Bus, Stop};
 use clap::Args;
 use protocol::{ArmCommand, ArmState, ControllerStatus, TaskTargetMsg, arm, cell};
 use scenario::Scenario;
 
 use crate::feed::Feed;
+use crate::merge::{Item, Merge};
 use crate::sink::{DEFAULT_URL, Sinks};
 use crate::{ArmView, Bridge, BridgeParams, CellView, Thresholds, ViewerError};
 
@@ -82,8 +83,9 @@ pub struct ViewArgs {
     /// control loop's processes). Default 10.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u8).range(0..=19))]
     pub nice: u8,
-    /// Take the arms' states and commands message by message (as the controller and the
-    /// simulator receive them) instead of from their batches (`arm/<arm>/batch/…`, ten a
+    /// Take the streams published with every state (states, commands, controller statuses,
+    /// targets, contacts) message by message (as the controller and the simulator receive
+    /// them) instead of from their batches (`arm/<arm>/batch/…`, `sim/batch/contacts`, ten a
     /// second, off the control path). For a replayed recording (recordings keep the
     /// messages, not the batches) or a cell whose publishers do not batch.
     #[arg(long)]
@@ -208,9 +210,9 @@ impl scenario::Observer for RunObserver {
 
 struct ArmSubs {
     state: Feed<ArmState>,
-    status: Sub<ControllerStatus>,
+    status: Feed<ControllerStatus>,
     command: Feed<ArmCommand>,
-    target: Sub<TaskTargetMsg>,
+    target: Feed<TaskTargetMsg>,
 }
 
 /// Capacity of each of the bridge's FIFO subscriptions: about 2 s of a 1 kHz stream.
@@ -226,8 +228,9 @@ pub async fn run(args: ViewArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
 }
 
 /// The bridge on the bus: subscribe to every topic of the cell and log to Rerun until
-/// `stop`. States and commands come from their batches ([`Feed`]), or message by message
-/// with `every_message`.
+/// `stop`. The streams published with every state (states, commands, statuses, targets,
+/// contacts) come from their batches ([`Feed`]), or message by message with
+/// `every_message`.
 pub async fn run_bridge(
     s: &Scenario,
     bus: Bus,
@@ -241,18 +244,21 @@ pub async fn run_bridge(
     for n in &names {
         let (state, command) = (arm::STATE.topic(&c, n), arm::COMMAND.topic(&c, n));
         let (state_batch, command_batch) = (arm::STATE_BATCH.topic(&c, n), arm::COMMAND_BATCH.topic(&c, n));
+        let (status, status_batch) = (arm::STATUS.topic(&c, n), arm::STATUS_BATCH.topic(&c, n));
         arms.push(ArmSubs {
             state: Feed::new(&bus, &state, &state_batch, every_message, QUEUE).await?,
-            status: bus.queue_subscriber(&arm::STATUS.topic(&c, n), QUEUE).await?,
+            status: Feed::new(&bus, &status, &status_batch, every_message, QUEUE).await?,
             command: Feed::new(&bus, &command, &command_batch, every_message, QUEUE).await?,
-            target: bus.queue_subscriber(&arm::TARGET.topic(&c, n), QUEUE).await?,
+            target: Feed::new(&bus, &arm::TARGET.topic(&c, n), &arm::TARGET_BATCH.topic(&c, n), every_message, QUEUE)
+                .await?,
         });
     }
     // The scene needs only the newest obstacles; the streams plotted at the
     // full rate and the skeletons (one message per person) go through bounded queues.
     let mut obstacles = bus.subscriber(&cell::OBSTACLES.topic(&c)).await?;
     let mut human = bus.queue_subscriber(&cell::SKELETON.topic(&c), QUEUE).await?;
-    let mut contacts = bus.queue_subscriber(&cell::CONTACTS.topic(&c), QUEUE).await?;
+    let mut contacts =
+        Feed::new(&bus, &cell::CONTACTS.topic(&c), &cell::CONTACTS_BATCH.topic(&c), every_message, QUEUE).await?;
     // The camera: the newest frame and what was found in it are enough.
     let mut camera_image = bus.subscriber(&cell::CAMERA_IMAGE.topic(&c)).await?;
     let mut camera_found = bus.subscriber(&cell::CAMERA_DETECTIONS.topic(&c)).await?;
@@ -275,7 +281,12 @@ pub async fn run_bridge(
                 }
             }
         };
-        while !*stop.borrow() {
+        // The streams published with every state, put in stamp order (`merge`): per arm
+        // state, target, command, status; then the contacts.
+        let mut merge = Merge::new(4 * arms.len() + 1);
+        let contacts_stream = 4 * arms.len();
+        loop {
+            let stopping = *stop.borrow();
             let mut any = false;
             while let Some(m) = obstacles.try_next() {
                 last_stamp = last_stamp.max(m.stamp_ns);
@@ -286,32 +297,41 @@ pub async fn run_bridge(
                 note(bridge.skeleton(&m), &mut logged);
                 any = true;
             }
-            for (a, subs) in arms.iter_mut().enumerate() {
-                while let Some(m) = subs.target.try_next() {
-                    note(bridge.target(a, &m), &mut logged);
-                    any = true;
-                }
-                any |= subs.state.drain(|m| {
-                    last_stamp = last_stamp.max(m.stamp_ns);
-                    note(bridge.state(a, m), &mut logged);
-                });
-                any |= subs.command.drain(|m| note(bridge.command(a, m), &mut logged));
-                while let Some(m) = subs.status.try_next() {
-                    if revs[a].is_some_and(|r| r != m.params_rev) {
-                        // Parameters changed: the distances of the plots and colours follow.
-                        match fetch_thresholds(&bus) {
-                            Ok(t) => note(bridge.set_thresholds(a, t), &mut logged),
-                            Err(e) => tracing::warn!("viewer: cannot read the controller's parameters: {e:#}"),
-                        }
+            let now = Instant::now();
+            {
+                let mut out = |item: Item| match item {
+                    Item::State(a, m) => {
+                        last_stamp = last_stamp.max(m.stamp_ns);
+                        note(bridge.state(a, &m), &mut logged);
                     }
-                    revs[a] = Some(m.params_rev);
-                    note(bridge.status(a, &m), &mut logged);
-                    any = true;
+                    Item::Contacts(m) => note(bridge.contacts(&m), &mut logged),
+                    Item::Target(a, m) => note(bridge.target(a, &m), &mut logged),
+                    Item::Command(a, m) => note(bridge.command(a, &m), &mut logged),
+                    Item::Status(a, m) => {
+                        if revs[a].is_some_and(|r| r != m.params_rev) {
+                            // Parameters changed: the distances of the plots and colours follow.
+                            match fetch_thresholds(&bus) {
+                                Ok(t) => note(bridge.set_thresholds(a, t), &mut logged),
+                                Err(e) => tracing::warn!("viewer: cannot read the controller's parameters: {e:#}"),
+                            }
+                        }
+                        revs[a] = Some(m.params_rev);
+                        note(bridge.status(a, &m), &mut logged);
+                    }
+                };
+                for (a, subs) in arms.iter_mut().enumerate() {
+                    let k = 4 * a;
+                    any |= subs.state.drain(|m| merge.push(k, Item::State(a, m), now, &mut out));
+                    any |= subs.target.drain(|m| merge.push(k + 1, Item::Target(a, m), now, &mut out));
+                    any |= subs.command.drain(|m| merge.push(k + 2, Item::Command(a, m), now, &mut out));
+                    any |= subs.status.drain(|m| merge.push(k + 3, Item::Status(a, m), now, &mut out));
                 }
-            }
-            while let Some(m) = contacts.try_next() {
-                note(bridge.contacts(&m), &mut logged);
-                any = true;
+                any |= contacts.drain(|m| merge.push(contacts_stream, Item::Contacts(m), now, &mut out));
+                if stopping {
+                    merge.drain(&mut out);
+                } else {
+                    merge.release(now, &mut out);
+                }
             }
             while let Some(m) = camera_image.try_next() {
                 note(bridge.camera_image(&m), &mut logged);
@@ -364,6 +384,9 @@ pub async fn run_bridge(
                         note(bridge.drops(last_stamp, &d.topic, d.count, &d.last_reason), &mut logged);
                     }
                 }
+            }
+            if stopping {
+                break;
             }
             if !any {
                 std::thread::sleep(Duration::from_millis(5));

@@ -106,6 +106,8 @@ struct ArmLoop {
     /// The commands again, batched for watchers (off the control path).
     cmd_batch: bus::Batcher<ArmCommand>,
     status_pub: Pub<ControllerStatus>,
+    /// The statuses again, batched for watchers.
+    status_batch: bus::Batcher<ControllerStatus>,
 }
 
 impl ArmLoop {
@@ -142,6 +144,7 @@ impl ArmLoop {
             cmd_pub: bus.publisher(&arm::COMMAND.topic(c, &name)).await?,
             cmd_batch: bus::Batcher::new(bus, &arm::COMMAND_BATCH.topic(c, &name), bus::WATCH_PERIOD).await?,
             status_pub: bus.publisher(&arm::STATUS.topic(c, &name)).await?,
+            status_batch: bus::Batcher::new(bus, &arm::STATUS_BATCH.topic(c, &name), bus::WATCH_PERIOD).await?,
             name,
         })
     }
@@ -228,6 +231,7 @@ impl ArmLoop {
             }
             self.stale_logged = status.stale_perception;
         }
+        self.status_batch.push(status);
         Ok(())
     }
 

@@ -18,6 +18,8 @@ pub(crate) struct PerceiveOut {
     pub(crate) obstacles_pub: Pub<ObstacleSet>,
     pub(crate) skeleton_pub: Pub<Skeleton>,
     pub(crate) target_pubs: Vec<Pub<TaskTargetMsg>>,
+    /// The targets again, batched for watchers (the viewer bridge).
+    pub(crate) target_batches: Vec<bus::Batcher<TaskTargetMsg>>,
     pub(crate) last_obstacles_ns: Option<u64>,
     /// Cell time of the newest state (s): the stamp of skeletons from a live feed.
     pub(crate) now_s: f64,
@@ -64,8 +66,10 @@ impl PerceiveOut {
             self.report_camera();
             self.last_obstacles_ns = Some(state.stamp_ns);
         }
-        for (a, p) in self.target_pubs.iter().enumerate() {
-            result = result.and(p.put_blocking(&self.source.target(a, t)));
+        for (a, (p, b)) in self.target_pubs.iter().zip(&self.target_batches).enumerate() {
+            let target = self.source.target(a, t);
+            result = result.and(p.put_blocking(&target));
+            b.push(target);
         }
         self.warn_if_failed(result);
     }

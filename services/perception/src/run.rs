@@ -47,15 +47,18 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
     } else {
         (bus.publisher(&cell::OBSTACLES.topic(&c)).await?, bus.publisher(&cell::SKELETON.topic(&c)).await?, Vec::new())
     };
+    let mut target_batches = Vec::new();
     for n in &names {
         let t = arm::TARGET.topic(&c, n);
         target_pubs.push(if lockstep { bus.reliable_publisher(&t).await? } else { bus.publisher(&t).await? });
+        target_batches.push(bus::Batcher::new(&bus, &arm::TARGET_BATCH.topic(&c, n), bus::WATCH_PERIOD).await?);
     }
     let out = Arc::new(Mutex::new(PerceiveOut {
         source,
         obstacles_pub,
         skeleton_pub,
         target_pubs,
+        target_batches,
         last_obstacles_ns: None,
         now_s: 0.0,
         failed: Throttled::new(),

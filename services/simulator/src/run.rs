@@ -106,6 +106,7 @@ struct SimIo {
     state_pubs: Vec<Pub<ArmState>>,
     state_batches: Vec<bus::Batcher<ArmState>>,
     contacts_pub: Pub<protocol::Contacts>,
+    contacts_batch: bus::Batcher<protocol::Contacts>,
 }
 
 impl SimIo {
@@ -128,7 +129,12 @@ impl SimIo {
                 self.state_batches[a].push(s);
             }
         }
-        self.contacts_pub.put_blocking(&core.contacts())
+        let contacts = core.contacts();
+        self.contacts_pub.put_blocking(&contacts)?;
+        if batch {
+            self.contacts_batch.push(contacts);
+        }
+        Ok(())
     }
 
     /// Send the states still batched (the run's end).
@@ -136,6 +142,7 @@ impl SimIo {
         for b in &self.state_batches {
             b.flush();
         }
+        self.contacts_batch.flush();
     }
 }
 
@@ -157,6 +164,7 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) 
         state_batches.push(bus::Batcher::new(&bus, &arm::STATE_BATCH.topic(&c, n), bus::WATCH_PERIOD).await?);
     }
     let contacts_pub = bus.publisher(&cell::CONTACTS.topic(&c)).await?;
+    let contacts_batch = bus::Batcher::new(&bus, &cell::CONTACTS_BATCH.topic(&c), bus::WATCH_PERIOD).await?;
     let _token = bus.liveliness("sim").await?;
     let params = Arc::new(Mutex::new(SimParams { control_rate_hz: s.control_rate_hz }));
     let _params_task = bus::serve_params(&bus, "sim", params.clone(), SimParams::validate).await?;
@@ -165,7 +173,7 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) 
     tracing::info!(scenario = %s.name, arms = ?names, lockstep = args.common.lockstep, rate_hz = s.control_rate_hz, "simulator running");
     let mut core = SimCore::new(setup.world, s.control_rate_hz, s.substeps);
     core.max_command_age_periods = args.max_command_age_periods;
-    let io = SimIo { names, state_pubs, state_batches, contacts_pub };
+    let io = SimIo { names, state_pubs, state_batches, contacts_pub, contacts_batch };
     if !args.common.lockstep {
         let mut cmd_subs = Vec::new();
         for n in &io.names {
