@@ -9,10 +9,14 @@
 //! merge holds every message until each stream still delivering has reached its stamp (a
 //! watermark), then hands them on in stamp order — for one stamp what answers the state
 //! (target, command, status, contacts) before the state itself, so that a scene frame drawn
-//! at a state shows that state's status and target. A stream silent for [`STALL`] (a service that stopped, or
-//! one the cell does not run; at the start, one not heard from within [`STALL`] of the
-//! first message) is not waited for; a stamp going back (a restarted simulator) first hands
-//! on everything held.
+//! at a state shows that state's status and target.
+//!
+//! A stream silent for [`STALL`] (a service that stopped, or one the cell does not run; at
+//! the start, one not heard from within [`STALL`] of the first message) is not waited for,
+//! nor one [`LAG_NS`] of stamp time behind the newest (a source on another clock, such as a
+//! recording replayed into a live cell): nothing is held longer than that, and what is held
+//! stays bounded. A stamp going back (a restarted simulator) first hands on everything
+//! held.
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
@@ -21,6 +25,10 @@ use protocol::{ArmCommand, ArmState, Contacts, ControllerStatus, TaskTargetMsg};
 
 /// How long a silent stream is waited for (wall-clock time): three batch periods.
 pub(crate) const STALL: Duration = Duration::from_millis(300);
+
+/// How far behind the newest stamp a stream may be and still be waited for (ns): a batch
+/// period at 50× real time (a lockstep run that fast has streams this far apart).
+pub(crate) const LAG_NS: u64 = 5_000_000_000;
 
 /// One message of a merged stream.
 #[derive(Debug, Clone, PartialEq)]
@@ -106,13 +114,15 @@ impl Merge {
         if starting && self.streams.iter().any(|s| s.last.is_none()) {
             return false;
         }
-        let watermark = self
-            .streams
-            .iter()
-            .filter_map(|s| s.last)
-            .filter(|&(_, at)| now.saturating_duration_since(at) < STALL)
-            .map(|(stamp, _)| stamp)
-            .min();
+        let live = || {
+            self.streams
+                .iter()
+                .filter_map(|s| s.last)
+                .filter(|&(_, at)| now.saturating_duration_since(at) < STALL)
+                .map(|(stamp, _)| stamp)
+        };
+        let newest = live().max().unwrap_or(0);
+        let watermark = live().filter(|&s| s.saturating_add(LAG_NS) >= newest).min();
         let mut any = false;
         // No stream live: everything held goes.
         let limit = watermark.unwrap_or(u64::MAX);
@@ -214,6 +224,26 @@ mod tests {
         assert!(!m.release(t0 + STALL / 2, |i| out.push(i)), "the commands may still come");
         assert!(m.release(t0 + STALL, |i| out.push(i)), "no commands in this cell");
         assert_eq!(stamps(&out), [(1, 4)]);
+    }
+
+    #[test]
+    fn a_stream_on_another_clock_is_not_waited_for() {
+        let t0 = Instant::now();
+        let mut m = Merge::new(2);
+        let mut out = Vec::new();
+        // Commands stamped a minute behind the states (a replayed recording).
+        m.push(1, command(1), t0, |i| out.push(i));
+        for s in 0..3 {
+            m.push(0, state(60_000_000_000 + s), t0, |i| out.push(i));
+        }
+        assert!(m.release(t0, |i| out.push(i)));
+        assert_eq!(out.len(), 4, "nothing held for the lagging stream");
+        // Within the lag it is waited for.
+        out.clear();
+        m.push(1, command(60_000_000_000 - LAG_NS + 20), t0, |i| out.push(i));
+        m.push(0, state(60_000_000_010), t0, |i| out.push(i));
+        assert!(m.release(t0, |i| out.push(i)));
+        assert_eq!(stamps(&out), [(60_000_000_000 - LAG_NS + 20, 1)], "the state waits");
     }
 
     #[test]
