@@ -258,9 +258,10 @@ fn column(
 
 /// The frames' arrays of one component end to end. The scene's are mostly flat numbers
 /// (radii, colours) and 3-vectors of them (positions, vectors): those are copied value by
-/// value, ~3× faster than Arrow's general `concat` with its per-array bookkeeping (the
-/// largest part of sending a batch of frames); any other type, or one with nulls, goes to
-/// `concat`.
+/// value instead of through Arrow's general `concat` and its per-array bookkeeping, which a
+/// profile of `veer bench bridge` showed as the largest part of sending a batch of frames;
+/// any other type, or one with nulls, goes to `concat`. (Sliced inputs are fine: a sliced
+/// `FixedSizeListArray`'s `values()` is sliced too.)
 fn concat(arrays: &[&dyn arrow::array::Array]) -> Result<arrow::array::ArrayRef, arrow::error::ArrowError> {
     use arrow::array::{AsArray as _, FixedSizeListArray};
     use arrow::datatypes::{DataType, Float32Type, UInt32Type};
