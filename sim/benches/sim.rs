@@ -93,6 +93,19 @@ fn bench_lwr(c: &mut Criterion) {
             black_box(&ts.nbar_dot);
         })
     });
+    // What the controller computes instead (issue 13): `N̄̇ u` for one vector, with `Ḣ` only
+    // times one vector (`mass_matrix_dot_times`); J̄ from `H` as in the row above.
+    let mut u = [0.0; 7];
+    g.bench_function("nbar_dot_times_translational", |b| {
+        b.iter(|| {
+            arm.forward_velocity(&mut d, black_box(&QD));
+            let p = d.ee_pose.p;
+            arm.point_jacobian_dot(&d, 6, &p, &mut jd);
+            ts.set_jacobian_dot_rows(&jd, &[0, 1, 2]);
+            ts.projector_dot_times(&arm, &d, black_box(&QD), &mut u);
+            black_box(&u);
+        })
+    });
     let mut integ = sim::integrator::Integrator::new(sim::integrator::Method::Rk4, 7);
     let mut state = sim::integrator::ArmState::zeros(7);
     state.q.copy_from_slice(&Q);

@@ -312,8 +312,30 @@ impl Proximity {
 pub struct ArmGeometry {
     /// Per collider: (link index, world a, world b, radius).
     capsules: Vec<(usize, Vector3<f64>, Vector3<f64>, f64)>,
+    /// Per collider, its bounds for the broad phase (refreshed with the capsules).
+    bounds: Vec<CapsuleBound>,
     local: Vec<(usize, Vector3<f64>, Vector3<f64>, f64)>,
     links: usize,
+}
+
+/// A capsule's bounds, computed once per pose rather than once per obstacle tested: the
+/// segment's box (grown by the radius and the cut-off when tested) and a ball around the
+/// whole capsule.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct CapsuleBound {
+    /// Corners of the core segment's box (world).
+    pub(crate) lo: Vector3<f64>,
+    pub(crate) hi: Vector3<f64>,
+    /// The ball: centre (the segment's middle) and radius (half the segment plus the
+    /// capsule's).
+    pub(crate) c: Vector3<f64>,
+    pub(crate) r: f64,
+}
+
+impl CapsuleBound {
+    fn of(a: &Vector3<f64>, b: &Vector3<f64>, r: f64) -> Self {
+        Self { lo: a.inf(b), hi: a.sup(b), c: 0.5 * (a + b), r: 0.5 * (b - a).norm() + r }
+    }
 }
 
 impl ArmGeometry {
@@ -326,15 +348,17 @@ impl ArmGeometry {
                 local.push((i, c.a, c.b, c.radius_m));
             }
         }
-        Self { capsules: local.clone(), local, links: model.dof() }
+        let bounds = local.iter().map(|c| CapsuleBound::of(&c.1, &c.2, c.3)).collect();
+        Self { capsules: local.clone(), bounds, local, links: model.dof() }
     }
 
     /// Move the capsules to the link poses of `data` (after forward kinematics).
     pub fn update(&mut self, data: &ArmData) {
-        for (w, l) in self.capsules.iter_mut().zip(&self.local) {
+        for ((w, l), bound) in self.capsules.iter_mut().zip(&self.local).zip(&mut self.bounds) {
             let pose = &data.link_pose[l.0];
             w.1 = pose.transform_point(&l.1);
             w.2 = pose.transform_point(&l.2);
+            *bound = CapsuleBound::of(&w.1, &w.2, w.3);
         }
     }
 

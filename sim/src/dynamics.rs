@@ -10,7 +10,7 @@
 //!
 //! All recursions run in world coordinates on spatial vectors ([`crate::spatial`]).
 
-use nalgebra::{DMatrix, Matrix6xX};
+use nalgebra::{DMatrix, DVector, Matrix6xX};
 
 use crate::kinematics::ArmData;
 use crate::linalg::{NotPositiveDefinite, cholesky_in_place, cholesky_solve_in_place};
@@ -151,6 +151,39 @@ impl ArmModel {
         }
     }
 
+    /// `Ḣ z` into `out` (first `n` entries) without forming `Ḣ`: the time derivative, along
+    /// the joint velocities of the last [`ArmModel::forward_velocity`], of `H z` computed as
+    /// inverse dynamics at rest with `q̈ = z`,
+    /// `(H z)_i = S_iᵀ Σ_{k ≥ i} I_k a_k`, `a_k = Σ_{j ≤ k} S_j z_j`; differentiated with
+    /// `Ṡ_j = v_j ×ₘ S_j` and `İ_k a = v_k ×* (I_k a) − I_k (v_k ×ₘ a)`. O(n) spatial-vector
+    /// operations, where [`ArmModel::mass_matrix_dot`] forms the n×n `Ḣ` from 6×6 products;
+    /// the controller needs `Ḣ` only times one vector ([`TaskSpace::projector_dot_times`]).
+    /// Needs [`ArmModel::forward_kinematics`], [`ArmModel::forward_velocity`] and
+    /// [`ArmModel::update_inertias`].
+    pub fn mass_matrix_dot_times(&self, data: &ArmData, z: &[f64], out: &mut [f64]) {
+        let n = self.dof();
+        assert!(z.len() >= n && out.len() >= n, "mass_matrix_dot_times lengths");
+        let mut f = [Force::ZERO; crate::model::MAX_DOF];
+        let mut fd = [Force::ZERO; crate::model::MAX_DOF];
+        let (mut a, mut ad) = (Motion::ZERO, Motion::ZERO);
+        for k in 0..n {
+            let (s, v) = (data.axis[k], data.velocity[k]);
+            a = a.add(&s.scale(z[k]));
+            ad = ad.add(&v.cross_motion(&s).scale(z[k]));
+            let inertia = &data.body_inertia[k];
+            let ia = inertia.apply(&a);
+            f[k] = ia;
+            fd[k] = v.cross_force(&ia).add(&inertia.apply(&ad.sub(&v.cross_motion(&a))));
+        }
+        let (mut total, mut total_d) = (Force::ZERO, Force::ZERO);
+        for i in (0..n).rev() {
+            total = total.add(&f[i]);
+            total_d = total_d.add(&fd[i]);
+            let s = data.axis[i];
+            out[i] = data.velocity[i].cross_motion(&s).dot(&total) + s.dot(&total_d);
+        }
+    }
+
     /// Total mechanical energy (kinetic + potential, J) at the state of the last
     /// [`ArmModel::forward_velocity`] and [`ArmModel::update_inertias`]. Potential energy is
     /// `−m gᵀ c` summed over links (zero at the world origin).
@@ -192,6 +225,8 @@ pub struct TaskSpace {
     jbar_dot: DMatrix<f64>,
     tmp_mm: DMatrix<f64>,
     tmp_nm: DMatrix<f64>,
+    vec_n: DVector<f64>,
+    vec_n2: DVector<f64>,
 }
 
 /// The task Jacobian has lost rank: `J H⁻¹ Jᵀ` is singular.
@@ -225,6 +260,8 @@ impl TaskSpace {
             jbar_dot: DMatrix::zeros(n, m),
             tmp_mm: DMatrix::zeros(m, m),
             tmp_nm: DMatrix::zeros(n, m),
+            vec_n: DVector::zeros(n),
+            vec_n2: DVector::zeros(n),
         }
     }
 
@@ -249,6 +286,19 @@ impl TaskSpace {
     /// `J̄ = H⁻¹Jᵀ(JH⁻¹Jᵀ)⁻¹` (eq. (36)) and `N̄ = I − J̄J`, from `data.mass_chol`
     /// ([`ArmModel::factor_mass_matrix`]) and `self.jac`.
     pub fn dynamically_consistent_inverse(&mut self, data: &ArmData) -> Result<(), TaskSpaceError> {
+        self.inverse_and_inertia(data)?;
+        // N̄ = I − J̄ J
+        self.nbar.gemm(-1.0, &self.jbar, &self.jac, 0.0);
+        for i in 0..self.n {
+            self.nbar[(i, i)] += 1.0;
+        }
+        Ok(())
+    }
+
+    /// `J̄` (eq. (36)) and `Λ` only, not the n×n `N̄`: for a caller that applies `N̄` to
+    /// vectors ([`TaskSpace::projector_times`], [`TaskSpace::projector_transpose_times`],
+    /// [`TaskSpace::projector_dot_times`]), as the controller does.
+    pub fn inverse_and_inertia(&mut self, data: &ArmData) -> Result<(), TaskSpaceError> {
         let (n, m) = (self.n, self.m);
         // X = H⁻¹ Jᵀ
         for r in 0..m {
@@ -270,12 +320,73 @@ impl TaskSpace {
         }
         // J̄ = X Λ
         self.jbar.gemm(1.0, &self.x, &self.lambda, 0.0);
-        // N̄ = I − J̄ J
-        self.nbar.gemm(-1.0, &self.jbar, &self.jac, 0.0);
-        for i in 0..n {
-            self.nbar[(i, i)] += 1.0;
-        }
         Ok(())
+    }
+
+    /// `N̄ v = v − J̄ (J v)` into `out`, O(nm). Needs [`TaskSpace::inverse_and_inertia`].
+    pub fn projector_times(&self, v: &[f64], out: &mut [f64]) {
+        let (n, m) = (self.n, self.m);
+        let mut w = [0.0; 6];
+        for (r, w) in w.iter_mut().enumerate().take(m) {
+            *w = (0..n).map(|c| self.jac[(r, c)] * v[c]).sum();
+        }
+        for i in 0..n {
+            out[i] = v[i] - (0..m).map(|r| self.jbar[(i, r)] * w[r]).sum::<f64>();
+        }
+    }
+
+    /// `N̄ᵀ v = v − Jᵀ (J̄ᵀ v)` into `out`, O(nm) (the projection of joint torques, eqs. (52),
+    /// (63)). Needs [`TaskSpace::inverse_and_inertia`].
+    pub fn projector_transpose_times(&self, v: &[f64], out: &mut [f64]) {
+        let (n, m) = (self.n, self.m);
+        let mut w = [0.0; 6];
+        for (r, w) in w.iter_mut().enumerate().take(m) {
+            *w = (0..n).map(|c| self.jbar[(c, r)] * v[c]).sum();
+        }
+        for i in 0..n {
+            out[i] = v[i] - (0..m).map(|r| self.jac[(r, i)] * w[r]).sum::<f64>();
+        }
+    }
+
+    /// `N̄̇ u` into `out` without forming `N̄̇` or `Ḣ` ([`TaskSpace::projector_dot`] forms
+    /// both): with `w = J u` and `y = Λ w`, `N̄̇ u = −(J̄̇ w + J̄ J̇ u)`,
+    /// `J̄̇ w = Ẋ y + X Λ̇ w`, `Λ̇ w = −Λ (J̇ X y + J Ẋ y)` and `Ẋ y = H⁻¹(J̇ᵀ y − Ḣ X y)`, so
+    /// `Ḣ` is needed only times `X y = J̄ w` ([`ArmModel::mass_matrix_dot_times`], O(n)).
+    /// Needs [`TaskSpace::inverse_and_inertia`], `self.jac_dot`, and the kinematics,
+    /// velocities and inertias of `data`.
+    pub fn projector_dot_times(&mut self, model: &ArmModel, data: &ArmData, u: &[f64], out: &mut [f64]) {
+        let (n, m) = (self.n, self.m);
+        assert!(m <= 6 && u.len() >= n && out.len() >= n, "projector_dot_times lengths");
+        let (mut w, mut y, mut jdu, mut t) = ([0.0; 6], [0.0; 6], [0.0; 6], [0.0; 6]);
+        for r in 0..m {
+            w[r] = (0..n).map(|c| self.jac[(r, c)] * u[c]).sum();
+            jdu[r] = (0..n).map(|c| self.jac_dot[(r, c)] * u[c]).sum();
+        }
+        for r in 0..m {
+            y[r] = (0..m).map(|c| self.lambda[(r, c)] * w[c]).sum();
+        }
+        // z = X y (= J̄ w) into vec_n; Ḣ z into vec_n2.
+        for c in 0..n {
+            self.vec_n[c] = (0..m).map(|r| self.x[(c, r)] * y[r]).sum();
+        }
+        model.mass_matrix_dot_times(data, self.vec_n.as_slice(), self.vec_n2.as_mut_slice());
+        // Ẋ y = H⁻¹ (J̇ᵀ y − Ḣ z) into vec_n2.
+        for c in 0..n {
+            self.vec_n2[c] = (0..m).map(|r| self.jac_dot[(r, c)] * y[r]).sum::<f64>() - self.vec_n2[c];
+        }
+        cholesky_solve_in_place(&data.mass_chol, n, &mut self.vec_n2);
+        // t = J̇ z + J Ẋ y; Λ̇ w = −Λ t into y (y is no longer needed).
+        for r in 0..m {
+            t[r] = (0..n).map(|c| self.jac_dot[(r, c)] * self.vec_n[c] + self.jac[(r, c)] * self.vec_n2[c]).sum();
+        }
+        for r in 0..m {
+            y[r] = -(0..m).map(|c| self.lambda[(r, c)] * t[c]).sum::<f64>();
+        }
+        // N̄̇ u = −(Ẋ y + X Λ̇ w + J̄ J̇ u).
+        for i in 0..n {
+            let xl: f64 = (0..m).map(|r| self.x[(i, r)] * y[r] + self.jbar[(i, r)] * jdu[r]).sum();
+            out[i] = -(self.vec_n2[i] + xl);
+        }
     }
 
     /// `N̄̇ = −(J̄̇ J + J̄ J̇)`, with `J̄̇ = Ẋ Λ + X Λ̇`, `Ẋ = H⁻¹(J̇ᵀ − Ḣ X)`,

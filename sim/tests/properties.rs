@@ -158,6 +158,25 @@ proptest! {
             let jq = &jdot * nalgebra::DVector::from_column_slice(qd);
             prop_assert!((Vector3::new(jq[0], jq[1], jq[2]) - lin).norm() < 1e-10);
             prop_assert!((Vector3::new(jq[3], jq[4], jq[5]) - ang).norm() < 1e-10);
+            // The matrix-free products the controller uses equal the formed matrices times a
+            // vector: Ḣ z, N̄ v, N̄ᵀ v and N̄̇ v, for v = q̇ and a vector unrelated to it.
+            for v in [qd.to_vec(), (0..n).map(|i| 0.3 - 0.2 * i as f64 + u[i % u.len()]).collect::<Vec<f64>>()] {
+                let vv = nalgebra::DVector::from_column_slice(&v);
+                let mut got = vec![0.0; n];
+                arm.mass_matrix_dot_times(&d, &v, &mut got);
+                let want = &d.mass_matrix_dot * &vv;
+                let scale = want.abs().max().max(1.0);
+                prop_assert!((nalgebra::DVector::from_column_slice(&got) - &want).abs().max() < 1e-12 * scale, "{}: Ḣ z", arm.name);
+                for (what, want) in [("N̄ v", &ts.nbar * &vv), ("N̄ᵀ v", ts.nbar.transpose() * &vv), ("N̄̇ v", &ts.nbar_dot * &vv)] {
+                    match what {
+                        "N̄ v" => ts.projector_times(&v, &mut got),
+                        "N̄ᵀ v" => ts.projector_transpose_times(&v, &mut got),
+                        _ => ts.projector_dot_times(&arm, &d, &v, &mut got),
+                    }
+                    let err = (nalgebra::DVector::from_column_slice(&got) - &want).abs().max();
+                    prop_assert!(err < 1e-9 * want.abs().max().max(1.0), "{}: {what} off by {err}", arm.name);
+                }
+            }
             let (j0, hd0, nd0, jd0) = (ts.jac.clone(), d.mass_matrix_dot.clone(), ts.nbar_dot.clone(), ts.jac_dot.clone());
             let step = |s: f64| -> Vec<f64> { q.iter().zip(qd).map(|(a, b)| a + s * b).collect() };
             let mut dd = ArmData::new(&arm);

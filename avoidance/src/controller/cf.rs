@@ -32,15 +32,14 @@ impl Controller {
         model.update_inertias(&mut self.data);
         model.crba(&mut self.data);
         model.factor_mass_matrix(&mut self.data).map_err(|_| ControlError::Dynamics)?;
-        model.mass_matrix_dot(&mut self.data);
         model.ee_jacobian(&self.data, &mut self.jac6);
         let ee = self.data.ee_pose.p;
         model.point_jacobian_dot(&self.data, n - 1, &ee, &mut self.jdot6);
         let rows = self.rows;
         self.ts.set_jacobian_rows(&self.jac6, &rows[..m]);
         self.ts.set_jacobian_dot_rows(&self.jdot6, &rows[..m]);
-        self.ts.dynamically_consistent_inverse(&self.data).map_err(|_| ControlError::Dynamics)?;
-        self.ts.projector_dot(&self.data);
+        // J̄ and Λ; N̄ and N̄̇ are applied to vectors below, never formed (O(nm) each).
+        self.ts.inverse_and_inertia(&self.data).map_err(|_| ControlError::Dynamics)?;
         // h + g
         let zeros = [0.0; MAX_DOF];
         model.rnea(&mut self.data, input.qd, &zeros[..n], Gravity::On, None);
@@ -59,26 +58,28 @@ impl Controller {
         if p.method == Method::Cf && out.status.tracking_error > p.abort_tracking_error {
             self.aborted = true;
         }
-        // φ̇: the null-space optimisation of VF (65), zero otherwise.
-        self.null_space_velocity(input, &p);
-        // ϕ = N̄̇ φ̇ + K_n N̄ (φ̇ − q̇) into tmp_n; then a = ϕ − N̄̇ q̇.
-        for i in 0..n {
-            let mut v = 0.0;
-            for j in 0..n {
-                v += self.ts.nbar_dot[(i, j)] * (self.tmp_n2[j] - input.qd[j])
-                    + p.kn * self.ts.nbar[(i, j)] * (self.tmp_n2[j] - input.qd[j]);
+        // acc = J̄ (ẍ_c − J̇q̇) + N̄ (ϕ − N̄̇ q̇) into qdot; after an abort −K_n q̇.
+        if self.aborted {
+            for i in 0..n {
+                self.qdot[i] = -p.kn * input.qd[i];
             }
-            self.tmp_n[i] = v;
-        }
-        // acc = J̄ (ẍ_c − J̇q̇) + N̄ (ϕ − N̄̇ q̇)
-        for i in 0..n {
-            let task: f64 = if self.aborted { 0.0 } else { (0..m).map(|r| self.ts.jbar[(i, r)] * self.row[r]).sum() };
-            let null: f64 = if self.aborted {
-                -p.kn * input.qd[i]
-            } else {
-                (0..n).map(|j| self.ts.nbar[(i, j)] * self.tmp_n[j]).sum()
-            };
-            self.qdot[i] = task + null;
+        } else {
+            // φ̇: the null-space optimisation of VF (65), zero otherwise; u = φ̇ − q̇ in tmp_n2.
+            self.null_space_velocity(input, &p);
+            for i in 0..n {
+                self.tmp_n2[i] -= input.qd[i];
+            }
+            // ϕ − N̄̇ q̇ = N̄̇ u + K_n N̄ u (φ̈ = 0) into tmp_n.
+            let (ts, data) = (&mut self.ts, &self.data);
+            ts.projector_dot_times(&self.model, data, self.tmp_n2.as_slice(), self.tmp_n.as_mut_slice());
+            ts.projector_times(self.tmp_n2.as_slice(), self.qdot.as_mut_slice());
+            for i in 0..n {
+                self.tmp_n[i] += p.kn * self.qdot[i];
+            }
+            ts.projector_times(self.tmp_n.as_slice(), self.qdot.as_mut_slice());
+            for i in 0..n {
+                self.qdot[i] += (0..m).map(|r| ts.jbar[(i, r)] * self.row[r]).sum::<f64>();
+            }
         }
         // τ = H acc + h + g
         for i in 0..n {
@@ -90,13 +91,13 @@ impl Controller {
         let any = self.virtual_forces(input, out, &p);
         let model = &self.model;
         if any {
+            if self.aborted {
+                self.tmp_n.copy_from(&self.tau_o);
+            } else {
+                self.ts.projector_transpose_times(self.tau_o.as_slice(), self.tmp_n.as_mut_slice());
+            }
             for i in 0..n {
-                let v: f64 = if self.aborted {
-                    self.tau_o[i]
-                } else {
-                    (0..n).map(|j| self.ts.nbar[(j, i)] * self.tau_o[j]).sum()
-                };
-                out.command[i] += v;
+                out.command[i] += self.tmp_n[i];
             }
         }
         out.mode = CommandMode::Torque;

@@ -37,13 +37,13 @@ impl Controller {
     pub(super) fn null_space_velocity(&mut self, input: &StepInput, p: &Gains) {
         let model = &self.model;
         let n = model.dof();
+        if p.method != Method::Vf || p.null_space_kp <= 0.0 {
+            self.tmp_n2.fill(0.0);
+            return;
+        }
         for (i, j) in model.joints.iter().enumerate() {
             let l = &j.limits;
-            self.tmp_n2[i] = if p.method == Method::Vf
-                && p.null_space_kp > 0.0
-                && l.q_max_rad.is_finite()
-                && l.q_min_rad.is_finite()
-            {
+            self.tmp_n2[i] = if l.q_max_rad.is_finite() && l.q_min_rad.is_finite() {
                 let mid = 0.5 * (l.q_max_rad + l.q_min_rad);
                 let half = 0.5 * (l.q_max_rad - l.q_min_rad);
                 -p.null_space_kp * (input.q[i] - mid) / (half * half)

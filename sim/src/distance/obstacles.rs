@@ -8,7 +8,7 @@
 
 use nalgebra::Vector3;
 
-use super::{ArmGeometry, Hit, ObstacleSet, Other, Prepared, PreparedObstacle, Proximity};
+use super::{ArmGeometry, CapsuleBound, Hit, ObstacleSet, Other, Prepared, PreparedObstacle, Proximity};
 use super::{aabb_overlap, capsule_capsule, parry_contact};
 
 /// Append to `out` one [`Proximity`] per (link, obstacle) pair closer than `cutoff_m`
@@ -39,24 +39,25 @@ pub fn each_arm_obstacle_proximity(
         let link = caps[first].0;
         let end = first + caps[first..].iter().take_while(|c| c.0 == link).count();
         let group = &caps[first..end];
+        let bounds = &arm.bounds[first..end];
         let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
         // The boxes grow by the cut-off, never shrink: a lowered one may be negative (the
         // nearest pairs penetrate), and a box shrunk by it could miss a deeper penetration.
-        for &(_, a, b, r) in group {
+        for (&(_, _, _, r), bound) in group.iter().zip(bounds) {
             let m = r + cut_m.max(0.0);
-            lo = lo.inf(&a.inf(&b).add_scalar(-m));
-            hi = hi.sup(&a.sup(&b).add_scalar(m));
+            lo = lo.inf(&bound.lo.add_scalar(-m));
+            hi = hi.sup(&bound.hi.add_scalar(m));
         }
         if group.len() == 1 && obstacles.index.is_none() {
             // One capsule and a short list: a tight loop of the box test, the bounding sphere
             // and the exact query (the visitor below costs 2–3× as much per pair here).
             let (_, a, b, r) = group[0];
-            let ball = Ball::around(&a, &b, r);
+            let bound = &bounds[0];
             for (k, o) in obstacles.items.iter().enumerate() {
                 let prune_m = cut_m.max(0.0);
                 let m = r + prune_m;
-                if !aabb_overlap(&a.inf(&b).add_scalar(-m), &a.sup(&b).add_scalar(m), &o.aabb_min, &o.aabb_max)
-                    || ball.farther(o, prune_m)
+                if !aabb_overlap(&bound.lo.add_scalar(-m), &bound.hi.add_scalar(m), &o.aabb_min, &o.aabb_max)
+                    || farther(bound, o, prune_m)
                 {
                     continue;
                 }
@@ -69,7 +70,7 @@ pub fn each_arm_obstacle_proximity(
         }
         let mut visit = |k: usize| {
             let o = &obstacles.items[k];
-            if let Some(p) = link_obstacle(link, group, k, o, cut_m) {
+            if let Some(p) = link_obstacle(link, group, bounds, k, o, cut_m) {
                 cut_m = f(p).min(cut_m);
             }
         };
@@ -85,25 +86,13 @@ pub fn each_arm_obstacle_proximity(
     }
 }
 
-/// A ball around a capsule: its centre and radius (half the segment plus the capsule's).
-struct Ball {
-    c: Vector3<f64>,
-    r: f64,
-}
-
-impl Ball {
-    fn around(a: &Vector3<f64>, b: &Vector3<f64>, r: f64) -> Self {
-        Self { c: 0.5 * (a + b), r: 0.5 * (b - a).norm() + r }
-    }
-
-    /// Whether obstacle `o` is at least `cut_m` away from the capsule for sure: the two
-    /// balls are (a lower bound of the distance, a squared comparison: no root, no
-    /// division).
-    #[inline]
-    fn farther(&self, o: &PreparedObstacle, cut_m: f64) -> bool {
-        let reach = cut_m + self.r + o.bound_r;
-        (o.bound_c - self.c).norm_squared() >= reach * reach
-    }
+/// Whether obstacle `o` is at least `cut_m` away from the capsule of `bound` for sure: the
+/// two bounding balls are (a lower bound of the distance, a squared comparison: no root, no
+/// division).
+#[inline]
+fn farther(bound: &CapsuleBound, o: &PreparedObstacle, cut_m: f64) -> bool {
+    let reach = cut_m + bound.r + o.bound_r;
+    (o.bound_c - bound.c).norm_squared() >= reach * reach
 }
 
 /// The exact distance of the capsule `a`–`b` of radius `r` to obstacle `o`, if below
@@ -125,6 +114,7 @@ fn exact(a: &Vector3<f64>, b: &Vector3<f64>, r: f64, o: &PreparedObstacle, cutof
 fn link_obstacle(
     link: usize,
     group: &[(usize, Vector3<f64>, Vector3<f64>, f64)],
+    bounds: &[CapsuleBound],
     k: usize,
     o: &PreparedObstacle,
     cutoff_m: f64,
@@ -132,16 +122,17 @@ fn link_obstacle(
     let mut best: Option<Hit> = None;
     // The broad tests prune with a cut-off of at least zero (see the link's box above).
     let prune_m = cutoff_m.max(0.0);
-    for &(_, a, b, r) in group {
+    for (&(_, a, b, r), bound) in group.iter().zip(bounds) {
+        // The bounding balls' distance is a lower bound of the obstacle's: far ones end here
+        // (tested first: cheaper than the box, and it rejects more of them).
+        if farther(bound, o, prune_m) {
+            continue;
+        }
         if group.len() > 1 {
             let m = r + prune_m;
-            if !aabb_overlap(&a.inf(&b).add_scalar(-m), &a.sup(&b).add_scalar(m), &o.aabb_min, &o.aabb_max) {
+            if !aabb_overlap(&bound.lo.add_scalar(-m), &bound.hi.add_scalar(m), &o.aabb_min, &o.aabb_max) {
                 continue;
             }
-        }
-        // The bounding balls' distance is a lower bound of the obstacle's: far ones end here.
-        if Ball::around(&a, &b, r).farther(o, prune_m) {
-            continue;
         }
         if let Some(h) = exact(&a, &b, r, o, cutoff_m)
             && best.is_none_or(|b| h.0 < b.0)
