@@ -53,6 +53,13 @@ pub struct ControllerParams {
     /// Abort distance `d_b` (m): below it the task is aborted and only avoidance acts.
     /// Default 0.02.
     pub d_b_m: f64,
+    /// Stopping horizon of the abort (s): the task is also aborted when a critical point,
+    /// at the speed its link approaches the obstacle now, would come within `d_b` in this
+    /// time (`d + min(ḋ, 0) · t < d_b`, `ḋ` the arm's own velocity along the distance
+    /// vector). An arm does not stop at once: its servo lags the command and its torques
+    /// are bounded, so an abort at `d_b` alone lets a fast link run on into the obstacle
+    /// (issue 14). 0: the paper's rule, distance alone. Default 0.02.
+    pub abort_horizon_s: f64,
     /// Nominal avoiding velocity `v_o` (m/s) of eqs. (17), (32). Default 0.1.
     pub v0_m_s: f64,
     /// Exponent of α_v (18) (2 in the paper; higher gives larger clearance) and order `n` of
@@ -105,6 +112,7 @@ impl Default for ControllerParams {
             d_m_m: 0.2,
             d_i_m: 0.3,
             d_b_m: 0.02,
+            abort_horizon_s: 0.02,
             v0_m_s: 0.1,
             order: 2,
             task_gain_1_s: 20.0,
@@ -153,6 +161,7 @@ impl ControllerParams {
         check("d_i_m", self.d_i_m, fin(self.d_i_m) && self.d_i_m > self.d_m_m, "finite and above d_m_m")?;
         check("order", self.order as f64, (1..=8).contains(&self.order), "an integer from 1 to 8")?;
         for (name, v) in [
+            ("abort_horizon_s", self.abort_horizon_s),
             ("v0_m_s", self.v0_m_s),
             ("task_gain_1_s", self.task_gain_1_s),
             ("joint_gain_1_s", self.joint_gain_1_s),

@@ -181,4 +181,53 @@ fn bad_inputs_are_rejected() {
             .contains("d_b_m")
     );
     assert!(ControllerParams { kn_1_s: f64::NAN, ..ControllerParams::default() }.validate().is_err());
+    for bad in [-0.01, f64::NAN, f64::INFINITY] {
+        let e = ControllerParams { abort_horizon_s: bad, ..ControllerParams::default() }.validate().unwrap_err();
+        assert_eq!(e.name, "abort_horizon_s", "{bad}");
+    }
+}
+
+/// The stopping horizon of the abort (issue 14): a link closing on the obstacle fast enough
+/// to reach `d_b` within `abort_horizon_s` aborts the task though it is still outside
+/// `d_b`; the same link moving away does not, nor does either with the horizon 0 (the
+/// paper's rule, distance alone).
+#[test]
+fn the_abort_looks_ahead_by_the_stopping_horizon_at_the_closing_speed() {
+    let (arm, d, set) = setup();
+    let base = ControllerParams { d_b_m: 0.01, ..params(Method::Ap) };
+    let at_rest = step(&arm, &d, &set, base.clone(), Vector3::zeros(), &[0.0; 4]);
+    let d0 = at_rest.status.min_distance_m;
+    assert!(!at_rest.status.aborted && d0 > 0.03, "{d0}");
+    // Joint 2 (index 1) turns link 2 towards or away from the obstacle beside it.
+    let mut closing = Vec::new();
+    for sign in [1.0, -1.0] {
+        let qd = [0.0, sign * 1.0, 0.0, 0.0];
+        // Which way closes: the distance a moment later, from a step at the moved angles.
+        let q1: Vec<f64> = Q.iter().zip(&qd).map(|(q, v)| q + v * 1e-3).collect();
+        let mut c = Controller::new(arm.clone(), base.clone()).unwrap();
+        let mut out = StepOutput::with_capacity(64);
+        let input = StepInput {
+            t_s: 0.0,
+            q: &q1,
+            qd: &[0.0; 4],
+            obstacles: &set,
+            other_arms: &[],
+            bumpers: &[],
+            contact_points: &[],
+            target: TaskTarget::None,
+        };
+        c.step(&input, &mut out).unwrap();
+        let speed_m_s = (d0 - out.status.min_distance_m) / 1e-3;
+        // Horizon long enough to reach d_b at this speed when closing, and none.
+        let horizon = ControllerParams { abort_horizon_s: 2.0 * (d0 - 0.01) / speed_m_s.abs(), ..base.clone() };
+        let with = step(&arm, &d, &set, horizon, Vector3::zeros(), &qd).status.aborted;
+        let without =
+            step(&arm, &d, &set, ControllerParams { abort_horizon_s: 0.0, ..base.clone() }, Vector3::zeros(), &qd)
+                .status
+                .aborted;
+        assert!(!without, "sign {sign}: aborted outside d_b without a horizon");
+        assert_eq!(with, speed_m_s > 0.0, "sign {sign}: closing at {speed_m_s} m/s, aborted {with}");
+        closing.push(speed_m_s > 0.0);
+    }
+    assert_ne!(closing[0], closing[1], "one direction closes, the other opens");
 }

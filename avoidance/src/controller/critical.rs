@@ -1,6 +1,7 @@
 //! Critical points: the points of the arm nearest to each obstacle and to each link of the
-//! other arms within `d_i` (Fig. 1), their distance vectors `n_o`, the `d_b` abort, and the
-//! reduced Jacobians `J_do = n_oᵀ J_o` of eq. (15).
+//! other arms within `d_i` (Fig. 1), their distance vectors `n_o`, the `d_b` abort (with its
+//! stopping horizon: [`crate::ControllerParams::abort_horizon_s`]), and the reduced
+//! Jacobians `J_do = n_oᵀ J_o` of eq. (15).
 
 use nalgebra::Vector3;
 use sim::distance::{Other, Proximity, arm_arm_proximities, each_arm_obstacle_proximity};
@@ -56,7 +57,15 @@ impl Controller {
         }
         let min = crit.iter().map(|c| c.distance_m).fold(f64::INFINITY, f64::min);
         out.status.min_distance_m = min;
-        if sensing && min < self.params.d_b_m {
+        // The abort: a point inside d_b, or one that would reach it within the stopping
+        // horizon at its link's present approach speed (the velocities of the last
+        // forward_velocity; the obstacle's own motion is not known to the step).
+        let horizon_s = self.params.abort_horizon_s;
+        let predicted = crit.iter().fold(min, |m, c| {
+            let approach = c.normal.dot(&self.data.velocity[c.link].point_velocity(&c.point_robot)).min(0.0);
+            m.min(c.distance_m + approach * horizon_s)
+        });
+        if sensing && predicted < self.params.d_b_m {
             self.aborted = true;
         }
     }
