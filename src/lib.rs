@@ -21,6 +21,7 @@ pub mod relay_cmd;
 pub mod scenario_cmd;
 pub mod soak_cmd;
 pub mod status_cmd;
+pub mod suite_cmd;
 pub mod up;
 
 use anyhow::Context;

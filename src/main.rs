@@ -6,7 +6,7 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use veer::{
     bench_cmd, calibrate_cmd, certs_cmd, model_cmd, relay_cmd, runtime, scenario_cmd, service, soak_cmd, status_cmd,
-    with_console,
+    suite_cmd, with_console,
 };
 
 /// On-line obstacle avoidance for redundant robot arms (Žlajpah & Petrič).
@@ -76,6 +76,9 @@ enum Command {
     Bench(bench_cmd::BenchArgs),
     /// Scenarios: the paper's figures and experiments, run headless in simulated time.
     Scenario(scenario_cmd::ScenarioArgs),
+    /// The randomized benchmark suite: cases nobody tuned, every method on each (tables,
+    /// plots, and every case as a scenario file).
+    Suite(suite_cmd::SuiteArgs),
     /// The webcam's table calibration: image points ↔ table points (clicked or colour
     /// markers) → a homography saved as TOML, with its reprojection error.
     Calibrate(calibrate_cmd::CalibrateArgs),
@@ -112,6 +115,7 @@ fn main() -> ExitCode {
         Command::Model(args) => model_cmd::run(args),
         Command::Bench(args) => bench_cmd::run(args),
         Command::Scenario(args) => scenario_cmd::run(args),
+        Command::Suite(args) => suite_cmd::run(args),
         Command::Calibrate(args) => calibrate_cmd::run(args),
         Command::Status(args) => status_cmd::run(args),
         Command::Certs(args) => certs_cmd::run(args),

@@ -3,32 +3,14 @@
 //!
 //! "No closer" allows what no controller can take back: the servo follows a new command
 //! with a lag (the simulator's velocity loop, 200 1/s), so a link closing at speed `v` when
-//! the abort fires runs on a little; the bound is `v` times one control period.
+//! the abort fires runs on a little; the bound is `v` times one control period
+//! (`scenario::suite::stats::closer_after_abort`, which the suite applies to every case).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
 
 use scenario::Scenario;
 use scenario::catalog::load;
-
-/// Around the abort of a run: the smallest link–obstacle distance at the abort step, the
-/// smallest after it (m), the speed at which it was closing over the step before (m/s, ≥ 0)
-/// and the abort time (s); `None` when the run did not abort.
-fn around_abort(s: &Scenario) -> Option<(f64, f64, f64, f64)> {
-    let r = veer::inprocess::run(s, |_| {}).unwrap();
-    let t_abort = r.metrics.abort_time_s?;
-    let series = &r.series;
-    let k = series.t_s.iter().position(|&t| t >= t_abort - 1e-9).expect("abort step in the series");
-    let after = series.min_distance_m[k + 1..].iter().copied().fold(f64::INFINITY, f64::min);
-    let d = &series.min_distance_m;
-    let closing_m_s = ((d[k - 1] - d[k]) / (series.t_s[k] - series.t_s[k - 1])).max(0.0);
-    Some((d[k], after, closing_m_s, t_abort))
-}
-
-/// Whether a run kept the rule: closest after the abort ≥ the distance at it, less one
-/// control period at the closing speed.
-fn kept_clear(s: &Scenario, at: f64, after: f64, closing_m_s: f64) -> bool {
-    after >= at - closing_m_s / s.control_rate_hz
-}
+use scenario::suite::stats::closer_after_abort;
 
 /// The case of the issue: the lab arm tracking the Fig. 4 line with AP (d_m 0.2 m, d_i
 /// 0.3 m, d_b 5 mm, v0 0.1 m/s), a 3 cm sphere at (0.2741, −0.1797, 0) m on the elbow's way.
@@ -42,22 +24,30 @@ fn ap_sphere_0_2741_m0_1797() -> Scenario {
     s
 }
 
+/// (how much closer than allowed a link came after the abort, the smallest distance after
+/// the abort) (m).
+fn after_the_abort(s: &Scenario) -> (f64, f64) {
+    let r = veer::inprocess::run(s, |_| {}).unwrap();
+    let t = r.metrics.abort_time_s.expect("the case aborts");
+    let closer = closer_after_abort(&r, t).unwrap();
+    let k = r.series.t_s.iter().position(|&x| x >= t - 1e-9).unwrap();
+    let after = r.series.min_distance_m[k + 1..].iter().copied().fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "{}: abort at {t:.4} s, {:.4} mm then, {:.4} mm at least after",
+        s.name,
+        r.series.min_distance_m[k] * 1e3,
+        after * 1e3
+    );
+    (closer, after)
+}
+
 #[test]
 fn ap_sphere_0_2741_m0_1797_no_link_closer_after_the_abort() {
     let s = ap_sphere_0_2741_m0_1797();
     assert_eq!(s.controller.abort_horizon_s, 0.02, "the default stopping horizon");
-    let (at, after, closing, t) = around_abort(&s).expect("the case aborts");
-    eprintln!(
-        "abort at {t:.4} s, {:.4} mm closing at {:.4} m/s; closest after it {:.4} mm",
-        at * 1e3,
-        closing,
-        after * 1e3
-    );
-    assert!(
-        kept_clear(&s, at, after, closing),
-        "after the abort at {t} s a link came to {after} m; {at} m at the abort, closing at {closing} m/s"
-    );
-    assert!(at > s.controller.d_b_m, "the abort fired only inside d_b: {at} m");
+    let (closer, after) = after_the_abort(&s);
+    assert_eq!(closer, 0.0, "a link came {closer} m closer after the abort");
+    assert!(after > s.controller.d_b_m, "inside d_b after the abort: {after} m");
 }
 
 /// Without the stopping horizon (the paper's rule) the same case runs into the sphere: what
@@ -66,6 +56,6 @@ fn ap_sphere_0_2741_m0_1797_no_link_closer_after_the_abort() {
 fn ap_sphere_0_2741_m0_1797_without_the_horizon_penetrates() {
     let mut s = ap_sphere_0_2741_m0_1797();
     s.controller.abort_horizon_s = 0.0;
-    let (at, after, closing, _) = around_abort(&s).expect("the case aborts");
-    assert!(after < 0.0 && !kept_clear(&s, at, after, closing), "at the abort {at} m, after {after} m");
+    let (closer, after) = after_the_abort(&s);
+    assert!(after < 0.0 && closer > 0.001, "{closer} m closer, {after} m after");
 }

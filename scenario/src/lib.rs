@@ -25,6 +25,7 @@ pub mod plot;
 pub mod record;
 pub mod spec;
 pub mod stepper;
+pub mod suite;
 
 pub use cell::{HumanSetup, Setup, SetupError, build};
 pub use metrics::{Metrics, RunResult, Series};

@@ -333,3 +333,68 @@ pub fn log_log(
     root.present().map_err(err)?;
     Ok(())
 }
+
+/// Cumulative distributions of `series` (name, values) into `path` (PNG): for each value
+/// `x` of a series, the share of its values ≤ `x`; a dashed vertical line at each of
+/// `marks` (name, x), e.g. contact at 0. Used by `veer suite run` for the minimum distances.
+pub fn cdf(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    series: &[(String, Vec<f64>)],
+    marks: &[(String, f64)],
+) -> PlotResult {
+    register_font();
+    let finite = || series.iter().flat_map(|(_, v)| v.iter()).copied().filter(|x| x.is_finite());
+    let (x0, x1) = finite()
+        .chain(marks.iter().map(|m| m.1))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    if !(x0.is_finite() && x1.is_finite()) {
+        return Err(format!("{title}: no finite values to plot"));
+    }
+    let pad = ((x1 - x0) * 0.05).max(1e-3);
+    let root = BitMapBackend::new(path, (1000, 640)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0 - pad..x1 + pad, 0.0..1.02)
+        .map_err(err)?;
+    chart.configure_mesh().x_desc(x_desc).y_desc("share of cases ≤ x").draw().map_err(err)?;
+    for (k, (name, v)) in series.iter().enumerate() {
+        let c = CURVES[k % CURVES.len()];
+        let mut v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        let n = v.len() as f64;
+        let mut steps = vec![(x0 - pad, 0.0)];
+        for (i, x) in v.iter().enumerate() {
+            steps.push((*x, i as f64 / n));
+            steps.push((*x, (i + 1) as f64 / n));
+        }
+        steps.push((x1 + pad, 1.0));
+        chart
+            .draw_series(LineSeries::new(steps, c.stroke_width(2)))
+            .map_err(err)?
+            .label(format!("{name} ({} cases)", v.len()))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+    }
+    for (name, x) in marks {
+        let c = RGBColor(120, 120, 120);
+        chart
+            .draw_series(DashedLineSeries::new(vec![(*x, 0.0), (*x, 1.02)], 6, 4, c.into()))
+            .map_err(err)?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}

@@ -1,0 +1,95 @@
+//! System tests of `veer suite run` (issue 14): the real binary draws cases, runs every
+//! applicable method on each, writes the tables, the plot and the case files; a case file
+//! reruns alone to the same result, and a seed always draws the same case.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
+
+mod common;
+
+use std::path::Path;
+
+use common::veer;
+use serde_json::Value;
+
+fn suite(out: &Path, args: &[&str]) -> String {
+    let o = veer().args(["suite", "run"]).args(args).arg("--out").arg(out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "veer suite run {args:?}: {err}");
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn outcomes(out: &Path, family: &str) -> Vec<Value> {
+    let v: Value = serde_json::from_slice(&std::fs::read(out.join(family).join("outcomes.json")).unwrap()).unwrap();
+    v.as_array().unwrap().clone()
+}
+
+/// An outcome without its step time (wall clock: differs run to run).
+fn deterministic(o: &Value) -> Value {
+    let mut o = o.clone();
+    o.as_object_mut().unwrap().remove("step_p99_us");
+    o
+}
+
+#[test]
+fn the_suite_writes_tables_plots_and_cases_that_rerun_alone() {
+    let out = common::tmp("suite", "run");
+    let stdout = suite(&out, &["planar", "dual-lwr", "--seeds", "2", "--jobs", "2"]);
+    // Every applicable method of each family has a row, in the table printed and written.
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    for (family, methods) in
+        [("planar", &["EX", "AP", "PT", "CF", "TF", "VF"][..]), ("dual-lwr", &["EX", "AP", "PT"][..])]
+    {
+        for m in methods {
+            let row = format!("| {family} | {m} | all | 2 |");
+            assert!(md.contains(&row) && stdout.contains(&row), "no row `{row}` in\n{md}");
+        }
+    }
+    let rows: Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert!(rows.as_array().unwrap().iter().all(|r| r["cases"].as_u64().unwrap() >= 1));
+    let png = std::fs::read(out.join("planar").join("min-distance.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 1000);
+    let planar = outcomes(&out, "planar");
+    assert_eq!(planar.len(), 2 * 6);
+    assert_eq!(outcomes(&out, "dual-lwr").len(), 2 * 3);
+    // Every kept case hit something without avoidance, so CF (which senses nothing) hits it.
+    for o in planar.iter().filter(|o| o["method"] == "CF") {
+        assert_eq!(o["collided"], true, "{o}");
+    }
+    // A case file reruns alone to the outcome the suite recorded.
+    let o = planar.iter().find(|o| o["method"] == "AP").unwrap();
+    let file = out.join("planar").join("cases").join(format!("planar-{}-ap.toml", o["seed"]));
+    let rerun = common::tmp("suite", "rerun");
+    let r = veer()
+        .args(["scenario", "run"])
+        .arg(&file)
+        .arg("--out")
+        .arg(&rerun)
+        .args(["--no-plots", "--no-recording"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let m: Value = serde_json::from_slice(&std::fs::read(rerun.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["min_distance_m"], o["min_distance_m"], "{file:?}");
+    assert_eq!(m["aborted"], o["aborted"]);
+    // The same seeds draw the same cases with the same outcomes (one job: another order).
+    let again = common::tmp("suite", "again");
+    suite(&again, &["planar", "--seeds", "2", "--jobs", "1", "--no-plots"]);
+    let a: Vec<Value> = outcomes(&again, "planar").iter().map(deterministic).collect();
+    let b: Vec<Value> = planar.iter().map(deterministic).collect();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn bad_suite_flags_exit_2_naming_the_value() {
+    let out = common::tmp("suite", "bad");
+    for (args, says) in [
+        (&["suite", "run", "nope"][..], "no suite family `nope`"),
+        (&["suite", "run", "--seeds", "0"][..], "--seeds 0"),
+        (&["suite", "run", "--jobs", "0"][..], "--jobs 0"),
+    ] {
+        let o = veer().args(args).arg("--out").arg(&out).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}
