@@ -22,9 +22,11 @@
 //! * **VF**: adds `N̄ᵀ Σ J_o,iᵀ F_o,i` (63), `F_o = α_f f_0 n_o` (60), α_f of (61); optional
 //!   null-space optimisation `φ̇ = H⁻¹ k_p ∇p` (65).
 //!
-//! Distance-based methods latch an abort when any distance falls below `d_b`: the task term
-//! is dropped and only avoidance (and joint damping at torque level) acts. Commands respect
-//! joint position, velocity and torque limits.
+//! Distance-based methods latch an abort when any distance falls below `d_b`, or would within
+//! the stopping horizon at a link's closing speed: the task term is dropped and only
+//! avoidance (and joint damping at torque level) acts. Velocity-level commands respect the
+//! joint position and velocity limits; torque-level commands the torque limits (nothing
+//! bounds the joint velocities there).
 //!
 //! Where each part lives: [`critical`] (critical points, eq. (15)), [`velocity`] (the task
 //! at velocity level, eq. (13), and the velocity limits), [`ex_ap`] (EX and AP), [`pt`]
