@@ -50,12 +50,30 @@ fn ap_sphere_0_2741_m0_1797_no_link_closer_after_the_abort() {
     assert!(after > s.controller.d_b_m, "inside d_b after the abort: {after} m");
 }
 
-/// Without the stopping horizon (the paper's rule) the same case runs into the sphere: what
-/// the test above guards against, so the test can fail.
+/// Without the stopping horizon (the paper's rule, the abort at `d_b` alone) the same case
+/// breaks the rule: the links still move fast when it fires, and the elbow runs on. (With the
+/// escape after an abort it no longer reaches the sphere — 1.5 mm at least — where the
+/// method's own command after the abort ran it 1.4 mm in.) So the test above can fail.
 #[test]
-fn ap_sphere_0_2741_m0_1797_without_the_horizon_penetrates() {
+fn ap_sphere_0_2741_m0_1797_without_the_horizon_runs_on() {
     let mut s = ap_sphere_0_2741_m0_1797();
     s.controller.abort_horizon_s = 0.0;
     let (closer, after) = after_the_abort(&s);
-    assert!(after < 0.0 && closer > 0.001, "{closer} m closer, {after} m after");
+    assert!(closer > 0.001, "{closer} m closer, {after} m after");
+    assert!(after > 0.0, "the escape keeps it out of the sphere: {after} m");
+}
+
+/// Suite case planar 7 with EX (`veer suite run planar --seeds 8`; the file is the suite's):
+/// the lab arm on a circle, a sphere beside the last link and a capsule beside the second.
+/// After the abort, EX's own command (the nearest point's α_v drowning the other) flipped
+/// between the two obstacles every step; the arm shook at twice its velocity limits, came
+/// 10.9 mm closer than at the abort and 2.2 mm into the sphere. With the escape it keeps
+/// 9.0 mm.
+#[test]
+fn planar_7_ex_no_link_closer_after_the_abort() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/planar-7-ex.toml");
+    let s = scenario::catalog::load(path.to_str().unwrap()).unwrap();
+    let (closer, after) = after_the_abort(&s);
+    assert_eq!(closer, 0.0, "a link came {closer} m closer after the abort");
+    assert!(after > 0.0, "{after} m");
 }

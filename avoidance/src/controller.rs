@@ -36,6 +36,7 @@
 
 mod cf;
 mod critical;
+mod escape;
 mod ex_ap;
 mod pt;
 mod tf;
@@ -114,6 +115,9 @@ pub struct Controller {
     tmp_n2: DVector<f64>,
     tau_o: DVector<f64>,
     row: DVector<f64>,
+    esc_a: DMatrix<f64>,
+    esc_l: DMatrix<f64>,
+    esc_y: DVector<f64>,
     dist: [f64; MAX_CRITICAL],
     w: [f64; MAX_CRITICAL],
 }
@@ -152,6 +156,9 @@ impl Controller {
             tmp_n2: DVector::zeros(n),
             tau_o: DVector::zeros(n),
             row: DVector::zeros(n),
+            esc_a: DMatrix::zeros(MAX_CRITICAL, MAX_CRITICAL),
+            esc_l: DMatrix::zeros(MAX_CRITICAL, MAX_CRITICAL),
+            esc_y: DVector::zeros(MAX_CRITICAL),
             dist: [0.0; MAX_CRITICAL],
             w: [0.0; MAX_CRITICAL],
             rows,

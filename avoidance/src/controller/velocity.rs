@@ -23,7 +23,12 @@ impl Controller {
         let nearest =
             (0..count).min_by(|&a, &b| out.status.critical[a].distance_m.total_cmp(&out.status.critical[b].distance_m));
         self.qdot.copy_from(&self.tmp_n);
-        self.avoid_velocity(out, &p, cartesian, nearest);
+        if self.aborted {
+            // The task is dropped: every point inside d_m retreats together.
+            self.escape(out, &p);
+        } else {
+            self.avoid_velocity(out, &p, cartesian, nearest);
+        }
         // Limits. EX and AP keep the task velocity and shrink only the avoiding part to the
         // joint velocity limits (so avoidance never slows the task); PT, whose avoidance is
         // the primary task, and a task that alone exceeds the limits, are scaled uniformly.
