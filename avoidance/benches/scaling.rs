@@ -115,8 +115,10 @@ fn geometry(arm: &ArmModel, q: &[f64]) -> (ArmGeometry, Vector3<f64>) {
     (g, d.ee_pose.p)
 }
 
+/// The benchmarked gains: `d_b` 2 mm, below the nearest obstacle's 5 mm, so that the steps
+/// measured are tracking steps, not the escape after an abort (checked at set-up).
 fn params(method: Method) -> ControllerParams {
-    ControllerParams { method, d_m_m: 0.15, d_i_m: D_I_M, ..ControllerParams::default() }
+    ControllerParams { method, d_m_m: 0.15, d_i_m: D_I_M, d_b_m: 0.002, ..ControllerParams::default() }
 }
 
 fn planar(c: &mut Criterion) {
@@ -147,6 +149,7 @@ fn planar(c: &mut Criterion) {
                 },
             };
             ctrl.step(&input, &mut out).expect("step");
+            assert!(!out.status.aborted, "planar {method:?} {n}: the set-up aborts the task");
             g.bench_with_input(BenchmarkId::new(method.label(), n), &n, |b, _| {
                 b.iter(|| ctrl.step(black_box(&input), &mut out).expect("step"))
             });
@@ -188,6 +191,7 @@ fn dual(c: &mut Criterion) {
                         },
                     };
                     ctrls[a].step(black_box(&input), &mut outs[a]).expect("step");
+                    assert!(!outs[a].status.aborted, "dual {method:?} {n}: the set-up aborts arm {a}'s task");
                 }
             };
             both();

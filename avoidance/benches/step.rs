@@ -31,7 +31,7 @@ fn planar(c: &mut Criterion) {
     for method in Method::ALL {
         let mut ctrl = Controller::new(
             arm.clone(),
-            ControllerParams { method, d_m_m: 0.15, d_i_m: 0.25, ..ControllerParams::default() },
+            ControllerParams { method, d_m_m: 0.15, d_i_m: 0.25, d_b_m: 0.002, ..ControllerParams::default() },
         )
         .expect("params");
         let mut out = StepOutput::with_capacity(avoidance::MAX_CRITICAL);
@@ -50,6 +50,7 @@ fn planar(c: &mut Criterion) {
             },
         };
         ctrl.step(&input, &mut out).expect("step");
+        assert!(!out.status.aborted, "{method:?}: the set-up aborts the task (the bench measures tracking steps)");
         g.bench_function(method.label(), |b| b.iter(|| ctrl.step(black_box(&input), &mut out).expect("step")));
     }
     g.finish();
@@ -86,7 +87,7 @@ fn dual(c: &mut Criterion) {
             .map(|a| {
                 Controller::new(
                     a.clone(),
-                    ControllerParams { method, d_m_m: 0.15, d_i_m: 0.3, ..ControllerParams::default() },
+                    ControllerParams { method, d_m_m: 0.15, d_i_m: 0.3, d_b_m: 0.002, ..ControllerParams::default() },
                 )
                 .expect("params")
             })
@@ -111,6 +112,7 @@ fn dual(c: &mut Criterion) {
                     },
                 };
                 ctrls[a].step(black_box(&input), &mut outs[a]).expect("step");
+                assert!(!outs[a].status.aborted, "{method:?}: the set-up aborts arm {a}'s task");
             }
         };
         both();

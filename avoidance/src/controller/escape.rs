@@ -1,6 +1,8 @@
 //! After an abort (velocity level): the escape. Every critical point inside `d_m` retreats
 //! along its distance vector at `v_o` together — the damped least-squares solution of the
-//! stacked reduced Jacobians (15), `q̇ = J_sᵀ (J_s J_sᵀ + μ² I)⁻¹ v_o 1` — rather than each
+//! stacked reduced Jacobians (15), `q̇ = (J_sᵀ J_s + μ² I)⁻¹ J_sᵀ y` (the same as
+//! `J_sᵀ (J_s J_sᵀ + μ² I)⁻¹ y`, but an n×n system however many points), with
+//! `y_a = (1 + α_v,a) v_o` — rather than each
 //! method's own sum, in which the nearest point's α_v (18), thousands at a few millimetres,
 //! drowns the others: with obstacles on two links the command then flipped towards one and
 //! the other every step, the arm shook at twice its velocity limits and ran into one of them
@@ -32,24 +34,24 @@ impl Controller {
         if m == 0 {
             return;
         }
-        // A = J_s J_sᵀ + μ² I (m×m), y_a = (1 + α_v,a) v_o: every point at least at v_o, the
-        // nearest fastest; the limits below scale the whole escape, so the rows keep their
-        // proportions (a far point still does not close while the nearest one retreats).
+        // A = J_sᵀ J_s + μ² I (n×n), b = J_sᵀ y, y_a = (1 + α_v,a) v_o: every point at least
+        // at v_o, the nearest fastest; the limits after this scale the whole escape, so the
+        // rows keep their proportions (a far point still does not close while the nearest
+        // one retreats).
         let mu2 = p.damping_1d * p.damping_1d;
-        for a in 0..m {
-            for b in 0..=a {
-                let v: f64 = (0..n).map(|i| self.jdo[(rows[a], i)] * self.jdo[(rows[b], i)]).sum();
-                self.esc_a[(a, b)] = v + if a == b { mu2 } else { 0.0 };
-                self.esc_a[(b, a)] = self.esc_a[(a, b)];
+        for i in 0..n {
+            for j in 0..=i {
+                let v: f64 = rows[..m].iter().map(|&k| self.jdo[(k, i)] * self.jdo[(k, j)]).sum();
+                self.esc_a[(i, j)] = v + if i == j { mu2 } else { 0.0 };
+                self.esc_a[(j, i)] = self.esc_a[(i, j)];
             }
-            self.esc_y[a] = (1.0 + out.status.critical[rows[a]].activation) * p.v0;
+            self.qdot[i] =
+                rows[..m].iter().map(|&k| self.jdo[(k, i)] * (1.0 + out.status.critical[k].activation) * p.v0).sum();
         }
-        if cholesky_in_place(&self.esc_a, &mut self.esc_l, m).is_err() {
+        if cholesky_in_place(&self.esc_a, &mut self.esc_l, n).is_err() {
+            self.qdot.fill(0.0);
             return;
         }
-        cholesky_solve_in_place(&self.esc_l, m, &mut self.esc_y);
-        for i in 0..n {
-            self.qdot[i] = (0..m).map(|a| self.jdo[(rows[a], i)] * self.esc_y[a]).sum();
-        }
+        cholesky_solve_in_place(&self.esc_l, n, &mut self.qdot);
     }
 }

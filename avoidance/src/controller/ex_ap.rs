@@ -19,6 +19,9 @@ impl Controller {
             self.dist[k] = out.status.critical[k].distance_m;
         }
         gains::weights(&self.dist[..count], p.d_i, &mut self.w[..count]);
+        // AP's Σ J_do,k# ẋ_o,k, summed here and projected by N once after the loop (N is
+        // linear: one n×n product instead of one per critical point).
+        self.tmp_n2.fill(0.0);
         for k in 0..count {
             let use_it = match p.multi {
                 MultiObstacle::WeightedSum => true,
@@ -58,20 +61,19 @@ impl Controller {
                 if xo == 0.0 {
                     continue;
                 }
-                // N J_do# ẋ_o, J_do# = J_doᵀ / (J_do J_doᵀ)
+                // J_do# ẋ_o, J_do# = J_doᵀ / (J_do J_doᵀ)
                 let s: f64 =
                     (0..n).map(|i| self.jdo[(k, i)] * self.jdo[(k, i)]).sum::<f64>() + p.damping_1d * p.damping_1d;
                 for i in 0..n {
-                    self.tmp_n2[i] = self.jdo[(k, i)] * xo / s;
+                    self.tmp_n2[i] += self.jdo[(k, i)] * xo / s;
                 }
-                for i in 0..n {
-                    let v: f64 = if cartesian {
-                        (0..n).map(|j| self.nproj[(i, j)] * self.tmp_n2[j]).sum()
-                    } else {
-                        self.tmp_n2[i]
-                    };
-                    self.qdot[i] += v;
-                }
+            }
+        }
+        if p.method == Method::Ap {
+            for i in 0..n {
+                let v: f64 =
+                    if cartesian { (0..n).map(|j| self.nproj[(i, j)] * self.tmp_n2[j]).sum() } else { self.tmp_n2[i] };
+                self.qdot[i] += v;
             }
         }
     }
