@@ -30,9 +30,10 @@
 //!
 //! Where each part lives: [`critical`] (critical points, eq. (15)), [`velocity`] (the task
 //! at velocity level, eq. (13), and the velocity limits), [`ex_ap`] (EX and AP), [`pt`]
-//! (PT), [`cf`] (the torque controller (37) that CF is, and the torque limits), [`tf`]
-//! (bumper forces) and [`vf`] (proximity forces and the null-space optimisation). The one
-//! place that dispatches on the method is `avoid_velocity` / `virtual_forces` below.
+//! (PT), [`escape`] (the velocity level after an abort), [`cf`] (the torque controller (37)
+//! that CF is, and the torque limits), [`tf`] (bumper forces) and [`vf`] (proximity forces
+//! and the null-space optimisation). The one place that dispatches on the method is
+//! `avoid_velocity` / `virtual_forces` below.
 
 mod cf;
 mod critical;
