@@ -44,7 +44,7 @@ fn after_the_abort(s: &Scenario) -> (f64, f64) {
 #[test]
 fn ap_sphere_0_2741_m0_1797_no_link_closer_after_the_abort() {
     let s = ap_sphere_0_2741_m0_1797();
-    assert_eq!(s.controller.abort_horizon_s, 0.02, "the default stopping horizon");
+    assert_eq!(s.controller.abort_horizon(), 0.02, "the velocity level's default stopping horizon");
     let (closer, after) = after_the_abort(&s);
     assert_eq!(closer, 0.0, "a link came {closer} m closer after the abort");
     assert!(after > s.controller.d_b_m, "inside d_b after the abort: {after} m");
@@ -57,7 +57,7 @@ fn ap_sphere_0_2741_m0_1797_no_link_closer_after_the_abort() {
 #[test]
 fn ap_sphere_0_2741_m0_1797_without_the_horizon_runs_on() {
     let mut s = ap_sphere_0_2741_m0_1797();
-    s.controller.abort_horizon_s = 0.0;
+    s.controller.abort_horizon_s = Some(0.0);
     let (closer, after) = after_the_abort(&s);
     assert!(closer > 0.001, "{closer} m closer, {after} m after");
     assert!(after > 0.0, "the escape keeps it out of the sphere: {after} m");
@@ -76,4 +76,38 @@ fn planar_7_ex_no_link_closer_after_the_abort() {
     let (closer, after) = after_the_abort(&s);
     assert_eq!(closer, 0.0, "a link came {closer} m closer after the abort");
     assert!(after > 0.0, "{after} m");
+}
+
+/// Suite case planar 0 with VF (`veer suite run planar --seeds 30`, feasible): the lab arm
+/// (80 times heavier, as in Fig. 12) closes on a sphere at ~0.3 m/s; the task aborts 9 mm
+/// out. VF's abort used to leave its proximity forces acting unprojected with joint damping
+/// of K_n: the forces, thousands of newtons a few millimetres out, flung the arm in and out
+/// of the sphere, 20.9 mm deep. Now VF escapes as the velocity level does (the escape followed
+/// at K_v), and the torque level's default stopping horizon is 60 ms: an arm whose torques
+/// are bounded needs more than the 20 ms that suffice at the velocity level to stop. It aborts 20.6 mm out and
+/// keeps 18.1 mm: still 1.4 mm closer than the rule allows (the momentum at the torque
+/// limits), which this test bounds; the rule itself is not met here yet (issue 14).
+#[test]
+fn planar_0_vf_keeps_clear_after_the_abort() {
+    let s = planar_0_vf();
+    assert_eq!(s.controller.abort_horizon(), 0.06, "the torque level's default stopping horizon");
+    let (closer, after) = after_the_abort(&s);
+    assert!(closer < 0.0016, "a link came {closer} m closer after the abort");
+    assert!(after > 0.015, "{after} m after the abort");
+}
+
+/// The same case with the 20 ms horizon of before: even with the escape, the arm at its
+/// torque limits cannot stop in what is left, and it enters the sphere. So the test above
+/// can fail.
+#[test]
+fn planar_0_vf_with_a_20_ms_horizon_still_runs_in() {
+    let mut s = planar_0_vf();
+    s.controller.abort_horizon_s = Some(0.02);
+    let (closer, after) = after_the_abort(&s);
+    assert!(after < 0.0, "it stopped outside the sphere after all: {after} m ({closer} m closer)");
+}
+
+fn planar_0_vf() -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/planar-0-vf.toml");
+    scenario::catalog::load(path.to_str().unwrap()).unwrap()
 }

@@ -23,6 +23,16 @@ fn lockstep_processes_reproduce_the_in_process_metrics() {
 }
 
 #[test]
+fn the_qp_baseline_runs_as_services_as_it_runs_in_process() {
+    // The QP baseline behind the same controller interface: the controller service runs it
+    // from the scenario's parameters, to the same metrics as the in-process run.
+    let (a, b) = common::lockstep_and_in_process("fig4-qp", &common::tmp("services", "lockstep-qp"));
+    assert_eq!(a, b, "lockstep over the bus differs from the in-process run");
+    let d = a["min_distance_m"].as_f64().unwrap();
+    assert!(d > 0.005, "the QP kept clear of the obstacle: {d} m");
+}
+
+#[test]
 fn liveliness_params_bad_messages_and_the_watchdog() {
     let dir = common::tmp("services", "live");
     let port = free_port();

@@ -37,7 +37,7 @@ fn the_suite_writes_tables_plots_and_cases_that_rerun_alone() {
     // Every applicable method of each family has a row, in the table printed and written.
     let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
     for (family, methods) in
-        [("planar", &["EX", "AP", "PT", "CF", "TF", "VF"][..]), ("dual-lwr", &["EX", "AP", "PT"][..])]
+        [("planar", &["EX", "AP", "PT", "CF", "TF", "VF", "QP"][..]), ("dual-lwr", &["EX", "AP", "PT", "QP"][..])]
     {
         for m in methods {
             let row = format!("| {family} | {m} | all | 2 |");
@@ -49,8 +49,8 @@ fn the_suite_writes_tables_plots_and_cases_that_rerun_alone() {
     let png = std::fs::read(out.join("planar").join("min-distance.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 1000);
     let planar = outcomes(&out, "planar");
-    assert_eq!(planar.len(), 2 * 6);
-    assert_eq!(outcomes(&out, "dual-lwr").len(), 2 * 3);
+    assert_eq!(planar.len(), 2 * 7);
+    assert_eq!(outcomes(&out, "dual-lwr").len(), 2 * 4);
     // Every kept case hit something without avoidance, so CF (which senses nothing) hits it.
     for o in planar.iter().filter(|o| o["method"] == "CF") {
         assert_eq!(o["collided"], true, "{o}");
@@ -77,6 +77,31 @@ fn the_suite_writes_tables_plots_and_cases_that_rerun_alone() {
     let a: Vec<Value> = outcomes(&again, "planar").iter().map(deterministic).collect();
     let b: Vec<Value> = planar.iter().map(deterministic).collect();
     assert_eq!(a, b);
+}
+
+/// Issue 14, point 4: on the suite's feasible cases (the end-effector path clears every
+/// obstacle by 5 cm) the methods that sense distances — EX, AP, PT, VF and the QP baseline —
+/// never collide. A few seeds per Cartesian family here; `veer suite run --seeds 30` (the
+/// README) is the benchmark. VF failed this on lab-arm seeds 0 and 1 before its escape after
+/// an abort and the 60 ms stopping horizon (`tests/after_abort.rs`).
+#[test]
+fn no_distance_method_collides_on_a_feasible_case() {
+    let out = common::tmp("suite", "feasible");
+    suite(&out, &["planar", "lwr", "--seeds", "6", "--no-plots"]);
+    let mut feasible = 0;
+    for family in ["planar", "lwr"] {
+        for o in outcomes(&out, family) {
+            let method = o["method"].as_str().unwrap();
+            if o["class"] != "feasible" || !["EX", "AP", "PT", "VF", "QP"].contains(&method) {
+                continue;
+            }
+            feasible += 1;
+            assert_eq!(o["collided"], false, "{family} seed {} {method} collides: {o}", o["seed"]);
+            assert!(o["min_distance_m"].as_f64().unwrap() > 0.0, "{o}");
+        }
+    }
+    // Seeds 0–5 hold feasible cases in both families (the test would pass vacuously without).
+    assert!(feasible >= 5 * 4, "only {feasible} feasible runs");
 }
 
 #[test]

@@ -24,15 +24,15 @@
 //!
 //! Distance-based methods latch an abort when any distance falls below `d_b`, or would within
 //! the stopping horizon at a link's closing speed: the task term is dropped and only
-//! avoidance (and joint damping at torque level) acts. Velocity-level commands respect the
+//! avoidance acts — the escape at the velocity level and for VF, joint damping for CF and TF. Velocity-level commands respect the
 //! joint position and velocity limits; torque-level commands the torque limits (nothing
 //! bounds the joint velocities there).
 //!
 //! Where each part lives: [`critical`] (critical points, eq. (15)), [`velocity`] (the task
 //! at velocity level, eq. (13), and the velocity limits), [`ex_ap`] (EX and AP), [`pt`]
-//! (PT), [`escape`] (the velocity level after an abort), [`cf`] (the torque controller (37)
-//! that CF is, and the torque limits), [`tf`] (bumper forces) and [`vf`] (proximity forces
-//! and the null-space optimisation). The one place that dispatches on the method is
+//! (PT), [`qp`] (the QP baseline, not in the paper), [`escape`] (after an abort), [`cf`]
+//! (the torque controller (37) that CF is, and the torque limits), [`tf`] (bumper forces)
+//! and [`vf`] (proximity forces and the null-space optimisation). The one place that dispatches on the method is
 //! `avoid_velocity` / `virtual_forces` below.
 
 mod cf;
@@ -40,6 +40,7 @@ mod critical;
 mod escape;
 mod ex_ap;
 mod pt;
+mod qp;
 mod tf;
 mod velocity;
 mod vf;
@@ -118,6 +119,10 @@ pub struct Controller {
     row: DVector<f64>,
     esc_a: DMatrix<f64>,
     esc_l: DMatrix<f64>,
+    /// The QP baseline's solver (only when the method is QP).
+    qp: Option<qp::Qp>,
+    /// Steps whose QP did not solve.
+    qp_failures: u64,
     dist: [f64; MAX_CRITICAL],
     w: [f64; MAX_CRITICAL],
 }
@@ -158,6 +163,8 @@ impl Controller {
             row: DVector::zeros(n),
             esc_a: DMatrix::zeros(n, n),
             esc_l: DMatrix::zeros(n, n),
+            qp: (params.method == Method::Qp).then(|| qp::Qp::new(n)),
+            qp_failures: 0,
             dist: [0.0; MAX_CRITICAL],
             w: [0.0; MAX_CRITICAL],
             rows,
@@ -178,6 +185,9 @@ impl Controller {
     /// Replace the parameters (validated); applies from the next step.
     pub fn set_params(&mut self, params: ControllerParams) -> Result<(), ParamError> {
         params.validate()?;
+        if params.method == Method::Qp && self.qp.is_none() {
+            self.qp = Some(qp::Qp::new(self.model.dof()));
+        }
         self.params = params;
         Ok(())
     }
@@ -258,10 +268,11 @@ impl Controller {
 impl Controller {
     /// The velocity-level avoidance term: `qdot` holds the task term `J#ẋ_c` (also in
     /// `tmp_n`); EX and AP add to it, PT replaces it.
-    fn avoid_velocity(&mut self, out: &mut StepOutput, p: &Gains, cartesian: bool, nearest: Option<usize>) {
+    fn avoid_velocity(&mut self, out: &mut StepOutput, p: &Gains, cartesian: bool, nearest: Option<usize>, q: &[f64]) {
         match p.method {
             Method::Ex | Method::Ap => self.ex_ap(out, p, cartesian, nearest),
             Method::Pt => self.pt(out, p, nearest),
+            Method::Qp => self.qp(out, p, cartesian, q),
             Method::Cf | Method::Tf | Method::Vf => {}
         }
     }
@@ -272,7 +283,7 @@ impl Controller {
         match p.method {
             Method::Tf => self.tf_forces(input, out, p),
             Method::Vf => self.vf_forces(out, p),
-            Method::Cf | Method::Ex | Method::Ap | Method::Pt => false,
+            Method::Cf | Method::Ex | Method::Ap | Method::Pt | Method::Qp => false,
         }
     }
 }

@@ -58,8 +58,9 @@ pub struct ControllerParams {
     /// time (`d + min(ḋ, 0) · t < d_b`, `ḋ` the arm's own velocity along the distance
     /// vector). An arm does not stop at once: its servo lags the command and its torques
     /// are bounded, so an abort at `d_b` alone lets a fast link run on into the obstacle
-    /// (issue 14). 0: the paper's rule, distance alone. Default 0.02.
-    pub abort_horizon_s: f64,
+    /// (issue 14). 0: the paper's rule, distance alone. Default (absent): by the method's
+    /// level, [`ControllerParams::abort_horizon`].
+    pub abort_horizon_s: Option<f64>,
     /// Nominal avoiding velocity `v_o` (m/s) of eqs. (17), (32). Default 0.1.
     pub v0_m_s: f64,
     /// Exponent of α_v (18) (2 in the paper; higher gives larger clearance) and order `n` of
@@ -98,6 +99,13 @@ pub struct ControllerParams {
     /// Damping of the 1-D pseudo-inverses `(J_do N)#`, `J_do#` (m): keeps the avoiding
     /// velocity bounded at the algorithmic singularities of section 4.6. Default 0.02.
     pub damping_1d_m: f64,
+    /// Gain `ξ` of the QP baseline's velocity damper (m/s): the approach speed it allows a
+    /// critical point at `d_i`, falling linearly to none at `d_s = d_b +` `damper_margin_m`.
+    /// Default 0.5.
+    pub damper_m_s: f64,
+    /// How far above the abort distance `d_b` the QP baseline's damper stops a critical
+    /// point (m), so that the abort stays a last resort. Default 0.01.
+    pub damper_margin_m: f64,
     /// Task space. Default auto.
     pub task_space: TaskSpaceKind,
     /// Safety across the network: obstacle or target data older than this (s, message time)
@@ -112,7 +120,7 @@ impl Default for ControllerParams {
             d_m_m: 0.2,
             d_i_m: 0.3,
             d_b_m: 0.02,
-            abort_horizon_s: 0.02,
+            abort_horizon_s: None,
             v0_m_s: 0.1,
             order: 2,
             task_gain_1_s: 20.0,
@@ -130,6 +138,8 @@ impl Default for ControllerParams {
             abort_tracking_error_m: None,
             damping: 1e-3,
             damping_1d_m: 0.02,
+            damper_m_s: 0.5,
+            damper_margin_m: 0.01,
             task_space: TaskSpaceKind::Auto,
             max_perception_age_s: 0.1,
         }
@@ -148,7 +158,25 @@ pub struct ParamError {
     pub expected: &'static str,
 }
 
+/// The stopping horizon of the abort at the velocity level when none is given (s): the
+/// servo's lag (suite case `ap-sphere-0.2741--0.1797`, `tests/after_abort.rs`).
+pub const VELOCITY_LEVEL_HORIZON_S: f64 = 0.02;
+/// The stopping horizon of the abort at the torque level when none is given (s): an arm at
+/// its torque limits needs longer to stop (20 ms let suite case planar 0 with VF run 3 mm into
+/// a sphere even with the escape; at the velocity level 60 ms aborted Fig. 15's run).
+pub const TORQUE_LEVEL_HORIZON_S: f64 = 0.06;
+
 impl ControllerParams {
+    /// The stopping horizon in force (s): `abort_horizon_s`, or by the method's level
+    /// [`VELOCITY_LEVEL_HORIZON_S`] / [`TORQUE_LEVEL_HORIZON_S`].
+    pub fn abort_horizon(&self) -> f64 {
+        self.abort_horizon_s.unwrap_or(if self.method.is_torque_level() {
+            TORQUE_LEVEL_HORIZON_S
+        } else {
+            VELOCITY_LEVEL_HORIZON_S
+        })
+    }
+
     /// Check ranges: `0 ≤ d_b < d_m < d_i`, gains finite and non-negative, order ≥ 1.
     pub fn validate(&self) -> Result<(), ParamError> {
         let check = |name: &'static str, value: f64, ok: bool, expected: &'static str| {
@@ -161,7 +189,6 @@ impl ControllerParams {
         check("d_i_m", self.d_i_m, fin(self.d_i_m) && self.d_i_m > self.d_m_m, "finite and above d_m_m")?;
         check("order", self.order as f64, (1..=8).contains(&self.order), "an integer from 1 to 8")?;
         for (name, v) in [
-            ("abort_horizon_s", self.abort_horizon_s),
             ("v0_m_s", self.v0_m_s),
             ("task_gain_1_s", self.task_gain_1_s),
             ("joint_gain_1_s", self.joint_gain_1_s),
@@ -174,9 +201,21 @@ impl ControllerParams {
             ("null_space_kp", self.null_space_kp),
             ("damping", self.damping),
             ("damping_1d_m", self.damping_1d_m),
+            ("damper_m_s", self.damper_m_s),
+            ("damper_margin_m", self.damper_margin_m),
         ] {
             check(name, v, fin(v), "finite and >= 0")?;
         }
+        if self.method == Method::Qp {
+            let d_s = self.d_b_m + self.damper_margin_m;
+            check(
+                "damper_margin_m",
+                self.damper_margin_m,
+                d_s < self.d_i_m,
+                "such that d_b_m + damper_margin_m < d_i_m",
+            )?;
+        }
+        check("abort_horizon_s", self.abort_horizon(), fin(self.abort_horizon()), "finite and >= 0 (or absent)")?;
         check("alpha_t_max", self.alpha_t_max, self.alpha_t_max >= 1.0, ">= 1")?;
         check(
             "max_perception_age_s",

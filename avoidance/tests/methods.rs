@@ -182,7 +182,7 @@ fn bad_inputs_are_rejected() {
     );
     assert!(ControllerParams { kn_1_s: f64::NAN, ..ControllerParams::default() }.validate().is_err());
     for bad in [-0.01, f64::NAN, f64::INFINITY] {
-        let e = ControllerParams { abort_horizon_s: bad, ..ControllerParams::default() }.validate().unwrap_err();
+        let e = ControllerParams { abort_horizon_s: Some(bad), ..ControllerParams::default() }.validate().unwrap_err();
         assert_eq!(e.name, "abort_horizon_s", "{bad}");
     }
 }
@@ -219,12 +219,18 @@ fn the_abort_looks_ahead_by_the_stopping_horizon_at_the_closing_speed() {
         c.step(&input, &mut out).unwrap();
         let speed_m_s = (d0 - out.status.min_distance_m) / 1e-3;
         // Horizon long enough to reach d_b at this speed when closing, and none.
-        let horizon = ControllerParams { abort_horizon_s: 2.0 * (d0 - 0.01) / speed_m_s.abs(), ..base.clone() };
+        let horizon = ControllerParams { abort_horizon_s: Some(2.0 * (d0 - 0.01) / speed_m_s.abs()), ..base.clone() };
         let with = step(&arm, &d, &set, horizon, Vector3::zeros(), &qd).status.aborted;
-        let without =
-            step(&arm, &d, &set, ControllerParams { abort_horizon_s: 0.0, ..base.clone() }, Vector3::zeros(), &qd)
-                .status
-                .aborted;
+        let without = step(
+            &arm,
+            &d,
+            &set,
+            ControllerParams { abort_horizon_s: Some(0.0), ..base.clone() },
+            Vector3::zeros(),
+            &qd,
+        )
+        .status
+        .aborted;
         assert!(!without, "sign {sign}: aborted outside d_b without a horizon");
         assert_eq!(with, speed_m_s > 0.0, "sign {sign}: closing at {speed_m_s} m/s, aborted {with}");
         closing.push(speed_m_s > 0.0);

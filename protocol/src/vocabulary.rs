@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The avoidance method of Žlajpah & Petrič. The one list of methods: [`Method::ALL`];
+/// The avoidance method: the six of Žlajpah & Petrič and the QP baseline. The one list of methods: [`Method::ALL`];
 /// `avoidance` implements each, scenario files and parameter queries name them in lower
 /// case (`"ex"`), the wire carries the variant index.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
@@ -22,11 +22,15 @@ pub enum Method {
     Tf,
     /// Proximity / vision virtual forces, eqs. (57)–(65).
     Vf,
+    /// Not in the paper: the quadratic-programming baseline (velocity-damper inequalities,
+    /// the task as the cost, joint limits as bounds; NEO, Drake). Velocity level.
+    Qp,
 }
 
 impl Method {
-    /// Every method, in the paper's order: the one list tests, benches and the CLI use.
-    pub const ALL: [Method; 6] = [Method::Ex, Method::Ap, Method::Pt, Method::Cf, Method::Tf, Method::Vf];
+    /// Every method, the paper's in its order, then the QP baseline: the one list tests,
+    /// benches and the CLI use.
+    pub const ALL: [Method; 7] = [Method::Ex, Method::Ap, Method::Pt, Method::Cf, Method::Tf, Method::Vf, Method::Qp];
 
     /// Whether the method commands torques (else joint velocities).
     pub fn is_torque_level(self) -> bool {
@@ -42,6 +46,7 @@ impl Method {
             Method::Cf => "CF",
             Method::Tf => "TF",
             Method::Vf => "VF",
+            Method::Qp => "QP",
         }
     }
 }

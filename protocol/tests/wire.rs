@@ -170,9 +170,9 @@ fn a_bad_skeleton_is_refused_with_the_joint() {
 #[test]
 fn methods_are_named_in_lower_case_and_listed_once() {
     let names: Vec<String> = Method::ALL.iter().map(|m| serde_json::to_string(m).unwrap()).collect();
-    assert_eq!(names, ["\"ex\"", "\"ap\"", "\"pt\"", "\"cf\"", "\"tf\"", "\"vf\""]);
+    assert_eq!(names, ["\"ex\"", "\"ap\"", "\"pt\"", "\"cf\"", "\"tf\"", "\"vf\"", "\"qp\""]);
     let labels: Vec<&str> = Method::ALL.iter().map(|m| m.label()).collect();
-    assert_eq!(labels, ["EX", "AP", "PT", "CF", "TF", "VF"]);
+    assert_eq!(labels, ["EX", "AP", "PT", "CF", "TF", "VF", "QP"]);
     assert_eq!(Method::ALL.iter().filter(|m| m.is_torque_level()).count(), 3);
 }
 

@@ -36,6 +36,7 @@ builtin![
     "dual-lwr-imitation",
     "lwr-person",
     "dual-lwr-depth",
+    "fig4-qp",
 ];
 
 /// A built-in scenario by name, or a scenario file by path.

@@ -58,8 +58,24 @@ impl Controller {
         if p.method == Method::Cf && out.status.tracking_error > p.abort_tracking_error {
             self.aborted = true;
         }
-        // acc = J̄ (ẍ_c − J̇q̇) + N̄ (ϕ − N̄̇ q̇) into qdot; after an abort −K_n q̇.
-        if self.aborted {
+        // acc = J̄ (ẍ_c − J̇q̇) + N̄ (ϕ − N̄̇ q̇) into qdot; after an abort −K_n q̇, or for VF,
+        // which senses distances, the escape of the velocity level followed at the task's
+        // velocity gain: K_v (q̇_esc − q̇).
+        let escaping = self.aborted && p.method == Method::Vf;
+        if escaping {
+            self.reduced_jacobians(out);
+            self.escape(out, &p);
+            let scale = self
+                .model
+                .joints
+                .iter()
+                .enumerate()
+                .map(|(i, j)| self.qdot[i].abs() / j.limits.qd_max_rad_s)
+                .fold(1.0, f64::max);
+            for i in 0..n {
+                self.qdot[i] = p.kv * (self.qdot[i] / scale - input.qd[i]);
+            }
+        } else if self.aborted {
             for i in 0..n {
                 self.qdot[i] = -p.kn * input.qd[i];
             }
@@ -88,7 +104,9 @@ impl Controller {
         }
         // Virtual forces τ_o = Σ J_oᵀ F_o (TF (52), VF (63)), projected by N̄ᵀ below.
         self.tau_o.fill(0.0);
-        let any = self.virtual_forces(input, out, &p);
+        // After VF's abort the escape replaces its forces (which, unprojected, flung the arm
+        // into the obstacle: issue 14).
+        let any = !escaping && self.virtual_forces(input, out, &p);
         let model = &self.model;
         if any {
             if self.aborted {

@@ -60,7 +60,7 @@ impl Controller {
         // The abort: a point inside d_b, or one that would reach it within the stopping
         // horizon at its link's present approach speed (the velocities of the last
         // forward_velocity; the obstacle's own motion is not known to the step).
-        let horizon_s = self.params.abort_horizon_s;
+        let horizon_s = self.params.abort_horizon();
         let predicted = crit.iter().fold(min, |m, c| {
             let approach = c.normal.dot(&self.data.velocity[c.link].point_velocity(&c.point_robot)).min(0.0);
             m.min(c.distance_m + approach * horizon_s)

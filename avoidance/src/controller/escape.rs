@@ -1,4 +1,6 @@
-//! After an abort (velocity level): the escape. Every critical point inside `d_m` retreats
+//! After an abort (the velocity level, and VF at the torque level, which follows it at the
+//! gain `K_v`: its own forces, unprojected after the abort, flung the lab arm into the
+//! obstacle in suite case planar 0): the escape. Every critical point inside `d_m` retreats
 //! along its distance vector at `v_o` together — the damped least-squares solution of the
 //! stacked reduced Jacobians (15), `q̇ = (J_sᵀ J_s + μ² I)⁻¹ J_sᵀ y` (the same as
 //! `J_sᵀ (J_s J_sᵀ + μ² I)⁻¹ y`, but an n×n system however many points), with

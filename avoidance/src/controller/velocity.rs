@@ -1,7 +1,8 @@
 //! The velocity level (section 4): the task Jacobian `J`, its damped pseudo-inverse `J#`
 //! and null-space projector `N = I − J#J`, the task controller `ẋ_c = ẋ_d + K e` (13) or
 //! the joint-space reference of section 6.2, then the avoidance term of EX/AP
-//! ([`super::ex_ap`]) or PT ([`super::pt`]), and the joint limits.
+//! ([`super::ex_ap`]) or PT ([`super::pt`]) or the QP baseline ([`super::qp`]), and the
+//! joint limits.
 
 use sim::linalg::{cholesky_in_place, cholesky_solve_in_place};
 
@@ -27,7 +28,7 @@ impl Controller {
             // The task is dropped: every point inside d_m retreats together.
             self.escape(out, &p);
         } else {
-            self.avoid_velocity(out, &p, cartesian, nearest);
+            self.avoid_velocity(out, &p, cartesian, nearest, input.q);
         }
         // Limits. EX and AP keep the task velocity and shrink only the avoiding part to the
         // joint velocity limits (so avoidance never slows the task); PT, whose avoidance is

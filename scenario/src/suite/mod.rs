@@ -77,9 +77,9 @@ impl Family {
     /// the joint-space tasks of the dual cell (the torque level needs a Cartesian task).
     pub fn methods(self) -> &'static [Method] {
         match self {
-            Family::Planar => &[Method::Ex, Method::Ap, Method::Pt, Method::Cf, Method::Tf, Method::Vf],
-            Family::Lwr => &[Method::Ex, Method::Ap, Method::Pt, Method::Cf, Method::Vf],
-            Family::DualLwr => &[Method::Ex, Method::Ap, Method::Pt],
+            Family::Planar => &[Method::Ex, Method::Ap, Method::Pt, Method::Cf, Method::Tf, Method::Vf, Method::Qp],
+            Family::Lwr => &[Method::Ex, Method::Ap, Method::Pt, Method::Cf, Method::Vf, Method::Qp],
+            Family::DualLwr => &[Method::Ex, Method::Ap, Method::Pt, Method::Qp],
         }
     }
 }
@@ -129,11 +129,13 @@ pub struct Case {
 /// The gains of a method in a family, from the paper's figures: on the lab arm the
 /// scenarios of Figs. 4 (EX, AP), 5 (PT), 6 (CF), 10 (TF) and 12 (VF), with their arm
 /// scaling and contact model; on the LWRs the same controller gains, except PT's, which
-/// are those of section 6.2 (`dual-lwr-self-collision`).
+/// are those of section 6.2 (`dual-lwr-self-collision`). The QP baseline takes EX's
+/// (Fig. 4), with its method.
 pub fn profile(family: Family, method: Method) -> Result<Scenario, crate::ScenarioError> {
     let name = match (family, method) {
         (Family::Lwr | Family::DualLwr, Method::Pt) => "dual-lwr-self-collision",
-        (_, Method::Ex) => "fig4a-ex",
+        // The QP baseline: EX's distances and rate (d_s = d_b, d_i as EX's).
+        (_, Method::Ex | Method::Qp) => "fig4a-ex",
         (_, Method::Ap) => "fig4b-ap",
         (_, Method::Pt) => "fig5-pt",
         (_, Method::Cf) => "fig6-cf-compliant",
@@ -157,7 +159,7 @@ pub fn for_method(case: &Case, method: Method) -> Result<Scenario, crate::Scenar
         method.label(),
         p.name
     );
-    s.controller = p.controller.clone();
+    s.controller = ControllerParams { method, ..p.controller.clone() };
     if case.family == Family::Planar {
         s.contact = p.contact;
         s.control_rate_hz = p.control_rate_hz;
@@ -179,7 +181,7 @@ pub fn no_avoidance() -> ControllerParams {
         d_m_m: 1e-4,
         d_i_m: 2e-4,
         d_b_m: 0.0,
-        abort_horizon_s: 0.0,
+        abort_horizon_s: Some(0.0),
         ..ControllerParams::default()
     }
 }

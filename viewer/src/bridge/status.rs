@@ -71,7 +71,8 @@ impl Bridge {
             Method::Pt => Some(2),
             Method::Vf => Some(3),
             Method::Tf => Some(4),
-            Method::Cf => None,
+            // CF has no gain; the QP's activation (its damper's tightness) is none of them.
+            Method::Cf | Method::Qp => None,
         };
         if let Some(g) = gain {
             self.batch.push1(s.activation[g], t, act)?;
