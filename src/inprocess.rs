@@ -31,6 +31,8 @@ struct InProcess<'a> {
     /// Camera frames shown to the observer (used and dropped).
     camera_frames: u64,
     last_image_ns: Option<u64>,
+    /// From this time on (s) every arm is commanded to stop ([`run_braking_from`]).
+    brake_from_s: Option<f64>,
 }
 
 impl Exchange<SimCore> for InProcess<'_> {
@@ -66,8 +68,12 @@ impl Exchange<SimCore> for InProcess<'_> {
                 core.on_other_state(i, &self.states[b]).map_err(arm_err)?;
             }
             let started = Instant::now();
-            let (cmd, mut status) = core.step(&self.states[a]).map_err(arm_err)?;
+            let (mut cmd, mut status) = core.step(&self.states[a]).map_err(arm_err)?;
             status.compute_time_ns = started.elapsed().as_nanos() as u64;
+            if self.brake_from_s.is_some_and(|from| t >= from - 1e-9) {
+                cmd.mode = protocol::CommandMode::Velocity;
+                cmd.values.fill(0.0);
+            }
             self.observer.status(a, &status);
             self.observer.command(a, &cmd);
             answers.push(Answer { cmd, status });
@@ -112,6 +118,24 @@ pub fn run_observed(
     progress: impl FnMut(f64),
     observer: &mut dyn Observer,
 ) -> Result<RunResult, RunError> {
+    run_with(scenario, progress, observer, None)
+}
+
+/// [`run`], but from `from_s` on every arm is commanded to stop: zero joint velocities,
+/// which the simulator's velocity loop follows at its gain (`velocity_gain_1_s`), the torques
+/// clamped at the limits. Run from an abort's time, it is what stopping the arm at once
+/// would have done: the reference the suite holds a method's motion after an abort to
+/// (issue 14; `scenario::suite::stats::closer_after_abort`).
+pub fn run_braking_from(scenario: &Scenario, from_s: f64) -> Result<RunResult, RunError> {
+    run_with(scenario, |_| {}, &mut (), Some(from_s))
+}
+
+fn run_with(
+    scenario: &Scenario,
+    progress: impl FnMut(f64),
+    observer: &mut dyn Observer,
+    brake_from_s: Option<f64>,
+) -> Result<RunResult, RunError> {
     let setup = scenario::build(scenario)?;
     let invalid = |e: avoidance::ParamError| scenario::ScenarioError::Invalid {
         scenario: scenario.name.clone(),
@@ -129,6 +153,7 @@ pub fn run_observed(
         targets: Vec::with_capacity(arms),
         camera_frames: 0,
         last_image_ns: None,
+        brake_from_s,
     };
     let plant = SimCore::new(setup.world, scenario.control_rate_hz, scenario.substeps);
     let mut stepper = Stepper::new(scenario, setup.tasks, plant);

@@ -125,7 +125,10 @@ pub fn run(args: SuiteArgs) -> Result<(), CliError> {
         bar.set_message(format!("{} {} {}", case.family.label(), case.seed, method.label()));
         let r = for_method(case, method).map_err(|e| RunError::from(scenario::SetupError::from(e))).and_then(|s| {
             let run = crate::inprocess::run(&s, |_| {})?;
-            Ok((s, run))
+            // After an abort, the same case with the arms stopped at it: the reference of
+            // the rule "no link closer after the abort" (`Outcome::closer_after_abort_m`).
+            let braked = run.metrics.abort_time_s.map(|t| crate::inprocess::run_braking_from(&s, t)).transpose()?;
+            Ok((s, run, braked))
         });
         tick("runs");
         r
@@ -135,10 +138,10 @@ pub fn run(args: SuiteArgs) -> Result<(), CliError> {
     let mut outcomes = Vec::new();
     for ((i, method), r) in work.iter().zip(results) {
         let case = &cases[*i];
-        let (s, run) =
+        let (s, run, braked) =
             r.with_context(|| format!("{} seed {} with {}", case.family.label(), case.seed, method.label()))?;
         save_case(&out, case, &s)?;
-        outcomes.push(Outcome::of(case, &run));
+        outcomes.push(Outcome::of(case, &run, braked.as_ref()));
     }
     write_results(&out, &families, &cases, &outcomes, !no_plots)?;
     let rows = summarize(&outcomes);

@@ -81,18 +81,31 @@ fn the_suite_writes_tables_plots_and_cases_that_rerun_alone() {
 
 /// Issue 14, point 4: on the suite's feasible cases (the end-effector path clears every
 /// obstacle by 5 cm) the methods that sense distances — EX, AP, PT, VF and the QP baseline —
-/// never collide. A few seeds per Cartesian family here; `veer suite run --seeds 30` (the
+/// never collide. A few seeds per Cartesian family here; `veer suite run --seeds 100` (the
 /// README) is the benchmark. VF failed this on lab-arm seeds 0 and 1 before its escape after
-/// an abort and the 60 ms stopping horizon (`tests/after_abort.rs`).
+/// an abort and the 60 ms stopping horizon (`tests/after_abort.rs`). And point 3 on every
+/// case of these seeds, feasible or not: after an abort no link comes closer than at the
+/// abort or than stopping the arm at once brings it (`closer_after_abort_m`).
 #[test]
 fn no_distance_method_collides_on_a_feasible_case() {
     let out = common::tmp("suite", "feasible");
     suite(&out, &["planar", "lwr", "--seeds", "6", "--no-plots"]);
-    let mut feasible = 0;
+    let (mut feasible, mut aborted) = (0, 0);
     for family in ["planar", "lwr"] {
         for o in outcomes(&out, family) {
             let method = o["method"].as_str().unwrap();
-            if o["class"] != "feasible" || !["EX", "AP", "PT", "VF", "QP"].contains(&method) {
+            if !["EX", "AP", "PT", "VF", "QP"].contains(&method) {
+                continue;
+            }
+            if let Some(closer) = o["closer_after_abort_m"].as_f64() {
+                aborted += 1;
+                assert!(
+                    closer <= scenario::suite::stats::CLOSER_TOLERANCE_M,
+                    "{family} seed {} {method}: {closer} m closer after the abort than allowed",
+                    o["seed"]
+                );
+            }
+            if o["class"] != "feasible" {
                 continue;
             }
             feasible += 1;
@@ -102,6 +115,7 @@ fn no_distance_method_collides_on_a_feasible_case() {
     }
     // Seeds 0–5 hold feasible cases in both families (the test would pass vacuously without).
     assert!(feasible >= 5 * 4, "only {feasible} feasible runs");
+    assert!(aborted >= 10, "only {aborted} aborted runs to hold to the rule");
 }
 
 #[test]

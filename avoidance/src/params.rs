@@ -106,6 +106,12 @@ pub struct ControllerParams {
     /// How far above the abort distance `d_b` the QP baseline's damper stops a critical
     /// point (m), so that the abort stays a last resort. Default 0.01.
     pub damper_margin_m: f64,
+    /// After an abort at the torque level, the gain (1/s) with which VF's joint velocities
+    /// follow the escape, `q̈ = K_e (q̇_esc − q̇)`, the torques clamped at the limits: the
+    /// braking of a velocity-controlled arm (the simulator's velocity loop is 200 1/s). VF
+    /// followed it at the task's `K_v` (80) before, and ran on 2.5 times farther (issue 14).
+    /// Default 200.
+    pub escape_gain_1_s: f64,
     /// Task space. Default auto.
     pub task_space: TaskSpaceKind,
     /// Safety across the network: obstacle or target data older than this (s, message time)
@@ -140,6 +146,7 @@ impl Default for ControllerParams {
             damping_1d_m: 0.02,
             damper_m_s: 0.5,
             damper_margin_m: 0.01,
+            escape_gain_1_s: 200.0,
             task_space: TaskSpaceKind::Auto,
             max_perception_age_s: 0.1,
         }
@@ -203,6 +210,7 @@ impl ControllerParams {
             ("damping_1d_m", self.damping_1d_m),
             ("damper_m_s", self.damper_m_s),
             ("damper_margin_m", self.damper_margin_m),
+            ("escape_gain_1_s", self.escape_gain_1_s),
         ] {
             check(name, v, fin(v), "finite and >= 0")?;
         }

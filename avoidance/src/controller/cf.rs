@@ -59,8 +59,8 @@ impl Controller {
             self.aborted = true;
         }
         // acc = J̄ (ẍ_c − J̇q̇) + N̄ (ϕ − N̄̇ q̇) into qdot; after an abort −K_n q̇, or for VF,
-        // which senses distances, the escape of the velocity level followed at the task's
-        // velocity gain: K_v (q̇_esc − q̇).
+        // which senses distances, the escape of the velocity level followed as a
+        // velocity-controlled arm brakes: K_e (q̇_esc − q̇) (the torques clamped below).
         let escaping = self.aborted && p.method == Method::Vf;
         if escaping {
             self.reduced_jacobians(out);
@@ -73,7 +73,7 @@ impl Controller {
                 .map(|(i, j)| self.qdot[i].abs() / j.limits.qd_max_rad_s)
                 .fold(1.0, f64::max);
             for i in 0..n {
-                self.qdot[i] = p.kv * (self.qdot[i] / scale - input.qd[i]);
+                self.qdot[i] = self.params.escape_gain_1_s * (self.qdot[i] / scale - input.qd[i]);
             }
         } else if self.aborted {
             for i in 0..n {

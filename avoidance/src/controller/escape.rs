@@ -1,5 +1,5 @@
-//! After an abort (the velocity level, and VF at the torque level, which follows it at the
-//! gain `K_v`: its own forces, unprojected after the abort, flung the lab arm into the
+//! After an abort (the velocity level, and VF at the torque level, which follows it at
+//! `escape_gain_1_s`: its own forces, unprojected after the abort, flung the lab arm into the
 //! obstacle in suite case planar 0): the escape. Every critical point inside `d_m` retreats
 //! along its distance vector at `v_o` together — the damped least-squares solution of the
 //! stacked reduced Jacobians (15), `q̇ = (J_sᵀ J_s + μ² I)⁻¹ J_sᵀ y` (the same as

@@ -35,16 +35,20 @@ pub struct Outcome {
     pub max_tracking_error: f64,
     /// The step time's 99th percentile (µs).
     pub step_p99_us: f64,
-    /// After an abort, how much closer than at the abort a link came (m; 0 when none did):
-    /// the smallest link–obstacle distance after the abort step against the distance at
-    /// it, less what the link covers in one control period at the speed it was closing with
-    /// (the servo's lag: no controller takes that back). `None` without an abort.
+    /// After an abort, how much closer than allowed a link came (m; 0 when none did): the
+    /// smallest link–obstacle distance after the abort step against the distance at it, or,
+    /// when smaller, the smallest distance after it of the same case with the arms commanded
+    /// to stop at the abort (`braked`: a link closing fast runs on while its arm brakes —
+    /// the servo's lag, the torque limits — which no command takes back). `None` without an
+    /// abort or without the braked run.
     pub closer_after_abort_m: Option<f64>,
 }
 
 impl Outcome {
-    /// The outcome of `run`, a run of `case`.
-    pub fn of(case: &Case, run: &RunResult) -> Self {
+    /// The outcome of `run`, a run of `case`; `braked` is the same run with the arms
+    /// commanded to stop from its abort on, when it aborted
+    /// ([`Outcome::closer_after_abort_m`]).
+    pub fn of(case: &Case, run: &RunResult, braked: Option<&RunResult>) -> Self {
         let m = &run.metrics;
         let min_distance_m =
             m.min_distance_m.into_iter().chain(m.min_inter_arm_distance_m).fold(f64::INFINITY, f64::min);
@@ -67,23 +71,19 @@ impl Outcome {
             rms_tracking_error: m.rms_tracking_error_m,
             max_tracking_error: m.max_tracking_error_m,
             step_p99_us: m.step_time_us.p99,
-            closer_after_abort_m: m.abort_time_s.and_then(|t| closer_after_abort(run, t)),
+            closer_after_abort_m: m.abort_time_s.zip(braked).and_then(|(t, b)| closer_after_abort(run, t, b)),
         }
     }
 }
 
-/// [`Outcome::closer_after_abort_m`] of `run`, aborted at `t_abort_s`.
-pub fn closer_after_abort(run: &RunResult, t_abort_s: f64) -> Option<f64> {
-    let s = &run.series;
-    let d = &s.min_distance_m;
-    let k = s.t_s.iter().position(|&t| t >= t_abort_s - 1e-9)?;
-    if k == 0 || k + 1 >= d.len() {
-        return Some(0.0);
-    }
-    let closing_m_s = ((d[k - 1] - d[k]) / (s.t_s[k] - s.t_s[k - 1])).max(0.0);
-    let after = d[k + 1..].iter().copied().fold(f64::INFINITY, f64::min);
-    let allowed = d[k] - closing_m_s / run.scenario.control_rate_hz;
-    Some((allowed - after).max(0.0))
+/// [`Outcome::closer_after_abort_m`] of `run`, aborted at `t_abort_s`, against `braked`, the
+/// same case with the arms commanded to stop from `t_abort_s` on.
+pub fn closer_after_abort(run: &RunResult, t_abort_s: f64, braked: &RunResult) -> Option<f64> {
+    let k = run.series.t_s.iter().position(|&t| t >= t_abort_s - 1e-9)?;
+    let after = |d: &[f64]| d.get(k + 1..).map_or(f64::INFINITY, |d| d.iter().copied().fold(f64::INFINITY, f64::min));
+    let d = &run.series.min_distance_m;
+    let allowed = d[k].min(after(&braked.series.min_distance_m));
+    Some((allowed - after(d)).max(0.0))
 }
 
 /// One row of a family's table: a method on one class of cases.
@@ -115,7 +115,17 @@ pub struct Row {
     pub max_tracking_error_p95: f64,
     /// Median of the runs' 99th-percentile step times (µs).
     pub step_p99_us_p50: f64,
+    /// Aborted runs in which a link came closer after the abort than allowed by more than
+    /// [`CLOSER_TOLERANCE_M`] ([`Outcome::closer_after_abort_m`]).
+    pub abort_rule_broken: usize,
+    /// The most any aborted run came closer than allowed (m; 0 without aborts).
+    pub closer_after_abort_max_m: f64,
 }
+
+/// How much closer than allowed after an abort still counts as keeping the rule (m): a
+/// hundredth of a millimetre, below what any sensor resolves (the closest the suite has
+/// come within it is 1.7 µm, the velocity loop's last step).
+pub const CLOSER_TOLERANCE_M: f64 = 1e-5;
 
 /// The `p`-th percentile (0–100) of `v` by linear interpolation; NaN when empty.
 pub fn percentile(v: &[f64], p: f64) -> f64 {
@@ -177,19 +187,21 @@ fn row(family: Family, method: &str, class: Option<Class>, of: &[&Outcome]) -> R
         rms_tracking_error_p50: percentile(&rms, 50.0),
         max_tracking_error_p95: percentile(&max, 95.0),
         step_p99_us_p50: percentile(&step, 50.0),
+        abort_rule_broken: of.iter().filter(|o| o.closer_after_abort_m.is_some_and(|c| c > CLOSER_TOLERANCE_M)).count(),
+        closer_after_abort_max_m: of.iter().filter_map(|o| o.closer_after_abort_m).fold(0.0, f64::max),
     }
 }
 
 /// The rows as a markdown table (distances and errors in mm; mrad for joint tasks).
 pub fn markdown(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| family | method | class | cases | success | collision | abort | d_min p5 / p50 / p95 (mm) | tracking rms p50 / max p95 (mm) | step p99 (µs) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| family | method | class | cases | success | collision | abort | d_min p5 / p50 / p95 (mm) | tracking rms p50 / max p95 (mm) | step p99 (µs) | closer after abort: runs, max (mm) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     let pct = |x: f64| format!("{:.0} %", 100.0 * x);
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} / {:.1} | {:.1} / {:.1} | {:.1} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.1} / {:.1} / {:.1} | {:.1} / {:.1} | {:.1} | {}, {:.2} |\n",
             r.family.label(),
             r.method,
             r.class.map_or("all", Class::label),
@@ -203,6 +215,8 @@ pub fn markdown(rows: &[Row]) -> String {
             r.rms_tracking_error_p50 * 1e3,
             r.max_tracking_error_p95 * 1e3,
             r.step_p99_us_p50,
+            r.abort_rule_broken,
+            r.closer_after_abort_max_m * 1e3,
         ));
     }
     s
@@ -245,8 +259,11 @@ mod tests {
         let o = [
             outcome("AP", Class::Feasible, 0.01, false),
             outcome("EX", Class::Feasible, 0.02, false),
-            outcome("EX", Class::Conflicting, -0.001, true),
-            outcome("EX", Class::Feasible, 0.03, true),
+            Outcome { closer_after_abort_m: Some(0.002), ..outcome("EX", Class::Conflicting, -0.001, true) },
+            Outcome {
+                closer_after_abort_m: Some(CLOSER_TOLERANCE_M / 2.0),
+                ..outcome("EX", Class::Feasible, 0.03, true)
+            },
         ];
         let rows = summarize(&o);
         // EX first (the paper's order), then its classes; AP has one class: one row.
@@ -264,6 +281,9 @@ mod tests {
         assert_eq!(ex.cases, 3);
         assert!((ex.success - 1.0 / 3.0).abs() < 1e-12 && (ex.collision - 1.0 / 3.0).abs() < 1e-12);
         assert!((ex.abort - 2.0 / 3.0).abs() < 1e-12);
+        // One abort broke the rule, the other came closer by less than the tolerance.
+        assert_eq!((ex.abort_rule_broken, ex.closer_after_abort_max_m), (1, 0.002));
+        assert_eq!(rows[3].abort_rule_broken, 0);
         assert_eq!(rows[1].cases, 2);
         assert_eq!(rows[1].min_distance_p50_m, 0.025);
         assert!(markdown(&rows).lines().count() == 6, "{}", markdown(&rows));
