@@ -51,6 +51,10 @@ fn the_suite_writes_tables_plots_and_cases_that_rerun_alone() {
     let planar = outcomes(&out, "planar");
     assert_eq!(planar.len(), 2 * 7);
     assert_eq!(outcomes(&out, "dual-lwr").len(), 2 * 4);
+    // The QP's unsolved steps are counted (from its controller's status); no other method has any.
+    for o in &planar {
+        assert_eq!(o["solver_failures"].is_u64(), o["method"] == "QP", "{o}");
+    }
     // Every kept case hit something without avoidance, so CF (which senses nothing) hits it.
     for o in planar.iter().filter(|o| o["method"] == "CF") {
         assert_eq!(o["collided"], true, "{o}");

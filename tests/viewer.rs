@@ -349,6 +349,7 @@ fn the_bridge_logs_every_scene_element_and_event() {
                     },
                     obstacles: 1,
                     obstacles_stamp_ns: 0,
+                    solver_failures: 0,
                 },
             )
             .unwrap();

@@ -33,14 +33,15 @@ pub use vocabulary::{Avoided, Method};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-/// The schema version every message carries first. Version 5:
+/// The schema version every message carries first. Version 6:
+/// [`ControllerStatus::solver_failures`]. Version 5:
 /// [`ControllerStatus::obstacles_stamp_ns`]. Version 4: cameras
 /// ([`CameraImage`], [`CameraDetections`]), [`ControllerStatus::obstacles`] and
 /// [`ObstacleSet::sent_ns`]. Version 3: the human is a [`Skeleton`]
 /// of [`BodyJoint`]s with source and person id (version 2 had `HumanPose` with free joint
 /// names). Version 2: `ControllerStatus::method` is a [`Method`] and
 /// `CriticalPointMsg::avoided` an [`Avoided`] (version 1 carried a string and an integer).
-pub const SCHEMA_VERSION: u16 = 5;
+pub const SCHEMA_VERSION: u16 = 6;
 
 /// A message type of the protocol.
 pub trait Message: Serialize + DeserializeOwned {

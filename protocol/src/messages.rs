@@ -410,6 +410,9 @@ pub struct ControllerStatus {
     /// in; 0 before perception reported anything. (Frame-to-command latency is measured
     /// from it: `veer bench camera`.)
     pub obstacles_stamp_ns: u64,
+    /// Steps since the controller started whose optimisation did not solve (the QP
+    /// baseline: each such step commanded zero velocity, a hold); 0 for the paper's methods.
+    pub solver_failures: u32,
 }
 
 impl ControllerStatus {

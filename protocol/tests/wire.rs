@@ -19,7 +19,7 @@ fn arm_command_golden_bytes() {
         mode: CommandMode::Velocity,
         values: vec![0.5, -1.0],
     };
-    let mut want = vec![0x05, 0x07, 0xE8, 0x07, 0x00, 0x02];
+    let mut want = vec![0x06, 0x07, 0xE8, 0x07, 0x00, 0x02];
     want.extend(f64le(0.5));
     want.extend(f64le(-1.0));
     assert_eq!(encode(&cmd), want);
@@ -39,7 +39,7 @@ fn arm_state_golden_bytes() {
         contact_points_m: vec![[0.0, 0.0, 0.0]],
         held: false,
     };
-    let mut want = vec![0x05, 0x03, 0x05, 0x01];
+    let mut want = vec![0x06, 0x03, 0x05, 0x01];
     want.extend(f64le(1.0));
     want.push(0x01);
     want.extend(f64le(0.0));
@@ -65,8 +65,8 @@ fn obstacle_set_golden_bytes() {
             velocity_m_s: [0.0, 0.0, 0.0],
         }],
     );
-    // version 5, stamp 2, sent 2, source "sc", one obstacle: id 9, capsule = variant 1.
-    let mut want = vec![0x05, 0x02, 0x02, 0x02, b's', b'c', 0x01, 0x09, 0x01];
+    // version 6, stamp 2, sent 2, source "sc", one obstacle: id 9, capsule = variant 1.
+    let mut want = vec![0x06, 0x02, 0x02, 0x02, b's', b'c', 0x01, 0x09, 0x01];
     want.extend(f64le(0.25));
     want.extend(f64le(0.5));
     for x in [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0] {
@@ -107,9 +107,10 @@ fn controller_status_golden_bytes() {
         dropped: vec![],
         obstacles: 2,
         obstacles_stamp_ns: 9,
+        solver_failures: 4,
     };
-    // version 5, seq 1, stamp 2, method VF = variant 5, params_rev 3, three critical points.
-    let mut want = vec![0x05, 0x01, 0x02, 0x05, 0x03, 0x03];
+    // version 6, seq 1, stamp 2, method VF = variant 5, params_rev 3, three critical points.
+    let mut want = vec![0x06, 0x01, 0x02, 0x05, 0x03, 0x03];
     // Each point: link 2, the avoided body (variant index, then its fields), then the numbers.
     for avoided in [vec![0x00, 0xAC, 0x02], vec![0x01, 0x00, 0x04], vec![0x02, 0x01]] {
         want.push(0x02);
@@ -122,8 +123,9 @@ fn controller_status_golden_bytes() {
     }
     want.extend(f64le(0.5));
     want.extend(f64le(0.0));
-    // aborted, not stale, compute time 7, no drops, 2 obstacles seen at 9 ns.
-    want.extend([0x01, 0x00, 0x07, 0x00, 0x02, 0x09]);
+    // aborted, not stale, compute time 7, no drops, 2 obstacles seen at 9 ns, 4 steps whose
+    // program did not solve.
+    want.extend([0x01, 0x00, 0x07, 0x00, 0x02, 0x09, 0x04]);
     assert_eq!(encode(&st), want);
     assert_eq!(decode::<ControllerStatus>(&want).unwrap(), st);
 }
@@ -136,9 +138,9 @@ fn skeleton_golden_bytes() {
         1,
         vec![SkeletonJoint { joint: BodyJoint::LeftElbow, position_m: [0.25, -0.5, 1.0], confidence: 0.5 }],
     );
-    // version 5, stamp 5, source "bvh" (length 3), person 1, one joint: left_elbow is variant
+    // version 6, stamp 5, source "bvh" (length 3), person 1, one joint: left_elbow is variant
     // 4, three f64 positions, the confidence as a little-endian f32.
-    let mut want = vec![0x05, 0x05, 0x03, b'b', b'v', b'h', 0x01, 0x01, 0x04];
+    let mut want = vec![0x06, 0x05, 0x03, b'b', b'v', b'h', 0x01, 0x01, 0x04];
     for x in [0.25, -0.5, 1.0] {
         want.extend(f64le(x));
     }
@@ -234,6 +236,7 @@ fn every_message_round_trips() {
         dropped: vec![DropCount { topic: "state".into(), count: 3, last_reason: "NaN".into() }],
         obstacles: 1,
         obstacles_stamp_ns: 3,
+        solver_failures: 0,
     };
     assert_eq!(decode::<ControllerStatus>(&encode(&st)).unwrap(), st);
 }
@@ -305,8 +308,8 @@ fn bad_payloads_are_rejected_with_the_reason() {
 #[test]
 fn camera_image_golden_bytes_and_refusals() {
     let img = CameraImage::new(9, "cam", ImageEncoding::Rgb8, [2, 1], vec![1, 2, 3, 4, 5, 6]);
-    // version 5, stamp 9, camera "cam", Rgb8 = variant 2, 2 × 1 px, 6 bytes.
-    let want = vec![0x05, 0x09, 0x03, b'c', b'a', b'm', 0x02, 0x02, 0x01, 0x06, 1, 2, 3, 4, 5, 6];
+    // version 6, stamp 9, camera "cam", Rgb8 = variant 2, 2 × 1 px, 6 bytes.
+    let want = vec![0x06, 0x09, 0x03, b'c', b'a', b'm', 0x02, 0x02, 0x01, 0x06, 1, 2, 3, 4, 5, 6];
     assert_eq!(encode(&img), want);
     assert_eq!(decode::<CameraImage>(&want).unwrap(), img);
     let short = CameraImage::new(9, "cam", ImageEncoding::Mono16, [2, 2], vec![0; 6]);

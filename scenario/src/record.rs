@@ -43,6 +43,8 @@ pub struct Recorder {
     contact_time: f64,
     impulse: f64,
     abort_time: Option<f64>,
+    /// Per arm, the last status's `solver_failures` (a count since the start).
+    solver_failures: Vec<u64>,
     step_times: Vec<f64>,
     prev_cmd: Option<Vec<f64>>,
     max_jump: f64,
@@ -114,6 +116,7 @@ impl Recorder {
             contact_time: 0.0,
             impulse: 0.0,
             abort_time: None,
+            solver_failures: vec![0; arms],
             step_times: Vec::with_capacity(steps),
             prev_cmd: None,
             max_jump: 0.0,
@@ -209,6 +212,9 @@ impl Recorder {
         if status.aborted && self.abort_time.is_none() {
             self.abort_time = Some(t_s);
         }
+        if let Some(f) = self.solver_failures.get_mut(arm) {
+            *f = (*f).max(u64::from(status.solver_failures));
+        }
         if arm == 0 && !self.scenario.controller.method.is_torque_level() {
             let v = cmd.values.clone();
             if let Some(prev) = &self.prev_cmd {
@@ -270,6 +276,7 @@ impl Recorder {
                 p99: percentile(&self.step_times, 0.99),
                 max: self.step_times.last().copied().unwrap_or(0.0),
             },
+            solver_failures: (method == avoidance::Method::Qp).then(|| self.solver_failures.iter().sum()),
             min_inter_arm_distance_m: if self.arms == 2 { finite(self.min_inter) } else { None },
             imitation_error_rms_rad: None,
             imitation_error_max_rad: None,

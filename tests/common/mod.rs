@@ -52,9 +52,26 @@ pub fn plain(log: &Path) -> String {
     out
 }
 
-/// A TCP port free on loopback now.
+/// A TCP port free on loopback now, from 20000–31999: below Linux's ephemeral range (32768–
+/// 60999, `net.ipv4.ip_local_port_range`). A port the kernel picks (a bind to port 0) is an
+/// ephemeral one, which between this call and the service's listen the kernel may hand to
+/// another test's outgoing connection as its source port: the service then fails with
+/// "Address already in use" (a CI run failed so). No port is handed out twice in a process.
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    use std::sync::atomic::{AtomicU32, Ordering};
+    const FIRST: u32 = 20000;
+    const COUNT: u32 = 12000;
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    // Test binaries run one after another; spread them over the range by process id.
+    let base = std::process::id().wrapping_mul(7919) % COUNT;
+    for _ in 0..COUNT {
+        let k = NEXT.fetch_add(1, Ordering::Relaxed);
+        let port = (FIRST + (base + k) % COUNT) as u16;
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return port;
+        }
+    }
+    panic!("no free TCP port on loopback in {FIRST}–{}", FIRST + COUNT - 1);
 }
 
 /// A child process killed (and reaped) when dropped, so a failing test leaves none behind.

@@ -42,6 +42,8 @@ pub struct Outcome {
     /// the servo's lag, the torque limits — which no command takes back). `None` without an
     /// abort or without the braked run.
     pub closer_after_abort_m: Option<f64>,
+    /// The QP baseline: steps whose program did not solve (each held the arm).
+    pub solver_failures: Option<u64>,
 }
 
 impl Outcome {
@@ -72,6 +74,7 @@ impl Outcome {
             max_tracking_error: m.max_tracking_error_m,
             step_p99_us: m.step_time_us.p99,
             closer_after_abort_m: m.abort_time_s.zip(braked).and_then(|(t, b)| closer_after_abort(run, t, b)),
+            solver_failures: m.solver_failures,
         }
     }
 }
@@ -251,6 +254,7 @@ mod tests {
             max_tracking_error: 0.002,
             step_p99_us: 3.0,
             closer_after_abort_m: None,
+            solver_failures: None,
         }
     }
 

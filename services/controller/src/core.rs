@@ -265,6 +265,7 @@ impl ControlCore {
             dropped: self.dropped.clone(),
             obstacles: self.obstacles.len() as u32,
             obstacles_stamp_ns: self.obstacles_stamp_ns.unwrap_or(0),
+            solver_failures: u32::try_from(self.controller.qp_failures()).unwrap_or(u32::MAX),
         };
         Ok((cmd, status))
     }

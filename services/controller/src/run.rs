@@ -100,6 +100,9 @@ struct ArmLoop {
     requested: ControllerParams,
     stale_logged: bool,
     refused: Throttled,
+    /// The QP baseline's unsolved steps reported so far, and their warnings' throttle.
+    unsolved_logged: u32,
+    unsolved: Throttled,
     drop_counts: [u64; 3],
     figures: Figures,
     cmd_pub: Pub<ArmCommand>,
@@ -139,6 +142,8 @@ impl ArmLoop {
             params,
             stale_logged: false,
             refused: Throttled::new(),
+            unsolved_logged: 0,
+            unsolved: Throttled::new(),
             drop_counts: [0; 3],
             figures: Figures::default(),
             cmd_pub: bus.publisher(&arm::COMMAND.topic(c, &name)).await?,
@@ -230,6 +235,13 @@ impl ArmLoop {
                 tracing::info!(arm = %self.name, "perception fresh again: task resumed");
             }
             self.stale_logged = status.stale_perception;
+        }
+        if status.solver_failures > self.unsolved_logged {
+            let (name, total) = (&self.name, status.solver_failures);
+            self.unsolved.warn(|n| {
+                tracing::warn!(arm = %name, suppressed = n, "the QP did not solve: the arm held this step ({total} such steps so far)");
+            });
+            self.unsolved_logged = status.solver_failures;
         }
         self.status_batch.push(status);
         Ok(())

@@ -77,6 +77,7 @@ impl Reuse for ControllerStatus {
             dropped,
             obstacles,
             obstacles_stamp_ns,
+            solver_failures,
         } = src;
         self.version = *version;
         self.seq = *seq;
@@ -100,6 +101,7 @@ impl Reuse for ControllerStatus {
         self.dropped.extend(dropped[n..].iter().cloned());
         self.obstacles = *obstacles;
         self.obstacles_stamp_ns = *obstacles_stamp_ns;
+        self.solver_failures = *solver_failures;
     }
 }
 
@@ -172,6 +174,7 @@ mod tests {
             ],
             obstacles: 4,
             obstacles_stamp_ns: 5,
+            solver_failures: 6,
         };
         let mut kept = None;
         keep(&mut kept, &a);

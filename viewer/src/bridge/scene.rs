@@ -174,6 +174,7 @@ impl Bridge {
             dropped: Vec::new(),
             obstacles: 0,
             obstacles_stamp_ns: 0,
+            solver_failures: 0,
         };
         {
             let s = a.status.as_ref().unwrap_or(&none);
