@@ -52,6 +52,9 @@ use sim::{ArmData, ArmModel};
 
 pub use critical::MAX_CRITICAL;
 
+/// How far short of a joint's position limit (rad) the velocity-level methods stop it.
+const POSITION_MARGIN_RAD: f64 = 0.02;
+
 use crate::io::{StepInput, StepOutput, TaskTarget};
 use crate::params::{ContactPointModel, ControllerParams, Method, MultiObstacle, ParamError, TaskSpaceKind};
 

@@ -65,13 +65,7 @@ impl Controller {
         if escaping {
             self.reduced_jacobians(out);
             self.escape(out, &p);
-            let scale = self
-                .model
-                .joints
-                .iter()
-                .enumerate()
-                .map(|(i, j)| self.qdot[i].abs() / j.limits.qd_max_rad_s)
-                .fold(1.0, f64::max);
+            let scale = self.velocity_limit_scale();
             for i in 0..n {
                 self.qdot[i] = self.params.escape_gain_1_s * (self.qdot[i] / scale - input.qd[i]);
             }

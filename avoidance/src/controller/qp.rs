@@ -41,15 +41,13 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
-use super::{Controller, Gains, MAX_CRITICAL};
+use super::{Controller, Gains, MAX_CRITICAL, POSITION_MARGIN_RAD};
 use crate::io::StepOutput;
 
 /// Weight `ρ` of the slack, quadratic and linear (exact penalty).
 const SLACK_WEIGHT: f64 = 1e4;
 /// Gain `k_q` (1/s) of the joint position bounds.
 const POSITION_GAIN_1_S: f64 = 10.0;
-/// Margin (rad) short of each position limit, as the other velocity-level methods.
-const POSITION_MARGIN_RAD: f64 = 0.02;
 
 /// The damper rows of the QPs a controller may build: the smallest that holds the step's
 /// critical points is solved (an interior-point iteration costs with its rows, and most

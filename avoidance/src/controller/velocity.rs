@@ -6,7 +6,7 @@
 
 use sim::linalg::{cholesky_in_place, cholesky_solve_in_place};
 
-use super::Controller;
+use super::{Controller, POSITION_MARGIN_RAD};
 use crate::io::{CommandMode, StepInput, StepOutput, TaskTarget};
 use crate::params::Method;
 
@@ -50,21 +50,26 @@ impl Controller {
                 self.qdot[i] = self.tmp_n[i] + s_h * (self.qdot[i] - self.tmp_n[i]);
             }
         }
-        let mut scale: f64 = 1.0;
         for (i, jnt) in self.model.joints.iter().enumerate() {
             let lim = &jnt.limits;
-            let margin = 0.02;
-            if (input.q[i] >= lim.q_max_rad - margin && self.qdot[i] > 0.0)
-                || (input.q[i] <= lim.q_min_rad + margin && self.qdot[i] < 0.0)
+            if (input.q[i] >= lim.q_max_rad - POSITION_MARGIN_RAD && self.qdot[i] > 0.0)
+                || (input.q[i] <= lim.q_min_rad + POSITION_MARGIN_RAD && self.qdot[i] < 0.0)
             {
                 self.qdot[i] = 0.0;
             }
-            scale = scale.max(self.qdot[i].abs() / lim.qd_max_rad_s);
         }
+        let scale = self.velocity_limit_scale();
         out.mode = CommandMode::Velocity;
         for i in 0..n {
             out.command[i] = self.qdot[i] / scale;
         }
+    }
+
+    /// The factor (≥ 1) by which `qdot` exceeds the joint velocity limits: dividing by it
+    /// scales the whole velocity within them, its direction kept.
+    pub(super) fn velocity_limit_scale(&self) -> f64 {
+        let joints = self.model.joints.iter().enumerate();
+        joints.map(|(i, j)| self.qdot[i].abs() / j.limits.qd_max_rad_s).fold(1.0, f64::max)
     }
 
     /// Task Jacobian rows, `x`, and `J#`, `N` (velocity level).
