@@ -12,8 +12,8 @@ mod common;
 use std::time::Duration;
 
 use common::cell::{
-    answered, bench_loop, client_of, field, first_after, now_day_s, one_at_a_time, start_services, strs, times,
-    wall_times, watched,
+    answered, bench_loop, client_of, field, first_after, hold_wall_starts, now_day_s, one_at_a_time, start_services,
+    strs, times, wall_times, watched,
 };
 use common::netns::{Lan, ready};
 
@@ -115,8 +115,10 @@ fn a_cut_longer_than_the_lease_holds_the_arm_shows_in_liveliness_and_the_loop_co
     let log = common::plain(&dir.join("sim.log"));
     assert!(st.success(), "the simulator did not survive the cut: {log}");
     // Held within 3 periods (7.5 ms at 400 Hz) of the last command before the cut: the log
-    // line is stamped by the simulator's host clock, the cut by this one (the same clock).
-    let held = first_after(&wall_times(&log, "holding the arm"), cut_at);
+    // line is stamped by the simulator's host clock, the cut by this one (the same clock). A
+    // stall just before the cut opens a storm window: the cut's hold is then reported once it
+    // has lasted 0.1 s, with how long (`held_s`).
+    let held = first_after(&hold_wall_starts(&log), cut_at);
     let held = held.unwrap_or_else(|| panic!("no hold after the cut: {log}"));
     // Liveliness showed the loss within 2 s (the lease), and the controller back.
     let watch = common::plain(&dir.join("watch.log"));

@@ -99,6 +99,19 @@ pub fn hold_times(log: &str) -> Vec<f64> {
     t
 }
 
+/// Wall-clock times (s since midnight UTC) at which the simulator's log shows a hold
+/// beginning: a hold reported as it began ("holding the arm"), or a long hold reported once
+/// it had lasted `held_s` (its stamp less `held_s`).
+pub fn hold_wall_starts(log: &str) -> Vec<f64> {
+    log.lines()
+        .filter(|l| l.contains("holding the arm"))
+        .filter_map(|l| {
+            let held_s = l.split("held_s=").nth(1).and_then(|t| t.split_whitespace().next()?.parse::<f64>().ok());
+            Some(day_s(l.split_whitespace().next()?)? - held_s.unwrap_or(0.0))
+        })
+        .collect()
+}
+
 /// Wall-clock times (s since midnight UTC, from the log's own stamps) of the lines of `log`
 /// containing `what`.
 pub fn wall_times(log: &str, what: &str) -> Vec<f64> {

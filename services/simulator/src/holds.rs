@@ -3,11 +3,17 @@
 //! simulated time from it are counted and reported once, at the window's end ("held 14
 //! times in the last 1.0 s", the first included), so a machine that stalls often gives at
 //! most three lines a second, not a pair of lines per hold. A hold that lasts (a cut link)
-//! is one hold line and one resume line, however long. Pure: the caller logs the
-//! [`HoldEvent`]s.
+//! is one hold line and one resume line, however long; inside a window, the first hold that
+//! lasts [`LONG_HOLD_S`] is reported then ([`HoldEvent::Long`]), not at the window's end, so a
+//! cut just after a short stall still shows within a tenth of a second. Pure: the caller logs
+//! the [`HoldEvent`]s.
 
 /// Window of a hold storm (s of simulated time).
 pub const STORM_WINDOW_S: f64 = 1.0;
+
+/// A hold inside a storm window that lasts this long (s of simulated time) is reported at
+/// once: one such report per window at most.
+pub const LONG_HOLD_S: f64 = 0.1;
 
 /// Something to report about an arm's watchdog.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,6 +27,13 @@ pub enum HoldEvent {
     Resumed {
         /// Arm index.
         arm: usize,
+    },
+    /// A hold inside a window, not reported when it began, has lasted [`LONG_HOLD_S`].
+    Long {
+        /// Arm index.
+        arm: usize,
+        /// How long the arm has been held (s of simulated time).
+        held_s: f64,
     },
     /// More holds than the first within the window.
     Storm {
@@ -38,6 +51,12 @@ pub enum HoldEvent {
 #[derive(Debug, Clone, Default)]
 struct Arm {
     held: bool,
+    /// When the current (or last) hold began (s).
+    held_since_s: f64,
+    /// Whether the current hold was reported (as it began, as a long hold or by a storm line).
+    this_reported: bool,
+    /// Whether the window has had its long-hold report.
+    long_in_window: bool,
     /// Start of the current window (s), while holds are being counted.
     window_start_s: Option<f64>,
     /// Holds in the window.
@@ -76,7 +95,9 @@ impl Holds {
                 if now {
                     self.total += 1;
                     arm.total += 1;
-                    if arm.window_start_s.is_none() {
+                    arm.held_since_s = t_s;
+                    arm.this_reported = arm.window_start_s.is_none();
+                    if arm.this_reported {
                         emit(HoldEvent::Held { arm: a });
                         arm.window_start_s = Some(t_s);
                         (arm.in_window, arm.reported) = (1, 1);
@@ -87,6 +108,11 @@ impl Holds {
                     // Every hold of the window so far was reported: so is its end.
                     emit(HoldEvent::Resumed { arm: a });
                 }
+            } else if now && !arm.this_reported && !arm.long_in_window && t_s - arm.held_since_s >= LONG_HOLD_S {
+                emit(HoldEvent::Long { arm: a, held_s: t_s - arm.held_since_s });
+                arm.this_reported = true;
+                arm.long_in_window = true;
+                arm.reported += 1;
             }
             if let Some(start) = arm.window_start_s
                 && t_s - start >= STORM_WINDOW_S
@@ -98,6 +124,9 @@ impl Holds {
                 // comes); otherwise the next hold is reported at once again.
                 arm.window_start_s = now.then_some(t_s);
                 (arm.in_window, arm.reported) = (0, 0);
+                // A hold still on was reported: as it began, as a long hold, or just now.
+                arm.this_reported = true;
+                arm.long_in_window = false;
             }
         }
     }
@@ -125,6 +154,33 @@ mod tests {
         }
         assert_eq!((h.of(0), h.of(1), h.total), (0, 2, 2));
         assert_eq!(ev, vec![HoldEvent::Held { arm: 0 }, HoldEvent::Resumed { arm: 0 }]);
+    }
+
+    #[test]
+    fn a_cut_just_after_a_stall_is_reported_when_it_has_lasted_not_at_the_windows_end() {
+        // A 10 ms stall at 0 s, then at 0.02 s a hold of 15 s.
+        let mut steps = vec![(0.0, true), (0.01, false), (0.02, true)];
+        steps.extend((1..200).map(|k| (0.02 + k as f64 * 0.0025, true)));
+        steps.extend([(1.5, true), (15.02, false), (16.0, false)]);
+        let ev = run(&steps);
+        assert_eq!(ev.len(), 4, "{ev:?}");
+        assert_eq!(ev[..2], [HoldEvent::Held { arm: 0 }, HoldEvent::Resumed { arm: 0 }]);
+        match ev[2] {
+            HoldEvent::Long { arm: 0, held_s } => assert!((LONG_HOLD_S..LONG_HOLD_S + 0.003).contains(&held_s)),
+            ref e => panic!("{e:?}"),
+        }
+        assert_eq!(ev[3], HoldEvent::Resumed { arm: 0 }, "every hold of the window was reported: so is the end");
+        // Holds of more than LONG_HOLD_S in a storm: one long report per window, the rest counted.
+        let mut steps = Vec::new();
+        for k in 0..5 {
+            let t0 = k as f64 * 0.18;
+            steps.extend([(t0, true), (t0 + 0.05, true), (t0 + 0.12, true), (t0 + 0.15, false)]);
+        }
+        steps.extend([(1.0, false), (2.5, false)]);
+        let ev = run(&steps);
+        let longs = ev.iter().filter(|e| matches!(e, HoldEvent::Long { .. })).count();
+        assert_eq!(longs, 1, "{ev:?}");
+        assert!(matches!(ev.last(), Some(HoldEvent::Storm { holds: 5, held_now: false, .. })), "{ev:?}");
     }
 
     #[test]

@@ -76,6 +76,13 @@ impl HoldLog {
                     tracing::warn!(arm = %names[arm], t_s, "no command for 3 periods: holding the arm")
                 }
                 HoldEvent::Resumed { arm } => tracing::info!(arm = %names[arm], t_s, "commands back: resuming"),
+                HoldEvent::Long { arm, held_s } => tracing::warn!(
+                    arm = %names[arm],
+                    t_s,
+                    held_s,
+                    "no command for {:.0} ms: holding the arm",
+                    held_s * 1e3
+                ),
                 HoldEvent::Storm { arm, holds, window_s, held_now } => tracing::warn!(
                     arm = %names[arm],
                     t_s,
