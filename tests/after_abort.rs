@@ -56,17 +56,18 @@ fn ap_sphere_0_2741_m0_1797_no_link_closer_after_the_abort() {
 }
 
 /// Without the stopping horizon (the paper's rule, the abort at `d_b` alone) the same case
-/// aborts late, 4.7 mm out with the links still fast, and breaks the rule: the escape comes
-/// 0.7 mm closer than stopping the arm at once does (1.5 mm against 2.3 mm). (It no longer
-/// reaches the sphere, where the method's own command after the abort ran it 1.4 mm in.) So
-/// the test above can fail.
+/// aborts late, 4.7 mm out with the links still fast. The least-squares escape of before
+/// broke the rule there (1.5 mm at least after the abort against 2.3 mm stopping at once);
+/// the escape that closes on no critical point and asks its servo no more than the torque
+/// limits keeps 2.9 mm, more than a stop. (It no longer reaches the sphere, where the
+/// method's own command after the abort ran it 1.4 mm in.)
 #[test]
-fn ap_sphere_0_2741_m0_1797_without_the_horizon_runs_on() {
+fn ap_sphere_0_2741_m0_1797_without_the_horizon_aborts_late_and_the_escape_beats_a_stop() {
     let mut s = ap_sphere_0_2741_m0_1797();
     s.controller.abort_horizon_s = Some(0.0);
     let (closer, after, stopped) = after_the_abort(&s);
-    assert!(closer > 0.0005, "{closer} m closer than allowed, {after} m after, {stopped} m stopping at once");
-    assert!(after > 0.0, "the escape keeps it out of the sphere: {after} m");
+    assert_eq!(closer, 0.0, "{closer} m closer than allowed, {after} m after, {stopped} m stopping at once");
+    assert!(after > stopped && stopped > 0.0, "the escape keeps {after} m, a stop {stopped} m");
 }
 
 /// Suite case planar 7 with EX (`veer suite run planar --seeds 8`; the file is the suite's):
@@ -74,7 +75,7 @@ fn ap_sphere_0_2741_m0_1797_without_the_horizon_runs_on() {
 /// After the abort, EX's own command (the nearest point's α_v drowning the other) flipped
 /// between the two obstacles every step; the arm shook at twice its velocity limits, came
 /// 10.9 mm closer than at the abort and 2.2 mm into the sphere. With the escape it keeps
-/// 9.0 mm.
+/// 8.6 mm (a stop at the abort 8.2 mm).
 #[test]
 fn planar_7_ex_no_link_closer_after_the_abort() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/planar-7-ex.toml");
@@ -92,7 +93,7 @@ fn planar_7_ex_no_link_closer_after_the_abort() {
 /// at `escape_gain_1_s`, 200 1/s, the torques clamped at the limits), and the torque level's
 /// default stopping horizon is 60 ms: an arm whose torques are bounded needs more than the
 /// 20 ms that suffice at the velocity level to stop. It aborts 20.6 mm out and keeps
-/// 19.2 mm; stopping the arm at once at that abort would run it 4.3 mm into the sphere (at
+/// 16.8 mm; stopping the arm at once at that abort would run it 4.3 mm into the sphere (at
 /// its torque limits it cannot brake in time; the escape turns it away).
 #[test]
 fn planar_0_vf_keeps_clear_after_the_abort() {
@@ -104,7 +105,7 @@ fn planar_0_vf_keeps_clear_after_the_abort() {
 }
 
 /// The same case with the 20 ms horizon of before: the abort fires 7.2 mm out, and neither
-/// the escape (7.9 mm in) nor stopping at once (5.7 mm in) keeps the arm, at its torque
+/// the escape (2.1 mm in) nor stopping at once (5.7 mm in) keeps the arm, at its torque
 /// limits, out of the sphere. So the test above can fail.
 #[test]
 fn planar_0_vf_with_a_20_ms_horizon_still_runs_in() {

@@ -121,8 +121,9 @@ pub struct Controller {
     tau_o: DVector<f64>,
     row: DVector<f64>,
     esc_a: DMatrix<f64>,
-    esc_l: DMatrix<f64>,
-    /// The QP baseline's solver (only when the method is QP).
+    /// The escape's Cholesky factor (n×n).
+    jjt_n: DMatrix<f64>,
+    /// The QP solvers (the QP baseline's, and the escape's after an abort), made on first use.
     qp: Option<qp::Qp>,
     /// Steps whose QP did not solve.
     qp_failures: u64,
@@ -165,8 +166,8 @@ impl Controller {
             tau_o: DVector::zeros(n),
             row: DVector::zeros(n),
             esc_a: DMatrix::zeros(n, n),
-            esc_l: DMatrix::zeros(n, n),
-            qp: (params.method == Method::Qp).then(|| qp::Qp::new(n)),
+            jjt_n: DMatrix::zeros(n, n),
+            qp: None,
             qp_failures: 0,
             dist: [0.0; MAX_CRITICAL],
             w: [0.0; MAX_CRITICAL],
@@ -188,9 +189,6 @@ impl Controller {
     /// Replace the parameters (validated); applies from the next step.
     pub fn set_params(&mut self, params: ControllerParams) -> Result<(), ParamError> {
         params.validate()?;
-        if params.method == Method::Qp && self.qp.is_none() {
-            self.qp = Some(qp::Qp::new(self.model.dof()));
-        }
         self.params = params;
         Ok(())
     }

@@ -1,5 +1,6 @@
 //! The control step allocates nothing on the heap, for every method of the paper (issue 3,
-//! point 2), and the QP baseline one block per step in its solver ([`qp_allowance`]): a
+//! point 2), and a QP one block per solve ([`qp_allowance`]: the QP baseline's every step,
+//! the escape's after an abort): a
 //! counting global allocator counts allocations made on this thread while steps run.
 
 // The allocator shim is the one place that needs `unsafe` (GlobalAlloc is an unsafe trait);
@@ -56,11 +57,14 @@ fn count<F: FnMut()>(mut f: F) -> usize {
     ALLOCATIONS.with(|n| n.get()) - before
 }
 
-/// Allocations allowed in `steps` steps: none, except one per step for the QP baseline —
-/// Clarabel's solve timers build one map per solve (`Timers::reset` then a subtimer);
-/// its data updates allocate nothing, and the count does not grow with the obstacles.
-fn qp_allowance(method: Method, steps: usize) -> usize {
-    if method == Method::Qp { steps } else { 0 }
+/// Allocations allowed in `steps` steps: none, except one per step that solves a QP — the
+/// QP baseline's, or the escape's after an abort (`aborted`; EX, AP, PT, VF, QP escape, CF
+/// and TF do not): Clarabel's solve timers build one map per solve (`Timers::reset` then a
+/// subtimer); its data updates allocate nothing, and the count does not grow with the
+/// obstacles.
+fn qp_allowance(method: Method, steps: usize, aborted: bool) -> usize {
+    let escapes = aborted && !matches!(method, Method::Cf | Method::Tf);
+    if method == Method::Qp || escapes { steps } else { 0 }
 }
 
 fn obstacles(n: u32, spread: f64) -> ObstacleSet {
@@ -123,7 +127,8 @@ fn every_method_steps_without_allocating() {
             }
         });
         assert!(!out.status.critical.is_empty() || method == Method::Tf, "{method:?}: the obstacles are not active");
-        assert!(n <= qp_allowance(method, 199), "{method:?}: {n} heap allocations in 199 steps");
+        let aborted = out.status.aborted;
+        assert!(n <= qp_allowance(method, 199, aborted), "{method:?}: {n} heap allocations in 199 steps");
     }
 }
 
@@ -213,6 +218,10 @@ fn a_thousand_obstacles_through_the_hierarchy_do_not_allocate() {
             // TF senses by touch: it has no critical points.
             assert_eq!(out.status.critical.len(), avoidance::MAX_CRITICAL, "{method:?}: more pairs than kept");
         }
-        assert!(n <= qp_allowance(method, 49), "{method:?}: {n} heap allocations in 49 steps");
+        let aborted = out.status.aborted;
+        assert!(
+            n <= qp_allowance(method, 49, aborted),
+            "{method:?}: {n} heap allocations in 49 steps, aborted {aborted}"
+        );
     }
 }

@@ -46,6 +46,11 @@ use crate::io::StepOutput;
 
 /// Weight `ρ` of the slack, quadratic and linear (exact penalty).
 const SLACK_WEIGHT: f64 = 1e4;
+/// `ρ` of the escape's QP, whose cost is scaled to a unit mean diagonal and for which zero is
+/// always feasible: with 10⁴ beside that cost the solver (no equilibration) stalled on 497 of
+/// the escape's steps in the 30-seed suite; with 10² it solves them all in about 10
+/// iterations, the slack at most 1.5·10⁻⁴ (m/s of approach, scaled).
+pub(super) const ESCAPE_SLACK_WEIGHT: f64 = 100.0;
 /// Gain `k_q` (1/s) of the joint position bounds.
 const POSITION_GAIN_1_S: f64 = 10.0;
 
@@ -177,15 +182,8 @@ impl Controller {
     /// task Jacobian, else `H = I`).
     pub(super) fn qp(&mut self, out: &mut StepOutput, p: &Gains, cartesian: bool, q_rad: &[f64]) {
         let n = self.model.dof();
-        let count = out.status.critical.len();
-        let Some(qp) = self.qp.as_mut().and_then(|qps| qps.slot(count)) else {
-            self.qp_failures += 1;
-            self.qdot.fill(0.0);
-            return;
-        };
-        let mc = qp.mc;
         // H = JᵀJ + μ²I + N (Cartesian) or I, into `esc_a` (the escape's buffer: an aborted
-        // step does not solve the QP); q = −H q̇_b.
+        // step does not solve the QP); the linear term −H q̇_b into `tmp_n2`.
         let mu2 = self.params.damping * self.params.damping;
         for i in 0..n {
             for j in 0..=i {
@@ -201,25 +199,47 @@ impl Controller {
                 self.esc_a[(j, i)] = h;
             }
         }
+        for j in 0..n {
+            self.tmp_n2[j] = -(0..n).map(|i| self.esc_a[(j, i)] * self.tmp_n[i]).sum::<f64>();
+        }
+        // The dampers: J_do,k q̇ + s ≥ −ξ (d_k − d_s)/(d_i − d_s).
+        let (d_s, d_i, xi) = (self.params.d_b_m + self.params.damper_margin_m, p.d_i, self.params.damper_m_s);
+        let span = (d_i - d_s).max(1e-9);
+        for (k, c) in out.status.critical.iter_mut().enumerate() {
+            c.activation = ((d_i - c.distance_m) / span).clamp(0.0, 1.0);
+            self.dist[k] = -xi * (c.distance_m - d_s) / span;
+        }
+        self.solve_qp(out.status.critical.len(), q_rad, false, SLACK_WEIGHT);
+    }
+
+    /// Solve `min ½ q̇ᵀ H q̇ + cᵀ q̇ + ½ ρ s² + ρ s` subject to `J_do,k q̇ + s ≥ r_k` for the
+    /// first `count` critical points and the joint bounds, with `H` in `esc_a`, `c` in
+    /// `tmp_n2`, `r_k` in `dist`; the velocities into `qdot`, zero (and one more in
+    /// [`Controller::qp_failures`]) when it does not solve. `hold_allowed`: the bounds widened
+    /// to hold zero (a joint past its position margin may stop rather than be driven back).
+    /// `slack_weight`: `ρ`.
+    pub(super) fn solve_qp(&mut self, count: usize, q_rad: &[f64], hold_allowed: bool, slack_weight: f64) {
+        let n = self.model.dof();
+        let qps = self.qp.get_or_insert_with(|| Qp::new(n));
+        let Some(qp) = qps.slot(count) else {
+            self.qp_failures += 1;
+            self.qdot.fill(0.0);
+            return;
+        };
+        let mc = qp.mc;
         let mut idx = 0;
         for j in 0..n {
             for i in 0..=j {
                 qp.p_val[idx] = self.esc_a[(i, j)];
                 idx += 1;
             }
-            qp.q[j] = -(0..n).map(|i| self.esc_a[(j, i)] * self.tmp_n[i]).sum::<f64>();
+            qp.q[j] = self.tmp_n2[j];
         }
-        // The dampers: J_do,k q̇ + s ≥ −ξ (d_k − d_s)/(d_i − d_s), as −J_do,k q̇ − s ≤ −rhs.
-        let (d_s, d_i, xi) = (self.params.d_b_m + self.params.damper_margin_m, p.d_i, self.params.damper_m_s);
+        qp.p_val[idx] = slack_weight;
+        qp.q[n] = slack_weight;
+        // −J_do,k q̇ − s ≤ −r_k; the unused rows 0 ≤ 1.
         for k in 0..mc {
-            if k < count {
-                let c = &mut out.status.critical[k];
-                let span = (d_i - d_s).max(1e-9);
-                c.activation = ((d_i - c.distance_m) / span).clamp(0.0, 1.0);
-                qp.b[k] = xi * (c.distance_m - d_s) / span;
-            } else {
-                qp.b[k] = 1.0;
-            }
+            qp.b[k] = if k < count { -self.dist[k] } else { 1.0 };
             for j in 0..n {
                 qp.a_val[j * (mc + 2) + k] = if k < count { -self.jdo[(k, j)] } else { 0.0 };
             }
@@ -228,8 +248,11 @@ impl Controller {
         for (i, jnt) in self.model.joints.iter().enumerate() {
             let l = &jnt.limits;
             let v = l.qd_max_rad_s;
-            let ub = (POSITION_GAIN_1_S * (l.q_max_rad - POSITION_MARGIN_RAD - q_rad[i])).clamp(-v, v);
-            let lb = (POSITION_GAIN_1_S * (l.q_min_rad + POSITION_MARGIN_RAD - q_rad[i])).clamp(-v, v);
+            let mut ub = (POSITION_GAIN_1_S * (l.q_max_rad - POSITION_MARGIN_RAD - q_rad[i])).clamp(-v, v);
+            let mut lb = (POSITION_GAIN_1_S * (l.q_min_rad + POSITION_MARGIN_RAD - q_rad[i])).clamp(-v, v);
+            if hold_allowed {
+                (lb, ub) = (lb.min(0.0), ub.max(0.0));
+            }
             qp.b[mc + i] = ub;
             qp.b[mc + n + i] = -lb;
         }
