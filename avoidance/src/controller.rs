@@ -108,6 +108,8 @@ pub struct Controller {
     prox: Vec<Proximity>,
     jac6: Matrix6xX<f64>,
     jdot6: Matrix6xX<f64>,
+    /// The reduced Jacobians `J_do,k` (15), a row per critical point (after an escape its
+    /// rows are at unit norm: the escape's QP constraints).
     jdo: DMatrix<f64>,
     j: DMatrix<f64>,
     jpinv: DMatrix<f64>,
@@ -122,7 +124,7 @@ pub struct Controller {
     row: DVector<f64>,
     esc_a: DMatrix<f64>,
     /// The escape's Cholesky factor (n×n).
-    jjt_n: DMatrix<f64>,
+    esc_l: DMatrix<f64>,
     /// The QP solvers (the QP baseline's, and the escape's after an abort), made on first use.
     qp: Option<qp::Qp>,
     /// Steps whose QP did not solve.
@@ -166,7 +168,7 @@ impl Controller {
             tau_o: DVector::zeros(n),
             row: DVector::zeros(n),
             esc_a: DMatrix::zeros(n, n),
-            jjt_n: DMatrix::zeros(n, n),
+            esc_l: DMatrix::zeros(n, n),
             qp: None,
             qp_failures: 0,
             dist: [0.0; MAX_CRITICAL],

@@ -64,7 +64,8 @@ impl Controller {
         let escaping = self.aborted && p.method == Method::Vf;
         if escaping {
             self.reduced_jacobians(out);
-            self.escape(out, &p, input.q, input.qd);
+            // `data` holds H and h + g of this state (above): not recomputed.
+            self.escape(out, &p, input.q, input.qd, super::escape::Dynamics::Ready);
             let scale = self.velocity_limit_scale();
             for i in 0..n {
                 self.qdot[i] = self.params.escape_gain_1_s * (self.qdot[i] / scale - input.qd[i]);

@@ -47,13 +47,32 @@ use super::{Controller, Gains};
 use crate::gains;
 use crate::io::StepOutput;
 
+/// Whether the escape finds the mass matrix and `h + g` of the present state in the
+/// controller's `data`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Dynamics {
+    /// Computed this step already (the torque level).
+    Ready,
+    /// To be computed (the velocity level).
+    Compute,
+}
+
 /// Share of a joint's torque limit the escape's servo may use.
 const TORQUE_MARGIN: f64 = 0.95;
 
 impl Controller {
-    /// The escape velocity into `qdot` (`reduced_jacobians` filled `jdo`); zero when no
-    /// critical point is inside `d_m`.
-    pub(super) fn escape(&mut self, out: &mut StepOutput, p: &Gains, q_rad: &[f64], qd_rad_s: &[f64]) {
+    /// The escape velocity into `qdot` (`reduced_jacobians` filled `jdo`; the escape leaves
+    /// its rows at unit norm); zero when no critical point is inside `d_m`. `dynamics` says
+    /// whether `data` already holds the mass matrix and the bias torques `h + g` at this
+    /// state (the torque level computed them); otherwise they are computed here.
+    pub(super) fn escape(
+        &mut self,
+        out: &mut StepOutput,
+        p: &Gains,
+        q_rad: &[f64],
+        qd_rad_s: &[f64],
+        dynamics: Dynamics,
+    ) {
         let n = self.model.dof();
         let count = out.status.critical.len();
         let mut inside = 0;
@@ -86,11 +105,11 @@ impl Controller {
             }
             self.qdot[i] = rows().map(|k| self.jdo[(k, i)] * (1.0 + crit[k].activation) * p.v0).sum();
         }
-        if cholesky_in_place(&self.esc_a, &mut self.jjt_n, n).is_err() {
+        if cholesky_in_place(&self.esc_a, &mut self.esc_l, n).is_err() {
             self.qdot.fill(0.0);
             return;
         }
-        cholesky_solve_in_place(&self.jjt_n, n, &mut self.qdot);
+        cholesky_solve_in_place(&self.esc_l, n, &mut self.qdot);
         let s = self.velocity_limit_scale();
         self.qdot.unscale_mut(s);
         // The QP: min ½ (q̇ − q̇_ls)ᵀ H (q̇ − q̇_ls), so q̇_ls itself where it closes on no
@@ -101,9 +120,10 @@ impl Controller {
         for i in 0..n {
             self.tmp_n2[i] = -(0..n).map(|j| self.esc_a[(i, j)] * self.qdot[j]).sum::<f64>();
         }
-        // The constraint rows at unit norm (the same constraints): a link near the base moves
-        // its points slowly (‖J_do‖ of centimetres), and the slack's penalty must exceed the
-        // rows' multipliers, which grow as the rows shrink.
+        // The constraint rows at unit norm (the same constraints), in place: a link near the
+        // base moves its points slowly (‖J_do‖ of centimetres), and the slack's penalty must
+        // exceed the rows' multipliers, which grow as the rows shrink. Nothing reads the
+        // reduced Jacobians after the escape in a step.
         for k in 0..count {
             let norm = (0..n).map(|j| self.jdo[(k, j)] * self.jdo[(k, j)]).sum::<f64>().sqrt();
             if norm > 1e-9 {
@@ -114,18 +134,20 @@ impl Controller {
             }
         }
         self.solve_qp(count, q_rad, true, super::qp::ESCAPE_SLACK_WEIGHT);
-        self.within_torques(qd_rad_s);
+        self.within_torques(qd_rad_s, dynamics);
     }
 
     /// Scale the escape `qdot` by the largest `s ∈ [0, 1]` for which the velocity servo
     /// following `s q̇_esc` (`τ = M K_e (s q̇_esc − q̇) + h`, `K_e` = `escape_gain_1_s`)
     /// stays within the joint torque limits: `s = 0` is the brake.
-    fn within_torques(&mut self, qd_rad_s: &[f64]) {
+    fn within_torques(&mut self, qd_rad_s: &[f64], dynamics: Dynamics) {
         let n = self.model.dof();
-        self.model.update_inertias(&mut self.data);
-        self.model.crba(&mut self.data);
-        let zeros = [0.0; sim::model::MAX_DOF];
-        self.model.rnea(&mut self.data, qd_rad_s, &zeros[..n], sim::dynamics::Gravity::On, None);
+        if dynamics == Dynamics::Compute {
+            self.model.update_inertias(&mut self.data);
+            self.model.crba(&mut self.data);
+            let zeros = [0.0; sim::model::MAX_DOF];
+            self.model.rnea(&mut self.data, qd_rad_s, &zeros[..n], sim::dynamics::Gravity::On, None);
+        }
         let k = self.params.escape_gain_1_s;
         let mut s: f64 = 1.0;
         for i in 0..n {

@@ -26,7 +26,7 @@ impl Controller {
         self.qdot.copy_from(&self.tmp_n);
         if self.aborted {
             // The task is dropped: every point inside d_m retreats together.
-            self.escape(out, &p, input.q, input.qd);
+            self.escape(out, &p, input.q, input.qd, super::escape::Dynamics::Compute);
         } else {
             self.avoid_velocity(out, &p, cartesian, nearest, input.q);
         }
