@@ -136,3 +136,20 @@ fn bad_suite_flags_exit_2_naming_the_value() {
         assert!(err.contains(says), "{args:?}: {err}");
     }
 }
+
+/// Suite case lwr seed 7 with the QP baseline (`tests/cases/lwr-7-qp.toml`): a box
+/// oscillating at up to 0.19 m/s near the arm. With the velocity damper taking obstacles
+/// as static, the damper held the link's own rate while the box ran into it: the case
+/// aborted at 1.14 s, 4.4 mm out (tracking RMS 227 mm). With the damper relative to the
+/// obstacle's velocity (as perception sends it) the link keeps pace: no abort, 15.8 mm clear.
+#[test]
+fn lwr_7_qp_keeps_pace_with_the_moving_box_instead_of_aborting() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/lwr-7-qp.toml");
+    let s = scenario::catalog::load(path.to_str().unwrap()).unwrap();
+    let r = veer::inprocess::run(&s, |_| {}).unwrap();
+    let d_s = s.controller.d_b_m + s.controller.damper_margin_m;
+    let d = r.metrics.min_distance_m.unwrap();
+    assert!(!r.metrics.aborted, "aborted at {:?} s, {d} m", r.metrics.abort_time_s);
+    assert!(d > d_s - 1e-3, "{d} m: the damper lets no point inside d_s = {d_s} m");
+    assert_eq!(r.metrics.solver_failures, Some(0));
+}

@@ -23,7 +23,9 @@
 //!   null-space optimisation `φ̇ = H⁻¹ k_p ∇p` (65).
 //!
 //! Distance-based methods latch an abort when any distance falls below `d_b`, or would within
-//! the stopping horizon at a link's closing speed: the task term is dropped and only
+//! the stopping horizon at its closing speed relative to the obstacle's velocity (as
+//! perception sends it; [`crate::CriticalPoint::other_velocity_m_s`]): the task term is
+//! dropped and only
 //! avoidance acts — the escape at the velocity level and for VF, joint damping for CF and TF. Velocity-level commands respect the
 //! joint position and velocity limits; torque-level commands the torque limits (nothing
 //! bounds the joint velocities there).

@@ -79,6 +79,10 @@ pub struct CriticalPoint {
     pub point_other: Vector3<f64>,
     /// Unit avoiding direction `n_o`.
     pub normal: Vector3<f64>,
+    /// Velocity of the other body's closest point (world, m/s): the obstacle's (as
+    /// perception sent it); zero for another arm's link and a bumper. The distance's rate
+    /// is `n_oᵀ (J_o q̇ − v)`.
+    pub other_velocity_m_s: Vector3<f64>,
     /// The method's gain at this point: α_v (EX, AP), λ (PT), α_f (VF), α_t (TF), 0 (CF).
     pub activation: f64,
     /// α_h of eq. (20) (EX), else 0.
@@ -87,6 +91,14 @@ pub struct CriticalPoint {
     pub weight: f64,
     /// Virtual force applied at the point (N, world; TF and VF).
     pub virtual_force_n: Vector3<f64>,
+}
+
+impl CriticalPoint {
+    /// How fast the other body closes on the point (m/s along `−n_o`; negative when it
+    /// recedes): `n_oᵀ v`. The point keeps its distance when `J_do q̇` equals it.
+    pub fn other_approach_m_s(&self) -> f64 {
+        self.normal.dot(&self.other_velocity_m_s)
+    }
 }
 
 /// Status of one step, for the viewer and the metrics.

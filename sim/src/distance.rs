@@ -15,8 +15,10 @@
 //! over the link's capsules, so the cost grows linearly with the obstacles near the arm.
 //! parry's math is glam; the conversion happens only in this module.
 
+mod arms;
 mod index;
 mod obstacles;
+pub use arms::arm_arm_proximities;
 pub use index::INDEXED_FROM;
 pub use obstacles::{arm_obstacle_proximities, each_arm_obstacle_proximity};
 
@@ -94,6 +96,14 @@ pub enum GeometryError {
         /// Obstacle id.
         id: u32,
     },
+    /// The velocity holds NaN or infinity.
+    #[error("obstacle {id}: velocity {velocity_m_s:?} m/s is not finite")]
+    NonFiniteVelocity {
+        /// Obstacle id.
+        id: u32,
+        /// The offending velocity (m/s).
+        velocity_m_s: [f64; 3],
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -121,6 +131,8 @@ struct PreparedObstacle {
     /// its distance before the exact query.
     bound_c: Vector3<f64>,
     bound_r: f64,
+    /// Translational velocity of the obstacle (world, m/s): zero unless set.
+    velocity_m_s: Vector3<f64>,
 }
 
 /// Obstacles prepared for repeated queries: shapes converted once, poses updatable
@@ -201,6 +213,7 @@ impl ObstacleSet {
                 aabb_max: Vector3::zeros(),
                 bound_c: Vector3::zeros(),
                 bound_r: 0.0,
+                velocity_m_s: Vector3::zeros(),
             });
         }
         let mut set = Self { items, index: None };
@@ -235,6 +248,23 @@ impl ObstacleSet {
         if let Some(ix) = &mut self.index {
             ix.refit();
         }
+    }
+
+    /// Translational velocity of obstacle `i` (world, m/s; zero unless set).
+    pub fn velocity(&self, i: usize) -> Vector3<f64> {
+        self.items[i].velocity_m_s
+    }
+
+    /// Set the translational velocity of obstacle `i` (world, m/s): what a controller
+    /// predicts distances with. A rotating obstacle's points move otherwise; the velocity
+    /// is its frame origin's.
+    pub fn set_velocity(&mut self, i: usize, velocity_m_s: &Vector3<f64>) -> Result<(), GeometryError> {
+        let item = &mut self.items[i];
+        if !velocity_m_s.iter().all(|x| x.is_finite()) {
+            return Err(GeometryError::NonFiniteVelocity { id: item.id, velocity_m_s: (*velocity_m_s).into() });
+        }
+        item.velocity_m_s = *velocity_m_s;
+        Ok(())
     }
 
     /// Move obstacle `i` to `pose` (no allocation); call [`ObstacleSet::refit`] after the
@@ -442,45 +472,6 @@ fn keep_nearest(out: &mut Vec<Proximity>, start: usize, p: Proximity) {
         }
     } else {
         out.push(p);
-    }
-}
-
-/// Append to `out` one [`Proximity`] per (link of `arm`, link of `other`) pair closer than
-/// `cutoff_m`, seen from `arm` (`Other::Link` indexes `other`'s links).
-pub fn arm_arm_proximities(arm: &ArmGeometry, other: &ArmGeometry, cutoff_m: f64, out: &mut Vec<Proximity>) {
-    // Capsules are stored link by link, so one link's results are contiguous in `out`.
-    let mut start = out.len();
-    let mut current = usize::MAX;
-    for &(link, a, b, r) in &arm.capsules {
-        if link != current {
-            current = link;
-            start = out.len();
-        }
-        let m = r + cutoff_m;
-        let lo = a.inf(&b).add_scalar(-m);
-        let hi = a.sup(&b).add_scalar(m);
-        for &(olink, oa, ob, or) in &other.capsules {
-            let olo = oa.inf(&ob).add_scalar(-or);
-            let ohi = oa.sup(&ob).add_scalar(or);
-            if !aabb_overlap(&lo, &hi, &olo, &ohi) {
-                continue;
-            }
-            let (d, pr, po, n) = capsule_capsule(&a, &b, r, &oa, &ob, or);
-            if d < cutoff_m {
-                keep_nearest(
-                    out,
-                    start,
-                    Proximity {
-                        link,
-                        other: Other::Link(olink),
-                        distance_m: d,
-                        point_robot: pr,
-                        point_other: po,
-                        normal: n,
-                    },
-                );
-            }
-        }
     }
 }
 

@@ -338,8 +338,9 @@ impl World {
     /// Move the prepared obstacles to their poses at the current time.
     pub fn sync_obstacles(&mut self) -> Result<(), WorldError> {
         for i in 0..self.obstacles.len() {
-            let (pose, _) = self.obstacle_state(i);
+            let (pose, velocity_m_s) = self.obstacle_state(i);
             self.set.set_pose(i, &pose)?;
+            self.set.set_velocity(i, &velocity_m_s)?;
         }
         self.set.refit();
         Ok(())

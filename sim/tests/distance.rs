@@ -121,6 +121,14 @@ fn bad_obstacles_are_rejected() {
     }
     let nan_pose = Pose::translation(f64::NAN, 0.0, 0.0);
     assert!(ObstacleSet::new(&[Obstacle { id: 3, shape: Shape::Sphere { radius_m: 0.1 }, pose: nan_pose }]).is_err());
+    // A non-finite velocity is refused with the obstacle's id and the value; the old one stays.
+    let mut set =
+        ObstacleSet::new(&[Obstacle { id: 3, shape: Shape::Sphere { radius_m: 0.1 }, pose: Pose::IDENTITY }]).unwrap();
+    assert_eq!(set.velocity(0), v(0.0, 0.0, 0.0), "zero unless set");
+    set.set_velocity(0, &v(0.1, 0.0, 0.0)).unwrap();
+    let e = set.set_velocity(0, &v(0.0, f64::NAN, 0.0)).unwrap_err();
+    assert!(e.to_string().contains("obstacle 3") && e.to_string().contains("NaN"), "{e}");
+    assert_eq!(set.velocity(0), v(0.1, 0.0, 0.0));
 }
 
 #[test]

@@ -55,15 +55,20 @@ impl Controller {
                 }
             }
         }
+        for c in crit.iter_mut() {
+            if let Avoided::Obstacle(k) = c.avoided {
+                c.other_velocity_m_s = input.obstacles.velocity(k);
+            }
+        }
         let min = crit.iter().map(|c| c.distance_m).fold(f64::INFINITY, f64::min);
         out.status.min_distance_m = min;
         // The abort: a point inside d_b, or one that would reach it within the stopping
-        // horizon at its link's present approach speed (the velocities of the last
-        // forward_velocity; the obstacle's own motion is not known to the step).
+        // horizon at its present rate of approach, relative to the obstacle's velocity (the
+        // link's from the last forward_velocity).
         let horizon_s = self.params.abort_horizon();
         let predicted = crit.iter().fold(min, |m, c| {
-            let approach = c.normal.dot(&self.data.velocity[c.link].point_velocity(&c.point_robot)).min(0.0);
-            m.min(c.distance_m + approach * horizon_s)
+            let v = self.data.velocity[c.link].point_velocity(&c.point_robot) - c.other_velocity_m_s;
+            m.min(c.distance_m + c.normal.dot(&v).min(0.0) * horizon_s)
         });
         if sensing && predicted < self.params.d_b_m {
             self.aborted = true;
@@ -135,6 +140,7 @@ fn critical_from(p: &Proximity, avoided: Avoided) -> CriticalPoint {
         point_robot: p.point_robot,
         point_other: p.point_other,
         normal: p.normal,
+        other_velocity_m_s: Vector3::zeros(),
         activation: 0.0,
         alpha_h: 0.0,
         weight: 0.0,

@@ -38,8 +38,9 @@
 //! least-squares retreat alone came closer than a stop after 24 of 600 aborts (up to
 //! 12.8 mm); with steps 2 and 3, only in the two lab-arm cases where converging obstacles run
 //! a stopped arm 40 mm in too. Zero (a stop) is always feasible; when the QP does not solve,
-//! the arm stops (counted in [`Controller::qp_failures`]). The obstacles' own motion is not
-//! known to the step.
+//! the arm stops (counted in [`Controller::qp_failures`]). Where obstacles converge on a link
+//! from both sides no velocity keeps it off both (the slack takes the difference): the two
+//! lab-arm pinch cases of the suite, where a stopped arm is run into 40 mm deep as well.
 
 use sim::linalg::{cholesky_in_place, cholesky_solve_in_place};
 
@@ -82,7 +83,7 @@ impl Controller {
         let span = (p.d_i - d_min).max(1e-9);
         for (k, c) in out.status.critical.iter_mut().enumerate() {
             c.activation = gains::alpha_v(c.distance_m, p.d_m, p.order);
-            self.dist[k] = -self.params.damper_m_s * (c.distance_m - d_min).max(0.0) / span;
+            self.dist[k] = c.other_approach_m_s() - self.params.damper_m_s * (c.distance_m - d_min).max(0.0) / span;
             if c.distance_m < p.d_m {
                 inside += 1;
             }
@@ -103,7 +104,9 @@ impl Controller {
                 self.esc_a[(i, j)] = v + if i == j { mu2 } else { 0.0 };
                 self.esc_a[(j, i)] = self.esc_a[(i, j)];
             }
-            self.qdot[i] = rows().map(|k| self.jdo[(k, i)] * (1.0 + crit[k].activation) * p.v0).sum();
+            self.qdot[i] = rows()
+                .map(|k| self.jdo[(k, i)] * ((1.0 + crit[k].activation) * p.v0 + crit[k].other_approach_m_s().max(0.0)))
+                .sum();
         }
         if cholesky_in_place(&self.esc_a, &mut self.esc_l, n).is_err() {
             self.qdot.fill(0.0);

@@ -6,7 +6,7 @@
 //!
 //! ```text
 //! min  ½ (q̇ − q̇_b)ᵀ H (q̇ − q̇_b) + ½ ρ s² + ρ s
-//! s.t. J_do,k q̇ + s ≥ −ξ (d_k − d_s) / (d_i − d_s)     every critical point k (velocity damper)
+//! s.t. J_do,k q̇ + s ≥ n_kᵀ v_k − ξ (d_k − d_s) / (d_i − d_s)   every critical point k (velocity damper)
 //!      max(−q̇_max, k_q (q_min + 0.02 − q)) ≤ q̇ ≤ min(q̇_max, k_q (q_max − 0.02 − q))
 //! ```
 //!
@@ -20,9 +20,12 @@
 //! `J_do = n_oᵀ J_o` of eq. (15) as the rate of the distance: a critical point may approach
 //! at `ξ` (`damper_m_s`) at the influence distance `d_i` and not at all at the safety
 //! distance `d_s = d_b + ` `damper_margin_m` (the abort at `d_b` stays a last resort), so
-//! `d` decays no faster than exponentially towards `d_s`. The
-//! obstacle's own velocity is not known to the step (as for every method), so the damper
-//! treats obstacles as static at each step. The slack keeps the problem feasible when a
+//! `d` decays no faster than exponentially towards `d_s`. The damper holds the distance's
+//! rate relative to the obstacle, `ḋ = J_do q̇ − n_oᵀ v` with `v` the obstacle's velocity as
+//! perception sends it (Kanehiro et al. 2008's velocity damper for moving obstacles): taking
+//! obstacles as static, the damper held the link's own rate while a moving obstacle ran into
+//! it, and the QP aborted in 32 % of the lab-arm and 21 % of the LWR cases of the 100-seed
+//! suite; relative, in 2 % and none (BENCHMARKS.md). The slack keeps the problem feasible when a
 //! point is already inside `d_s` (then the damper asks for a retreat the limits may not
 //! allow); its exact-penalty weight `ρ` makes it zero whenever the constraints can be met.
 //! The joint position bounds stop each joint exponentially (`k_q` = 10/s) 0.02 rad short
@@ -202,12 +205,12 @@ impl Controller {
         for j in 0..n {
             self.tmp_n2[j] = -(0..n).map(|i| self.esc_a[(j, i)] * self.tmp_n[i]).sum::<f64>();
         }
-        // The dampers: J_do,k q̇ + s ≥ −ξ (d_k − d_s)/(d_i − d_s).
+        // The dampers: J_do,k q̇ + s ≥ n_kᵀ v_k − ξ (d_k − d_s)/(d_i − d_s).
         let (d_s, d_i, xi) = (self.params.d_b_m + self.params.damper_margin_m, p.d_i, self.params.damper_m_s);
         let span = (d_i - d_s).max(1e-9);
         for (k, c) in out.status.critical.iter_mut().enumerate() {
             c.activation = ((d_i - c.distance_m) / span).clamp(0.0, 1.0);
-            self.dist[k] = -xi * (c.distance_m - d_s) / span;
+            self.dist[k] = c.other_approach_m_s() - xi * (c.distance_m - d_s) / span;
         }
         self.solve_qp(out.status.critical.len(), q_rad, false, SLACK_WEIGHT);
     }

@@ -63,6 +63,7 @@ impl Controller {
                         point_robot: point,
                         point_other: point,
                         normal,
+                        other_velocity_m_s: Vector3::zeros(),
                         activation: alpha_t,
                         alpha_h: 0.0,
                         weight: 0.0,

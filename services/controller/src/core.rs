@@ -142,6 +142,11 @@ impl ControlCore {
             }
             self.obstacles.refit();
         }
+        // The velocities perception sent (the script's paths; a camera's tracks): the
+        // controller's distance rates are relative to them.
+        for (i, o) in msg.obstacles.iter().enumerate() {
+            self.obstacles.set_velocity(i, &Vector3::from(o.velocity_m_s))?;
+        }
         self.obstacles_stamp_ns = Some(msg.stamp_ns);
         Ok(())
     }

@@ -110,3 +110,39 @@ fn at_start_up_perception_is_awaited_before_it_is_called_stale() {
     let (_, late) = c.step(&state(1_000_000_000 + max_age_ns + 1_000_000)).unwrap();
     assert!(late.stale_perception, "perception that never came is stale");
 }
+
+#[test]
+fn obstacle_velocities_reach_the_critical_points() {
+    let mut c = ControlCore::new(
+        sim::robots::lab_arm(),
+        ControllerParams { method: Method::Qp, ..ControllerParams::default() },
+        vec![],
+    )
+    .unwrap();
+    let msg = |velocity_m_s: [f64; 3]| {
+        ObstacleSet::new(
+            0,
+            "test",
+            vec![ObstacleMsg {
+                id: 4,
+                shape: ShapeMsg::Sphere { radius_m: 0.02 },
+                position_m: [0.25, 0.25, 0.0],
+                orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                velocity_m_s,
+            }],
+        )
+    };
+    c.on_target(&TaskTargetMsg::new(
+        0,
+        TargetKind::Cartesian { x_m: [0.5, 0.1, 0.0], xd_m_s: [0.0; 3], xdd_m_s2: [0.0; 3] },
+    ))
+    .unwrap();
+    // The first set builds the obstacles, the second only moves them: both carry velocities.
+    for v in [[0.1, -0.2, 0.0], [0.0, 0.3, 0.0]] {
+        c.on_obstacles(&msg(v)).unwrap();
+        let (_, status) = c.step(&state(10_000_000)).unwrap();
+        assert!(!status.critical.is_empty(), "the obstacle is within d_i");
+        let seen = c.output().status.critical[0].other_velocity_m_s;
+        assert_eq!(seen, nalgebra::Vector3::from(v), "the step saw the velocity perception sent");
+    }
+}
