@@ -51,9 +51,11 @@ fn the_suite_writes_tables_plots_and_cases_that_rerun_alone() {
     let planar = outcomes(&out, "planar");
     assert_eq!(planar.len(), 2 * 7);
     assert_eq!(outcomes(&out, "dual-lwr").len(), 2 * 4);
-    // The QP's unsolved steps are counted (from its controller's status); no other method has any.
+    // Unsolved QP steps are counted (from the controller's status) for every method that
+    // solves QPs: the QP baseline, and the escapes of EX, AP, PT and VF; CF and TF solve none.
     for o in &planar {
-        assert_eq!(o["solver_failures"].is_u64(), o["method"] == "QP", "{o}");
+        let solves = !["CF", "TF"].contains(&o["method"].as_str().unwrap());
+        assert_eq!(o["solver_failures"].is_u64(), solves, "{o}");
     }
     // Every kept case hit something without avoidance, so CF (which senses nothing) hits it.
     for o in planar.iter().filter(|o| o["method"] == "CF") {
@@ -152,4 +154,19 @@ fn lwr_7_qp_keeps_pace_with_the_moving_box_instead_of_aborting() {
     assert!(!r.metrics.aborted, "aborted at {:?} s, {d} m", r.metrics.abort_time_s);
     assert!(d > d_s - 1e-3, "{d} m: the damper lets no point inside d_s = {d_s} m");
     assert_eq!(r.metrics.solver_failures, Some(0));
+}
+
+/// Suite case lwr seed 25 with VF (`tests/cases/lwr-25-vf.toml`): after the abort a moving
+/// obstacle closes on a point its link barely moves; the escape's bound for that point
+/// (keep pace with the obstacle, on a row of norm micrometres scaled to one) reached 10⁴ m/s,
+/// the solver called the problem infeasible and the arm stopped instead of escaping, 113
+/// steps. A bound above what any velocity within the limits reaches is now capped there.
+#[test]
+fn lwr_25_vf_escapes_with_every_step_solved() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/lwr-25-vf.toml");
+    let s = scenario::catalog::load(path.to_str().unwrap()).unwrap();
+    let r = veer::inprocess::run(&s, |_| {}).unwrap();
+    assert!(r.metrics.aborted, "the case aborts (the escape runs)");
+    assert_eq!(r.metrics.solver_failures, Some(0), "escape steps that did not solve");
+    assert!(r.metrics.min_distance_m.unwrap() > s.controller.d_b_m);
 }

@@ -60,7 +60,9 @@ pub struct Metrics {
     pub command_jumps_over_1_rad_s: Option<usize>,
     /// Controller compute time per control period (µs, wall clock).
     pub step_time_us: StepTime,
-    /// The QP baseline: steps whose program did not solve (each held its arm), all arms.
+    /// Steps whose quadratic program did not solve (each held its arm), all arms: the QP
+    /// baseline's every step, and the escape after an abort of EX, AP, PT and VF (absent for
+    /// CF and TF, which solve none).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub solver_failures: Option<u64>,
     /// Smallest distance between the two arms of the dual cell (m).

@@ -276,7 +276,9 @@ impl Recorder {
                 p99: percentile(&self.step_times, 0.99),
                 max: self.step_times.last().copied().unwrap_or(0.0),
             },
-            solver_failures: (method == avoidance::Method::Qp).then(|| self.solver_failures.iter().sum()),
+            // CF and TF solve no QP (no escape: they sense no distance); the others may.
+            solver_failures: (!matches!(method, avoidance::Method::Cf | avoidance::Method::Tf))
+                .then(|| self.solver_failures.iter().sum()),
             min_inter_arm_distance_m: if self.arms == 2 { finite(self.min_inter) } else { None },
             imitation_error_rms_rad: None,
             imitation_error_max_rad: None,

@@ -37,8 +37,9 @@
 //! Measured on the 100-seed suite (`veer suite run --seeds 100`, BENCHMARKS.md): the
 //! least-squares retreat alone came closer than a stop after 24 of 600 aborts (up to
 //! 12.8 mm); with steps 2 and 3, only in the two lab-arm cases where converging obstacles run
-//! a stopped arm 40 mm in too. Zero (a stop) is always feasible; when the QP does not solve,
-//! the arm stops (counted in [`Controller::qp_failures`]). Where obstacles converge on a link
+//! a stopped arm 40 mm in too. The slack keeps the QP feasible (an obstacle may come faster
+//! than the arm can retreat); when it does not solve, the arm stops (counted in
+//! [`Controller::qp_failures`]). Where obstacles converge on a link
 //! from both sides no velocity keeps it off both (the slack takes the difference): the two
 //! lab-arm pinch cases of the suite, where a stopped arm is run into 40 mm deep as well.
 
@@ -127,13 +128,22 @@ impl Controller {
         // base moves its points slowly (‖J_do‖ of centimetres), and the slack's penalty must
         // exceed the rows' multipliers, which grow as the rows shrink. Nothing reads the
         // reduced Jacobians after the escape in a step.
+        // A unit row moves its point at most ‖q̇_max‖ (any q̇ within the velocity limits), so a
+        // bound above that is met by no velocity: it is capped there (the point is pushed as
+        // hard as the limits allow). Such bounds come from an obstacle closing on a point its
+        // link barely moves (near the base: ‖J_do‖ of micrometres made them 10⁴–10⁵, and the
+        // solver called the problem infeasible and the arm stopped).
+        let reach: f64 = self.model.joints.iter().map(|j| j.limits.qd_max_rad_s.powi(2)).sum::<f64>().sqrt();
         for k in 0..count {
             let norm = (0..n).map(|j| self.jdo[(k, j)] * self.jdo[(k, j)]).sum::<f64>().sqrt();
             if norm > 1e-9 {
                 for j in 0..n {
                     self.jdo[(k, j)] /= norm;
                 }
-                self.dist[k] /= norm;
+                self.dist[k] = (self.dist[k] / norm).min(reach);
+            } else {
+                // The point does not move with the joints: nothing to ask of them.
+                self.dist[k] = self.dist[k].min(0.0);
             }
         }
         self.solve_qp(count, q_rad, true, super::qp::ESCAPE_SLACK_WEIGHT);

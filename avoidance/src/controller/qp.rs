@@ -49,10 +49,11 @@ use crate::io::StepOutput;
 
 /// Weight `ρ` of the slack, quadratic and linear (exact penalty).
 const SLACK_WEIGHT: f64 = 1e4;
-/// `ρ` of the escape's QP, whose cost is scaled to a unit mean diagonal and for which zero is
-/// always feasible: with 10⁴ beside that cost the solver (no equilibration) stalled on 497 of
-/// the escape's steps in the 30-seed suite; with 10² it solves them all in about 10
-/// iterations, the slack at most 1.5·10⁻⁴ (m/s of approach, scaled).
+/// `ρ` of the escape's QP, whose cost is scaled to a unit mean diagonal and whose rows are at
+/// unit norm: with 10⁴ beside that cost the solver (no equilibration) stalled on 497 of the
+/// escape's steps in the 30-seed suite (obstacles then taken as static, zero feasible); with
+/// 10² it solved them all in about 10 iterations, the slack at most 1.5·10⁻⁴ (m/s of
+/// approach, scaled).
 pub(super) const ESCAPE_SLACK_WEIGHT: f64 = 100.0;
 /// Gain `k_q` (1/s) of the joint position bounds.
 const POSITION_GAIN_1_S: f64 = 10.0;
