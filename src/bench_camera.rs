@@ -80,15 +80,13 @@ fn measure(
     (fps, kind): (f64, &'static str),
 ) -> anyhow::Result<()> {
     let names = setup.arm_names();
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let cell = format!("bench{port}");
+    let cell = format!("bench{}", std::process::id());
     let scenario_name = s.name.clone();
     let substeps = s.substeps;
     let frames = frames_dir.to_string_lossy().to_string();
     crate::runtime_anyhow(async move {
-        let hub = bus::open(&bus::BusArgs { listen: vec![ep.clone()], cell: cell.clone(), ..bus::BusArgs::default() })
-            .await?;
+        // On a free loopback port (another tried if the kernel's pick is taken first).
+        let (hub, ep) = bus::open_on_free_port(&bus::BusArgs { cell: cell.clone(), ..bus::BusArgs::default() }).await?;
         let _control = child(&["control", "--scenario", &scenario_name, "--connect", &ep, "--cell", &cell])?;
         let _perceive = child(&[
             "perceive",

@@ -171,7 +171,7 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
                 })
                 .await
                 .map_err(anyhow::Error::from_boxed)?;
-            let stop = bus::ctrl_c();
+            let stop = bus::on_signals();
             let mut stop = stop;
             while !*stop.borrow() {
                 if stop.changed().await.is_err() {
@@ -278,17 +278,18 @@ fn bench_loop(
     s.at_rate(rate_hz);
     let setup = scenario::build(&s)?;
     let names = setup.arm_names();
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
-    let ep = format!("tcp/127.0.0.1:{port}");
     let local = remote.connect.is_empty() && remote.zenoh_config.is_none();
-    let (hub_args, cell) = if local {
-        let cell = format!("bench{port}");
-        (bus::BusArgs { listen: vec![ep.clone()], cell: cell.clone(), ..bus::BusArgs::default() }, cell)
-    } else {
-        (remote.clone(), remote.cell.clone())
-    };
     crate::runtime_anyhow(async move {
-        let hub = bus::open(&hub_args).await?;
+        // A local cell's hub listens on a free loopback port (another tried if the kernel's
+        // pick is taken before Zenoh binds it); its cell is named after this process.
+        let (hub, ep, cell) = if local {
+            let cell = format!("bench{}", std::process::id());
+            let (hub, ep) =
+                bus::open_on_free_port(&bus::BusArgs { cell: cell.clone(), ..bus::BusArgs::default() }).await?;
+            (hub, ep, cell)
+        } else {
+            (bus::open(remote).await?, String::new(), remote.cell.clone())
+        };
         let mut children = Vec::new();
         if local {
             children.push(child(&["control", "--scenario", scenario_name, "--connect", &ep, "--cell", &cell])?);

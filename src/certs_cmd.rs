@@ -1,5 +1,6 @@
 //! `veer certs`: a secured cell's files — a test certificate authority, a certificate and key
-//! per service and for the router, a login per service, and the Zenoh configurations of
+//! per identity (each service, the recorder, the replay and the operator) and for the router,
+//! a login per identity, and the Zenoh configurations of
 //! `config/secure/` filled in (README, "Across machines").
 //!
 //! The CA is a test CA made on this machine (ECDSA P-256, `rcgen`): fine for a lab cell,
@@ -14,8 +15,9 @@ use rcgen::{
     BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair, KeyUsagePurpose,
 };
 
-/// The services that get an identity, as their liveliness tokens name them.
-pub const SERVICES: [&str; 4] = ["sim", "control", "perceive", "view"];
+/// The identities of a cell: the services, as their liveliness tokens name them, and the
+/// operator (who changes parameters, `veer param set`).
+pub const SERVICES: [&str; 7] = ["sim", "control", "perceive", "view", "record", "replay", "operator"];
 
 const ROUTER_TEMPLATE: &str = include_str!("../config/secure/router.json5");
 const SERVICE_TEMPLATE: &str = include_str!("../config/secure/service.json5");
@@ -123,14 +125,26 @@ fn write_cell(args: &CertsArgs, host: &str, port: u16) -> anyhow::Result<()> {
     write(&dir, "users.txt", &users, true)?;
     write(&dir, "router.json5", &fill(ROUTER_TEMPLATE, &vars("router", "")), false)?;
     println!(
-        "cell {cell}: a test CA, the router's certificate (for {}) and {} service identities in {}",
+        "cell {cell}: a test CA, the router's certificate (for {}) and {} identities in {}",
         names.join(", "),
         SERVICES.len(),
         dir.display()
     );
     println!("  router:   veer router --zenoh-config {}", dir.join("router.json5").display());
     for s in SERVICES {
-        println!("  {s:<9} veer {s} … --zenoh-config {}", dir.join(format!("{s}.json5")).display());
+        let cfg = dir.join(format!("{s}.json5"));
+        let cfg = cfg.display();
+        match s {
+            "perceive" => println!("  {s:<9} veer perceive … --zenoh-config {cfg}"),
+            "view" => println!("  {s:<9} veer view … --zenoh-config {cfg}"),
+            "control" => println!("  {s:<9} veer control … --zenoh-config {cfg}"),
+            "sim" => println!("  {s:<9} veer sim … --zenoh-config {cfg}   (and veer status, veer bench loop)"),
+            "record" => println!("  {s:<9} veer record … --zenoh-config {cfg}   (subscribes only)"),
+            "replay" => println!("  {s:<9} veer replay … --zenoh-config {cfg}   (puts perception's topics only)"),
+            _ => println!(
+                "  {s:<9} veer param get|set SERVICE … --zenoh-config {cfg}   (the only one that changes parameters)"
+            ),
+        }
     }
     println!("  copy ca.pem and each service's .pem, -key.pem and .json5 to its machine; keep ca-key.pem off the cell");
     Ok(())

@@ -17,6 +17,7 @@ pub mod calibrate_cmd;
 pub mod certs_cmd;
 pub mod inprocess;
 pub mod model_cmd;
+pub mod param_cmd;
 pub mod relay_cmd;
 pub mod scenario_cmd;
 pub mod soak_cmd;
@@ -108,7 +109,7 @@ where
     F: FnOnce(bus::Bus, bus::Stop) -> Fut,
     Fut: std::future::Future<Output = anyhow::Result<()>>,
 {
-    let stop = bus::ctrl_c();
+    let stop = bus::on_signals();
     let bus = bus::open(&bus_args).await?;
     let result = run(bus.clone(), stop).await;
     let _ = bus.close().await;

@@ -5,8 +5,8 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use veer::{
-    bench_cmd, calibrate_cmd, certs_cmd, model_cmd, relay_cmd, runtime, scenario_cmd, service, soak_cmd, status_cmd,
-    suite_cmd, with_console,
+    bench_cmd, calibrate_cmd, certs_cmd, model_cmd, param_cmd, relay_cmd, runtime, scenario_cmd, service, soak_cmd,
+    status_cmd, suite_cmd, with_console,
 };
 
 /// On-line obstacle avoidance for redundant robot arms (Žlajpah & Petrič).
@@ -59,11 +59,18 @@ enum Command {
     /// The perception service: the scenario's obstacles and task targets, and the person
     /// (its capture, another BVH, or a tracker's skeleton-json lines) with the imitation targets.
     Perceive(perception::PerceiveArgs),
-    /// Record topics of the cell (default all) to an MCAP file, until Ctrl-C or --duration-s.
+    /// Record topics of the cell (default all) to an MCAP file, until Ctrl-C, SIGTERM or
+    /// --duration-s; a chunk at least every second, so a recorder killed loses at most one.
     Record(recorder::RecordArgs),
     /// Replay an MCAP recording: with its timing (--speed, --loop) or in lockstep with the
     /// simulator (--lockstep), optionally only some topics (--topics perception/,arm/left/target).
     Replay(recorder::ReplayArgs),
+    /// Write a complete recording from one cut short (the recorder killed): every message of
+    /// its complete chunks, checked, with their times.
+    Recover(recorder::RecoverArgs),
+    /// Read (`get SERVICE`) or change (`set SERVICE JSON`) a service's parameters; changing
+    /// takes the operator's identity in a secured cell.
+    Param(param_cmd::ParamArgs),
     /// A Zenoh router for services on several machines.
     Router(RouterArgs),
     /// The Rerun bridge: every topic of the cell to a viewer (--viewer [URL], --spawn) or
@@ -136,13 +143,28 @@ fn main() -> ExitCode {
                 Err(e) => Err(veer::CliError::input(e)),
             }
         }
+        Command::Recover(args) => match recorder::recover(&args) {
+            Ok(r) => {
+                println!(
+                    "{}: {} messages over {:.2} s written to {}{}",
+                    args.input.display(),
+                    r.messages,
+                    r.span_s,
+                    args.out.display(),
+                    if r.was_complete { " (the input was complete already)" } else { " (the input was cut short)" }
+                );
+                Ok(())
+            }
+            Err(e) => Err(veer::CliError::input(e)),
+        },
+        Command::Param(args) => param_cmd::run(args),
         Command::Router(args) => {
             let listen = if args.listen.is_empty() && args.zenoh_config.is_none() {
                 vec!["tcp/0.0.0.0:7447".to_string()]
             } else {
                 args.listen
             };
-            runtime(async move { bus::router(listen, args.zenoh_config, bus::ctrl_c()).await.context("router") })
+            runtime(async move { bus::router(listen, args.zenoh_config, bus::on_signals()).await.context("router") })
         }
         Command::View(args) => {
             // Before any thread starts, so that every thread of the bridge inherits it.
@@ -150,7 +172,7 @@ fn main() -> ExitCode {
             runtime(service(args.bus.clone(), |b, s| viewer::run::run(args, b, s)))
         }
         Command::Up(up) => runtime(async move {
-            let stop = bus::ctrl_c();
+            let stop = bus::on_signals();
             let sinks = up.sinks.sinks();
             let viewer = if sinks.any() { Some((sinks, up.sinks.params()?)) } else { None };
             let common = bus::ServiceArgs {

@@ -57,7 +57,7 @@ pub fn run(args: RelayArgs) -> Result<(), crate::CliError> {
                 }
             }
         });
-        bus::wait_stop(bus::ctrl_c()).await;
+        bus::wait_stop(bus::on_signals()).await;
         Ok(())
     })
 }

@@ -103,6 +103,37 @@ fn service<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &std::path::Path) -> anyh
     Ok(Kill::new(child))
 }
 
+/// The soak's router on a free loopback port: started, and watched until it accepts
+/// connections; a port taken between the kernel's answer and the router's bind (its log says
+/// so) is replaced by another ([`bus::FREE_PORT_TRIES`] at most). The router and its
+/// endpoint.
+async fn start_router(log: &std::path::Path) -> anyhow::Result<(Kill, String)> {
+    for _ in 0..bus::FREE_PORT_TRIES {
+        let ep = bus::free_loopback_endpoint()?;
+        let addr = ep.trim_start_matches("tcp/").to_string();
+        let mut router = service(&["router", "--listen", &ep], log)?;
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            if let Some(st) = router.try_wait() {
+                let text = std::fs::read_to_string(log).unwrap_or_default();
+                if bus::is_address_in_use(&text) {
+                    tracing::debug!(%ep, "taken before the router bound it: trying another port");
+                    break;
+                }
+                return Err(anyhow!("the router ended at once ({st}): {}", text.trim()));
+            }
+            if std::net::TcpStream::connect(&addr).is_ok() {
+                return Ok((router, ep));
+            }
+            if Instant::now() > deadline {
+                return Err(anyhow!("the router did not listen on {ep} within 10 s (log: {})", log.display()));
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+    Err(anyhow!("no free port for the router after {} tries", bus::FREE_PORT_TRIES))
+}
+
 /// Run `veer soak`.
 pub fn run(args: SoakArgs) -> Result<(), crate::CliError> {
     let bad = |what: &str, v: f64, rule: &str| crate::CliError::input(anyhow!("{what} {v} is invalid: {rule}"));
@@ -129,16 +160,15 @@ async fn soak(args: SoakArgs) -> anyhow::Result<()> {
         None => (std::env::temp_dir().join(format!("veer-soak-{}", std::process::id())), false),
     };
     std::fs::create_dir_all(&logs).with_context(|| format!("making {}", logs.display()))?;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let cell = format!("soak{port}");
+    let (router, ep) = start_router(&logs.join("router.log")).await?;
+    let cell = format!("soak{}", std::process::id());
     let client = |v: &[&str]| -> Vec<String> {
         let mut a: Vec<String> = v.iter().map(|s| s.to_string()).collect();
         a.extend(["--mode", "client", "--connect", &ep, "--cell", &cell].map(String::from));
         a
     };
     let mut procs: Vec<(&str, Kill)> = Vec::new();
-    procs.push(("router", service(&["router", "--listen", &ep], &logs.join("router.log"))?));
+    procs.push(("router", router));
     let watch = bus::open(&bus::BusArgs {
         mode: Some(bus::Mode::Client),
         connect: vec![ep.clone()],
@@ -193,7 +223,7 @@ async fn soak(args: SoakArgs) -> anyhow::Result<()> {
     let mut baseline: Option<Vec<f64>> = None;
     let mut last_rss = Vec::new();
     let mut k = 1u64;
-    let stop = bus::ctrl_c();
+    let stop = bus::on_signals();
     loop {
         let due = Duration::from_secs_f64((args.report_s * k as f64).min(args.duration_s));
         tokio::select! {

@@ -73,7 +73,7 @@ pub fn run(args: StatusArgs) -> Result<(), crate::CliError> {
                 .await?;
             tokio::select! {
                 () = tokio::time::sleep(Duration::from_secs_f64(w)) => {}
-                () = bus::wait_stop(bus::ctrl_c()) => {}
+                () = bus::wait_stop(bus::on_signals()) => {}
             }
             drop(watch);
         }

@@ -69,18 +69,19 @@ pub async fn run(
         }
         None => None,
     };
-    let hub = if bus_args.listen.is_empty() {
-        let port = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port")?.local_addr()?.port();
-        BusArgs { listen: vec![format!("tcp/127.0.0.1:{port}")], ..bus_args.clone() }
+    // The simulator's session is the hub the others join: on the --listen endpoints, or on a
+    // free loopback port (another tried if the kernel's pick is taken before Zenoh binds it).
+    let (sim_bus, listen) = if bus_args.listen.is_empty() {
+        let (b, ep) = bus::open_on_free_port(&bus_args).await.context("opening the simulator's session")?;
+        (b, vec![ep])
     } else {
-        bus_args.clone()
+        (bus::open(&bus_args).await.context("opening the simulator's session")?, bus_args.listen.clone())
     };
-    let connect: Vec<String> = hub.listen.iter().map(|e| e.replace("0.0.0.0", "127.0.0.1")).collect();
+    let connect: Vec<String> = listen.iter().map(|e| e.replace("0.0.0.0", "127.0.0.1")).collect();
     let peer = BusArgs { listen: vec![], connect: [connect, bus_args.connect.clone()].concat(), ..bus_args.clone() };
-    let sim_bus = bus::open(&hub).await.context("opening the simulator's session")?;
     let control_bus = bus::open(&peer).await.context("opening the controller's session")?;
     let perceive_bus = bus::open(&peer).await.context("opening the perception session")?;
-    tracing::info!(listen = ?hub.listen, "veer up: simulator, controller and perception in one process");
+    tracing::info!(?listen, "veer up: simulator, controller and perception in one process");
     // One stop for all: Ctrl-C, or the simulator's end; the viewer stops a little later,
     // once the last batches of states and commands have reached it.
     let (end_tx, end) = watch::channel(false);

@@ -65,7 +65,10 @@ fn certs_writes_a_cell_that_zenoh_accepts_and_refuses_to_overwrite_it() {
     let dir = common::tmp("deploy_cli", "certs");
     let out = veer(&["certs", "--cell", "lab2", "--router", "quic/10.1.2.3:7447", "--out", dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    for f in ["ca.pem", "router.pem", "router-key.pem", "users.txt", "router.json5", "control.json5", "view-key.pem"] {
+    for f in ["ca.pem", "router.pem", "router-key.pem", "users.txt", "router.json5", "control.json5", "view-key.pem"]
+        .into_iter()
+        .chain(["operator.json5", "operator.pem", "operator-key.pem", "record.json5", "replay.json5"])
+    {
         assert!(dir.join(f).exists(), "{f} missing");
     }
     let mode = |f: &str| {
@@ -78,6 +81,7 @@ fn certs_writes_a_cell_that_zenoh_accepts_and_refuses_to_overwrite_it() {
     // its login, which the router's dictionary holds.
     let router = std::fs::read_to_string(dir.join("router.json5")).unwrap();
     assert!(router.contains("\"veer/lab2/arm/*/command\"") && router.contains("quic/0.0.0.0:7447"), "{router}");
+    assert!(router.contains("\"veer/lab2/params/*/set/operator\"") && router.contains("\"operator.lab2\""), "{router}");
     let body: String = router.lines().filter(|l| !l.trim_start().starts_with("//")).collect();
     assert!(!body.contains("${"), "{router}");
     let control = std::fs::read_to_string(dir.join("control.json5")).unwrap();

@@ -13,7 +13,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use common::cell::{answered, field, one_at_a_time, run_ok, strs};
+use common::cell::{answered, count, field, one_at_a_time, run_ok, strs};
 use common::netns::{Lan, ready};
 
 const SCENARIO: &str = "fig4a-ex";
@@ -164,4 +164,140 @@ fn the_secured_cell_runs_its_loop_and_reports_the_latency() {
         "secured cell (QUIC, mutual TLS, ACL), loop state → command at 500 Hz: p50 {p50:.0} µs, p99 {p99:.0} µs ({samples} samples)"
     );
     assert!(samples >= 1425, "{samples} of 1500 periods answered within 50 ms");
+}
+
+/// `"name": value` of the JSON `veer param get` printed into `log`.
+fn param_in(log: &str, name: &str) -> f64 {
+    let at = log.find(&format!("\"{name}\": ")).unwrap_or_else(|| panic!("no {name} in {log}"));
+    let rest = &log[at + name.len() + 4..];
+    let end = rest.find([',', '\n', '}']).unwrap_or(rest.len());
+    rest[..end].trim().parse().unwrap_or_else(|e| panic!("{name}: {e} in {log}"))
+}
+
+/// Issue 25's attack and its remedy: reading parameters is open to the cell's members,
+/// changing them is the operator's alone — the viewer's, perception's and the replay's valid
+/// certificates and logins change nothing (whichever identity they claim in the key), which
+/// the test checks on the controller (its parameters read back, its log), not on the answer;
+/// the operator's change is applied and logged with its identity; a change that would switch
+/// avoidance off is refused even from the operator.
+#[test]
+fn only_the_operator_changes_parameters_and_every_change_names_it() {
+    let _serial = one_at_a_time();
+    if !ready() {
+        return;
+    }
+    let dir = common::tmp("hosts_secure", "operator");
+    let (mut lan, cell, _) = secured_lan(&dir);
+    let svc = |service: &str, args: &[&str]| as_service(&cell, service, args);
+    lan.spawn("control", &strs(&svc("control", &["control", "--scenario", SCENARIO])), &dir.join("control.log"));
+    run_ok(&lan, "robot", &svc("sim", &["status", "--wait", "control"]), &dir.join("wait.log"));
+    let get = |lan: &Lan, who: &str, log: &str| {
+        let log = dir.join(log);
+        run_ok(lan, "percept", &svc(who, &["param", "get", "control"]), &log);
+        common::plain(&log)
+    };
+    // Every member reads.
+    for who in ["view", "perceive", "replay", "record", "operator"] {
+        let got = get(&lan, who, &format!("get-{who}.log"));
+        assert_eq!(param_in(&got, "d_m_m"), 0.2, "{who} reads the controller's parameters: {got}");
+    }
+    // The attack of the issue, from every identity that is not the operator's, as the
+    // operator and as itself: no answer (the router drops the query), nothing changed.
+    let attack = r#"{"d_m_m": 0.011, "d_i_m": 0.012}"#;
+    for who in ["view", "perceive", "replay", "record"] {
+        for claimed in ["operator", who] {
+            let log = dir.join(format!("attack-{who}-as-{claimed}.log"));
+            let args = svc(who, &["param", "set", "control", attack, "--as", claimed, "--timeout-s", "2"]);
+            let st = lan.run("percept", &strs(&args), &log);
+            let text = common::plain(&log);
+            assert!(!st.success(), "{who} (as {claimed}) changed the parameters: {text}");
+            assert!(text.contains("no answer from"), "{who} (as {claimed}): {text}");
+        }
+    }
+    let control_log = common::plain(&dir.join("control.log"));
+    assert!(!control_log.contains("parameters changed"), "the controller took a change: {control_log}");
+    let got = get(&lan, "view", "after-attacks.log");
+    assert_eq!((param_in(&got, "d_m_m"), param_in(&got, "d_i_m")), (0.2, 0.3), "{got}");
+    // The operator changes them, and the controller logs who did.
+    let log = dir.join("operator-set.log");
+    run_ok(&lan, "percept", &svc("operator", &["param", "set", "control", r#"{"d_m_m": 0.15}"#]), &log);
+    let got = get(&lan, "view", "after-operator.log");
+    assert_eq!(param_in(&got, "d_m_m"), 0.15, "{got}");
+    let control_log = common::plain(&dir.join("control.log"));
+    assert!(control_log.contains("parameters changed by operator"), "{control_log}");
+    // Values that would switch avoidance off are refused, from the operator too.
+    for off in [r#"{"d_b_m": 0}"#, r#"{"d_i_m": 0.1}"#, r#"{"d_b_m": 0.2}"#, r#"{"v0_m_s": 0}"#] {
+        let log = dir.join("operator-off.log");
+        let st = lan.run("percept", &strs(&svc("operator", &["param", "set", "control", off])), &log);
+        let text = common::plain(&log);
+        assert!(!st.success() && text.contains("refused") && text.contains("invalid"), "{off}: {text}");
+    }
+    let got = get(&lan, "view", "after-off.log");
+    assert_eq!((param_in(&got, "d_m_m"), param_in(&got, "d_b_m")), (0.15, 0.005), "{got}");
+    assert_eq!(count(&common::plain(&dir.join("control.log")), "parameters changed by"), 1);
+}
+
+/// The recorder and the replay have identities of their own, with exactly their rights: the
+/// recorder records the secured cell (it subscribes), the replay puts what perception puts —
+/// a recording's perception reaches the cell, its states do not (the router drops them:
+/// a replay must not drive an arm).
+#[test]
+fn the_recorder_and_the_replay_have_identities_with_their_rights_only() {
+    let _serial = one_at_a_time();
+    if !ready() {
+        return;
+    }
+    let dir = common::tmp("hosts_secure", "replay");
+    let (mut lan, cell, _) = secured_lan(&dir);
+    let svc = |service: &str, args: &[&str]| as_service(&cell, service, args);
+    lan.spawn("control", &strs(&svc("control", &["control", "--scenario", SCENARIO])), &dir.join("control.log"));
+    let p =
+        lan.spawn("percept", &strs(&svc("perceive", &["perceive", "--scenario", SCENARIO])), &dir.join("perceive.log"));
+    run_ok(&lan, "robot", &svc("sim", &["status", "--wait", "control,perceive"]), &dir.join("wait.log"));
+    let first = dir.join("cell.mcap");
+    let first_s = first.display().to_string();
+    let rec = lan.spawn(
+        "control",
+        &strs(&svc("record", &["record", "-o", &first_s, "--duration-s", "4"])),
+        &dir.join("record.log"),
+    );
+    run_ok(&lan, "robot", &svc("sim", &["status", "--wait", "record"]), &dir.join("wait-record.log"));
+    run_ok(&lan, "robot", &svc("sim", &["sim", "--scenario", SCENARIO, "--duration-s", "2"]), &dir.join("sim.log"));
+    assert!(
+        common::cell::wait_end(&mut lan, rec, Duration::from_secs(15)).success(),
+        "{}",
+        common::plain(&dir.join("record.log"))
+    );
+    let got = recording::read(&first, recording::Strictness::Strict).unwrap();
+    let on = |msgs: &[recording::Recorded], suffix: &str| msgs.iter().filter(|m| m.key.ends_with(suffix)).count();
+    let (obstacles, states) = (on(&got.messages, "perception/obstacles"), on(&got.messages, "/state"));
+    eprintln!("recorded in the secured cell: {obstacles} obstacle sets, {states} states");
+    assert!(obstacles > 30 && states > 500, "{obstacles} obstacle sets, {states} states");
+    // Perception goes; the replay stands in for it, the whole recording replayed.
+    let _ = lan.proc(p).0.kill();
+    let _ = lan.proc(p).0.wait();
+    let second = dir.join("replayed.mcap");
+    let second_s = second.display().to_string();
+    let rec = lan.spawn(
+        "control",
+        &strs(&svc("record", &["record", "-o", &second_s, "--duration-s", "8"])),
+        &dir.join("record2.log"),
+    );
+    run_ok(&lan, "robot", &svc("sim", &["status", "--wait", "record"]), &dir.join("wait-record2.log"));
+    run_ok(&lan, "percept", &svc("replay", &["replay", &first_s]), &dir.join("replay.log"));
+    assert!(
+        common::cell::wait_end(&mut lan, rec, Duration::from_secs(15)).success(),
+        "{}",
+        common::plain(&dir.join("record2.log"))
+    );
+    let again = recording::read(&second, recording::Strictness::Strict).unwrap();
+    let (obstacles2, states2) = (on(&again.messages, "perception/obstacles"), on(&again.messages, "/state"));
+    eprintln!(
+        "replayed into the secured cell: {obstacles2} of {obstacles} obstacle sets, {states2} of {states} states"
+    );
+    assert!(
+        obstacles2 as f64 >= 0.95 * obstacles as f64,
+        "the replay's perception did not reach the cell: {obstacles2} of {obstacles}"
+    );
+    assert_eq!(states2, 0, "the replay put states into the secured cell");
 }

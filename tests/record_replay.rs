@@ -151,15 +151,20 @@ fn bad_recordings_are_refused_before_anything_is_published() {
     let now = protocol::SCHEMA_VERSION.to_string();
     let old = (protocol::SCHEMA_VERSION - 1).to_string();
     write_mcap(&good, "veer.TaskTarget", &now, &target);
-    assert_eq!(recorder::read(&good).unwrap().len(), 1);
+    assert_eq!(recording::read(&good, recording::Strictness::Strict).unwrap().messages.len(), 1);
 
-    // Cut short: no summary, no end magic.
+    // Cut short inside its only chunk: nothing to replay, and `--strict` says it is cut short.
     let bytes = std::fs::read(&good).unwrap();
     let cut = dir.join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     let (code, err) = replay(&cut);
     assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("not a readable MCAP file") && err.contains("cut short"), "{err}");
+    assert!(err.contains("no message to replay"), "{err}");
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let o = veer().arg("replay").arg(&cut).args(["--strict", "--listen", &ep]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("cut short") && err.contains("veer recover"), "{err}");
 
     // Not MCAP at all.
     let (code, err) = replay(&common::repo().join("data/mocap/cmu_131_01_scaled.bvh"));

@@ -10,7 +10,7 @@ mod common;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::{Proc, connect, free_port, interrupt, runtime, spawn, veer};
+use common::{Proc, connect, free_port, runtime, signal, spawn, veer};
 
 use protocol::{ArmCommand, CommandMode, SCHEMA_VERSION, arm, cell};
 use serde_json::Value;
@@ -106,7 +106,20 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
         }
 
         // Parameters over the queryable change the controller's behaviour.
-        let key = protocol::cell::params(&cellname, "control");
+        // Reading takes no payload; a change on the reading key is refused and changes nothing.
+        let read_key = protocol::cell::params(&cellname, "control");
+        let replies = bus.session().get(read_key.as_str()).payload(r#"{"method": "ap"}"#).await.unwrap();
+        let err = replies
+            .recv_async()
+            .await
+            .unwrap()
+            .result()
+            .expect_err("a change on the read key is refused")
+            .payload()
+            .to_bytes()
+            .to_vec();
+        assert!(String::from_utf8_lossy(&err).contains("only reads"), "{}", String::from_utf8_lossy(&err));
+        let key = protocol::cell::params_set(&cellname, "control", "operator");
         let replies = bus.session().get(key.as_str()).payload(r#"{"method": "ap"}"#).await.unwrap();
         let reply = replies.recv_async().await.unwrap();
         let text = String::from_utf8(reply.result().expect("params accepted").payload().to_bytes().to_vec()).unwrap();
@@ -133,7 +146,7 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
 
         // The simulator's rate is a parameter too: state stamps follow it.
         let mut state = bus.subscriber(&arm::STATE.topic(&cellname, "lab-arm")).await.unwrap();
-        let sim_key = protocol::cell::params(&cellname, "sim");
+        let sim_key = protocol::cell::params_set(&cellname, "sim", "operator");
         let replies = bus.session().get(sim_key.as_str()).payload(r#"{"control_rate_hz": 0}"#).await.unwrap();
         assert!(replies.recv_async().await.unwrap().result().is_err(), "a zero rate is refused");
         let replies = bus.session().get(sim_key.as_str()).payload(r#"{"control_rate_hz": 100}"#).await.unwrap();
@@ -226,7 +239,7 @@ fn services_meet_across_a_router() {
 }
 
 #[test]
-fn ctrl_c_stops_every_service_cleanly_in_real_time_across_a_router() {
+fn ctrl_c_sigterm_and_sighup_stop_every_service_cleanly_in_real_time_across_a_router() {
     let dir = common::tmp("services", "ctrlc");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
@@ -260,14 +273,17 @@ fn ctrl_c_stops_every_service_cleanly_in_real_time_across_a_router() {
         let up_bus = connect(up_port, &up_cell).await;
         let mut up_status = up_bus.subscriber(&arm::STATUS.topic(&up_cell, "lab-arm")).await.unwrap();
         up_status.next_timeout(Duration::from_secs(20)).await.expect("veer up runs");
-        for (svc, p) in &mut procs {
-            let st = interrupt(p, Duration::from_secs(10));
-            assert!(st.success(), "{svc} exited with {st} on Ctrl-C");
+        // Each stops on each of the signals a service gets: Ctrl-C, SIGTERM (kill, systemd,
+        // Docker), SIGHUP (its terminal closed).
+        let signals = [("TERM", "SIGTERM"), ("HUP", "SIGHUP"), ("INT", "Ctrl-C (SIGINT)")];
+        for ((svc, p), (sig, said)) in procs.iter_mut().zip(signals) {
+            let st = signal(p, sig, Duration::from_secs(10));
+            assert!(st.success(), "{svc} exited with {st} on {said}");
             let log = std::fs::read_to_string(dir.join(format!("{svc}.log"))).unwrap();
-            assert!(log.contains("Ctrl-C: stopping") && log.contains("stopped"), "{svc} log: {log}");
+            assert!(log.contains(&format!("{said}: stopping")) && log.contains("stopped"), "{svc} log: {log}");
         }
-        let st = interrupt(&mut up, Duration::from_secs(10));
-        assert!(st.success(), "veer up exited with {st} on Ctrl-C");
+        let st = signal(&mut up, "TERM", Duration::from_secs(10));
+        assert!(st.success(), "veer up exited with {st} on SIGTERM");
         let log = std::fs::read_to_string(dir.join("up.log")).unwrap();
         for line in ["simulator stopped", "controller stopped", "perception stopped"] {
             assert!(log.contains(line), "veer up log lacks `{line}`: {log}");
@@ -283,8 +299,8 @@ fn ctrl_c_stops_every_service_cleanly_in_real_time_across_a_router() {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
     });
-    let st = interrupt(&mut router, Duration::from_secs(10));
-    assert!(st.success(), "router exited with {st} on Ctrl-C");
+    let st = signal(&mut router, "TERM", Duration::from_secs(10));
+    assert!(st.success(), "router exited with {st} on SIGTERM");
 }
 
 #[test]

@@ -181,8 +181,9 @@ fn the_camera_stream_is_on_the_bus_and_recorded() {
     assert_eq!(last.dropped, 0);
 
     // veer's reader gives the frames back as veer's messages (what `veer replay` publishes).
-    let recorded = recorder::read(&file).unwrap();
+    let recorded = recording::read(&file, recording::Strictness::Strict).unwrap();
     let back: Vec<protocol::CameraImage> = recorded
+        .messages
         .iter()
         .filter(|r| r.type_name == "veer.CameraImage")
         .map(|r| protocol::decode(&r.bytes).unwrap())

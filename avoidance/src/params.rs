@@ -184,6 +184,30 @@ impl ControllerParams {
         })
     }
 
+    /// [`Self::validate`], and the safety floor a running cell holds every change to: no
+    /// value that switches avoidance off — an abort distance above zero (`0 < d_b < d_m <
+    /// d_i`), an avoidance velocity `v0_m_s`, a virtual force `f0_n` and an escape gain
+    /// `escape_gain_1_s` above zero. The controller
+    /// service checks its scenario's parameters and every change with it (`veer control`,
+    /// `params/control`); only the in-process suite's reference run "without avoidance"
+    /// (`scenario::suite::no_avoidance`) goes below it, and it never runs in a cell.
+    pub fn validate_for_cell(&self) -> Result<(), ParamError> {
+        self.validate()?;
+        let check = |name: &'static str, value: f64, ok: bool, expected: &'static str| {
+            if ok { Ok(()) } else { Err(ParamError { name, value, expected }) }
+        };
+        check("d_b_m", self.d_b_m, self.d_b_m > 0.0, "above 0 in a cell (0 would never abort)")?;
+        check("v0_m_s", self.v0_m_s, self.v0_m_s > 0.0, "above 0 in a cell (0 switches the kinematic avoidance off)")?;
+        check("f0_n", self.f0_n, self.f0_n > 0.0, "above 0 in a cell (0 switches the force-level avoidance off)")?;
+        check(
+            "escape_gain_1_s",
+            self.escape_gain_1_s,
+            self.escape_gain_1_s > 0.0,
+            "above 0 in a cell (0 never escapes)",
+        )?;
+        Ok(())
+    }
+
     /// Check ranges: `0 ≤ d_b < d_m < d_i`, gains finite and non-negative, order ≥ 1.
     pub fn validate(&self) -> Result<(), ParamError> {
         let check = |name: &'static str, value: f64, ok: bool, expected: &'static str| {

@@ -187,6 +187,35 @@ fn bad_inputs_are_rejected() {
     }
 }
 
+/// The safety floor of a running cell: every value that would switch avoidance off is
+/// refused by name, though the plain range check lets the in-process reference run with it.
+#[test]
+fn a_cell_refuses_every_value_that_switches_avoidance_off() {
+    let base = ControllerParams::default();
+    base.validate_for_cell().unwrap();
+    let off = [
+        ("d_b_m", ControllerParams { d_b_m: 0.0, ..base.clone() }),
+        ("v0_m_s", ControllerParams { v0_m_s: 0.0, ..base.clone() }),
+        ("f0_n", ControllerParams { f0_n: 0.0, ..base.clone() }),
+        ("escape_gain_1_s", ControllerParams { escape_gain_1_s: 0.0, ..base.clone() }),
+        // The ordering d_b < d_m < d_i, in a cell as everywhere.
+        ("d_b_m", ControllerParams { d_b_m: 0.2, ..base.clone() }),
+        ("d_i_m", ControllerParams { d_i_m: 0.2, ..base.clone() }),
+        ("d_i_m", ControllerParams { d_m_m: 0.011, d_i_m: 0.011, d_b_m: 0.005, ..base.clone() }),
+        ("d_b_m", ControllerParams { d_b_m: -0.01, ..base.clone() }),
+    ];
+    for (name, p) in off {
+        let e = p.validate_for_cell().unwrap_err();
+        assert_eq!(e.name, name, "{e}");
+        assert!(e.to_string().contains(name), "{e}");
+    }
+    // The first four pass the plain range check: only a cell refuses them.
+    ControllerParams { d_b_m: 0.0, v0_m_s: 0.0, ..base.clone() }.validate().unwrap();
+    // The issue's attack, d_m 11 mm and d_i 12 mm with the default d_b of 20 mm: refused.
+    let e = ControllerParams { d_m_m: 0.011, d_i_m: 0.012, ..base }.validate_for_cell().unwrap_err();
+    assert_eq!(e.name, "d_b_m", "{e}");
+}
+
 /// The stopping horizon of the abort (issue 14): a link closing on the obstacle fast enough
 /// to reach `d_b` within `abort_horizon_s` aborts the task though it is still outside
 /// `d_b`; the same link moving away does not, nor does either with the horizon 0 (the

@@ -125,6 +125,14 @@ pub fn parse_line(line: &str, placement: &Placement) -> Result<TrackerFrame, Jso
         return Err(JsonLineError::NoJoints(ignored.join(", ")));
     }
     derive_midpoints(&mut joints);
+    // Finite numbers can still overflow to infinity in the placement (scale, turn) or a
+    // midpoint (both hips at 1.7e308): refused like a non-finite number (tests/fuzz.rs).
+    if let Some(j) = joints.iter().find(|j| !j.position_m.iter().all(|x| x.is_finite())) {
+        return Err(JsonLineError::Value {
+            joint: j.joint.to_string(),
+            problem: format!("position {:?} m in the cell is not finite (the numbers are too large)", j.position_m),
+        });
+    }
     joints.sort_by_key(|j| j.joint);
     Ok(TrackerFrame { stamp_s: raw.stamp_s, person: raw.person, source: raw.source, joints, ignored: ignored.len() })
 }
@@ -133,6 +141,17 @@ pub fn parse_line(line: &str, placement: &Placement) -> Result<TrackerFrame, Jso
 mod tests {
     use super::*;
     use protocol::BodyJoint;
+
+    #[test]
+    fn numbers_that_overflow_in_the_cell_are_refused() {
+        // Finite in the line, infinite once the hips' midpoint is taken (tests/fuzz.rs).
+        let line = r#"{"joints": {"HipLeft": [1.7e308, 0.9, 2.0], "HipRight": [1.7e308, 0.9, 2.0]}}"#;
+        let e = parse_line(line, &Placement::default()).unwrap_err().to_string();
+        assert!(e.contains("not finite"), "{e}");
+        let scaled = Placement { scale: 10.0, ..Placement::default() };
+        let e = parse_line(r#"{"joints": {"head": [1e308, 1.7, 0]}}"#, &scaled).unwrap_err().to_string();
+        assert!(e.contains("not finite"), "{e}");
+    }
 
     #[test]
     fn a_kinect_line_becomes_veer_joints_in_the_cell() {

@@ -72,14 +72,26 @@ impl CameraImage {
         if self.data.len() > MAX_IMAGE_BYTES {
             return Err(ValidationError::new("data", format!("{} bytes, at most {MAX_IMAGE_BYTES}", self.data.len())));
         }
-        let px = self.width_px as usize * self.height_px as usize;
+        // In u64 with checked products: a header of 2³² − 1 × 2³² − 1 px from outside must be
+        // refused, not overflow (found by `tests/fuzz.rs`).
+        let px = u64::from(self.width_px) * u64::from(self.height_px);
         let raw = match self.encoding {
-            ImageEncoding::Rgb8 => Some(3 * px),
-            ImageEncoding::Mono16 => Some(2 * px),
+            ImageEncoding::Rgb8 => Some(px.checked_mul(3)),
+            ImageEncoding::Mono16 => Some(px.checked_mul(2)),
             ImageEncoding::Jpeg | ImageEncoding::Png => None,
         };
+        let raw = match raw {
+            Some(None) => {
+                return Err(ValidationError::new(
+                    "width_px",
+                    format!("{} × {} px is more than any frame", self.width_px, self.height_px),
+                ));
+            }
+            Some(Some(n)) => Some(n),
+            None => None,
+        };
         if let Some(n) = raw
-            && self.data.len() != n
+            && self.data.len() as u64 != n
         {
             return Err(ValidationError::new(
                 "data",

@@ -88,9 +88,17 @@ pub mod cell {
         format!("veer/{cell}/health/{service}")
     }
 
-    /// Parameters queryable of a service: `veer/<cell>/params/<service>`.
+    /// Parameters of a service, read: `veer/<cell>/params/<service>` (a query without
+    /// payload).
     pub fn params(cell: &str, service: &str) -> String {
         format!("veer/{cell}/params/{service}")
+    }
+
+    /// Parameters of a service, changed by `identity`:
+    /// `veer/<cell>/params/<service>/set/<identity>` (a query with a JSON object). The
+    /// secured cell lets only the `operator` identity query `…/set/operator`.
+    pub fn params_set(cell: &str, service: &str, identity: &str) -> String {
+        format!("veer/{cell}/params/{service}/set/{identity}")
     }
 }
 

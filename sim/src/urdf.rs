@@ -37,6 +37,16 @@ pub enum UrdfError {
     /// No single root link.
     #[error("URDF has {0} root links; expected exactly one")]
     Roots(usize),
+    /// More links or joints than any arm has (the tree is walked recursively).
+    #[error("URDF has {got} {what}; veer reads at most {max}")]
+    TooLarge {
+        /// Links or joints.
+        what: &'static str,
+        /// How many.
+        got: usize,
+        /// The limit.
+        max: usize,
+    },
     /// A joint references a missing link.
     #[error("joint `{joint}` references unknown link `{link}`")]
     UnknownLink {

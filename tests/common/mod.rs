@@ -92,14 +92,20 @@ pub fn spawn(args: &[&str], log: &Path) -> Proc {
 
 /// Send Ctrl-C (SIGINT) and wait up to `within` for the exit.
 pub fn interrupt(p: &mut Proc, within: Duration) -> std::process::ExitStatus {
-    let ok = Command::new("kill").args(["-INT", &p.0.id().to_string()]).status().unwrap();
-    assert!(ok.success(), "kill -INT failed");
+    signal(p, "INT", within)
+}
+
+/// Send the signal `name` (`INT`, `TERM`, `HUP`, `KILL`) to `p` and wait up to `within` for
+/// it to end; its exit status.
+pub fn signal(p: &mut Proc, name: &str, within: Duration) -> std::process::ExitStatus {
+    let ok = Command::new("kill").args([format!("-{name}"), p.0.id().to_string()]).status().unwrap();
+    assert!(ok.success(), "kill -{name} failed");
     let deadline = Instant::now() + within;
     loop {
         if let Some(st) = p.0.try_wait().unwrap() {
             return st;
         }
-        assert!(Instant::now() < deadline, "did not stop within {within:?} of Ctrl-C");
+        assert!(Instant::now() < deadline, "did not stop within {within:?} of SIG{name}");
         std::thread::sleep(Duration::from_millis(50));
     }
 }

@@ -136,6 +136,18 @@ pub enum CalibrationError {
     /// A table height that is not finite.
     #[error("table_z_m = {0} must be finite")]
     TableZ(f64),
+    /// A saved calibration that cannot be one: a non-finite number, a singular homography.
+    #[error("{path}: {field} = {value} is invalid: {expected}")]
+    Invalid {
+        /// File.
+        path: String,
+        /// Which field.
+        field: &'static str,
+        /// Its value.
+        value: String,
+        /// What is valid.
+        expected: &'static str,
+    },
 }
 
 fn read(path: &Path) -> Result<String, CalibrationError> {
@@ -145,8 +157,12 @@ fn read(path: &Path) -> Result<String, CalibrationError> {
 impl CalibrationInput {
     /// Load from a TOML file.
     pub fn load(path: &Path) -> Result<Self, CalibrationError> {
-        toml::from_str(&read(path)?)
-            .map_err(|e| CalibrationError::Parse { path: path.display().to_string(), message: e.to_string() })
+        Self::from_toml_str(&read(path)?, &path.display().to_string())
+    }
+
+    /// Parse the TOML text `text` (`name` names it in errors).
+    pub fn from_toml_str(text: &str, name: &str) -> Result<Self, CalibrationError> {
+        toml::from_str(text).map_err(|e| CalibrationError::Parse { path: name.to_string(), message: e.to_string() })
     }
 
     /// The pixel of every point (markers found in `image`).
@@ -228,8 +244,44 @@ impl CalibrationInput {
 impl Calibration {
     /// Load a fitted calibration.
     pub fn load(path: &Path) -> Result<Self, CalibrationError> {
-        toml::from_str(&read(path)?)
-            .map_err(|e| CalibrationError::Parse { path: path.display().to_string(), message: e.to_string() })
+        Self::from_toml_str(&read(path)?, &path.display().to_string())
+    }
+
+    /// Parse and check the TOML text of a fitted calibration (`name` names it in errors):
+    /// every number finite (TOML allows `nan` and `inf`), the homography invertible, the
+    /// image size not empty.
+    pub fn from_toml_str(text: &str, name: &str) -> Result<Self, CalibrationError> {
+        let c: Self = toml::from_str(text)
+            .map_err(|e| CalibrationError::Parse { path: name.to_string(), message: e.to_string() })?;
+        let invalid = |field, value: String, expected| CalibrationError::Invalid {
+            path: name.to_string(),
+            field,
+            value,
+            expected,
+        };
+        let m: [[f64; 3]; 3] = c.homography.into();
+        if m.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(invalid("homography", format!("{m:?}"), "nine finite numbers"));
+        }
+        if !c.homography.is_invertible() {
+            return Err(invalid("homography", format!("{m:?}"), "an invertible matrix (a singular one maps nothing)"));
+        }
+        for (field, v) in [
+            ("table_z_m", c.table_z_m),
+            ("reprojection_rms_px", c.reprojection_rms_px),
+            ("reprojection_max_px", c.reprojection_max_px),
+            ("table_rms_m", c.table_rms_m),
+        ] {
+            if !v.is_finite() {
+                return Err(invalid(field, v.to_string(), "a finite number"));
+            }
+        }
+        if let Some([w, h]) = c.image_size_px
+            && (w == 0 || h == 0)
+        {
+            return Err(invalid("image_size_px", format!("[{w}, {h}]"), "a width and a height above 0"));
+        }
+        Ok(c)
     }
 
     /// As TOML, with a header saying what the numbers are.

@@ -80,6 +80,21 @@ pub enum FrameError {
         /// Height.
         h: u32,
     },
+    /// A header that promises more pixels than the bytes can hold (a decoder would allocate
+    /// for them before it finds out).
+    #[error(
+        "{what}: a {w} × {h} px frame in {len} bytes is refused before decoding (at most {MAX_SIDE_PX} px a side and {PIXELS_PER_BYTE} px per byte of input)"
+    )]
+    TooLarge {
+        /// Which input.
+        what: String,
+        /// Width in the header.
+        w: u32,
+        /// Height in the header.
+        h: u32,
+        /// Bytes of input.
+        len: usize,
+    },
     /// Encoding failed (out of memory, an I/O error).
     #[error("encoding {what}: {source}")]
     Encode {
@@ -133,21 +148,47 @@ pub fn decode_color(what: &str, bytes: &[u8]) -> Result<RgbImage, FrameError> {
             return Err(FrameError::Truncated { what: what.into(), len: bytes.len() });
         }
     }
-    let img = image::load_from_memory(bytes).map_err(|source| FrameError::Decode {
-        what: what.into(),
-        len: bytes.len(),
-        source,
-    })?;
-    Ok(img.to_rgb8())
+    Ok(load(what, bytes, None)?.to_rgb8())
+}
+
+/// The longest side of a frame veer decodes (px).
+pub const MAX_SIDE_PX: u32 = 8192;
+/// Pixels a frame may have per byte of its encoding: no real frame compresses better (a
+/// uniform 640 × 480 PNG is ~300 px per byte), and a header that claims more is refused
+/// before the decoder allocates for it, so what decoding takes stays proportional to the
+/// input.
+pub const PIXELS_PER_BYTE: u64 = 1024;
+
+/// Decode `bytes` (of `format`, or guessed), after checking the size its header claims.
+fn load(what: &str, bytes: &[u8], format: Option<ImageFormat>) -> Result<image::DynamicImage, FrameError> {
+    let decode = |source| FrameError::Decode { what: what.into(), len: bytes.len(), source };
+    let reader = |()| -> Result<image::ImageReader<std::io::Cursor<&[u8]>>, FrameError> {
+        let cursor = std::io::Cursor::new(bytes);
+        match format {
+            Some(f) => Ok(image::ImageReader::with_format(cursor, f)),
+            None => {
+                image::ImageReader::new(cursor).with_guessed_format().map_err(|e| decode(image::ImageError::IoError(e)))
+            }
+        }
+    };
+    let (w, h) = reader(())?.into_dimensions().map_err(decode)?;
+    let pixels = u64::from(w) * u64::from(h);
+    if w > MAX_SIDE_PX || h > MAX_SIDE_PX || pixels > PIXELS_PER_BYTE * bytes.len() as u64 + 4096 {
+        return Err(FrameError::TooLarge { what: what.into(), w, h, len: bytes.len() });
+    }
+    let mut r = reader(())?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_SIDE_PX);
+    limits.max_image_height = Some(MAX_SIDE_PX);
+    // The decoded pixels at 16-bit RGBA, and the decoders' working memory beside them.
+    limits.max_alloc = Some(16 * pixels + (1 << 20));
+    r.limits(limits);
+    r.decode().map_err(decode)
 }
 
 /// Decode a 16-bit grey PNG depth frame.
 pub fn decode_depth(what: &str, bytes: &[u8]) -> Result<DepthFrame, FrameError> {
-    let img = image::load_from_memory_with_format(bytes, ImageFormat::Png).map_err(|source| FrameError::Decode {
-        what: what.into(),
-        len: bytes.len(),
-        source,
-    })?;
+    let img = load(what, bytes, Some(ImageFormat::Png))?;
     let kind = img.color();
     let image::DynamicImage::ImageLuma16(buf) = img else {
         return Err(FrameError::NotDepth { what: what.into(), kind });
@@ -226,6 +267,23 @@ mod tests {
         let mut padded = jpeg;
         padded.extend([0u8; 64]);
         assert_eq!(decode_color("ok.jpg", &padded).expect("padded").dimensions(), (32, 32));
+    }
+
+    #[test]
+    fn a_header_promising_more_pixels_than_its_bytes_hold_is_refused_before_decoding() {
+        // A JPEG start of frame claiming 8000 × 8000 px in 23 bytes: a decoder would allocate
+        // 192 MB for it before finding the data missing (tests/fuzz.rs).
+        let mut jpeg = vec![0xFF, 0xD8, 0xFF, 0xC0, 0x00, 0x11, 0x08, 0x1F, 0x40, 0x1F, 0x40, 0x03];
+        jpeg.extend([0x01, 0x22, 0x00, 0x02, 0x11, 0x01, 0x03, 0x11, 0x01, 0xFF, 0xD9]);
+        let e = decode_color("huge.jpg", &jpeg).expect_err("refused");
+        assert!(matches!(e, FrameError::TooLarge { w: 8000, h: 8000, .. }), "{e}");
+        assert!(e.to_string().contains("8000 × 8000 px frame in 23 bytes is refused"), "{e}");
+        // A real frame of the same kind is far inside the bound.
+        let img = RgbImage::from_pixel(640, 480, image::Rgb([0, 0, 0]));
+        assert_eq!(
+            decode_color("black.png", &encode_png(&img).expect("png")).expect("decoded").dimensions(),
+            (640, 480)
+        );
     }
 
     #[test]

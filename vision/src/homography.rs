@@ -70,6 +70,12 @@ impl Homography {
         Self { h, inv }
     }
 
+    /// Whether the map has an inverse (a singular matrix, as from a corrupt file, maps
+    /// nothing).
+    pub fn is_invertible(&self) -> bool {
+        self.inv != Matrix3::zeros() && self.inv.iter().all(|x| x.is_finite())
+    }
+
     /// Fit the map taking `from[i]` to `to[i]` (least squares for more than four pairs).
     pub fn fit(from: &[[f64; 2]], to: &[[f64; 2]]) -> Result<Self, HomographyError> {
         let n = from.len().min(to.len());

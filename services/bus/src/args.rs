@@ -65,7 +65,11 @@ impl BusArgs {
             )));
         }
         let mut c = match &self.zenoh_config {
-            Some(p) => zenoh::Config::from_file(p).map_err(|e| BusError::Config(format!("{}: {e}", p.display())))?,
+            Some(p) => {
+                let text = std::fs::read_to_string(p)
+                    .map_err(|e| BusError::Config(format!("{}: cannot read it: {e}", p.display())))?;
+                zenoh_config_from_json5(&text, &p.display().to_string())?
+            }
             None => zenoh::Config::default(),
         };
         let set = |c: &mut zenoh::Config, key: &str, v: String| {
@@ -106,6 +110,12 @@ impl BusArgs {
         }
         Ok(c)
     }
+}
+
+/// A Zenoh configuration from its JSON5 text (`name` names it in errors): Zenoh's own
+/// parser, passed through; the file comes from outside and anything may be in it.
+pub fn zenoh_config_from_json5(text: &str, name: &str) -> Result<zenoh::Config, BusError> {
+    zenoh::Config::from_json5(text).map_err(|e| BusError::Config(format!("{name}: {e}")))
 }
 
 /// The Zenoh link lease (ms) a session announces without a configuration file: a link

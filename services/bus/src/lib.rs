@@ -4,10 +4,12 @@
 //! ([`BusArgs`]), typed publishers and latest-value subscribers over `protocol` topics
 //! ([`Bus::publisher`], [`Bus::subscriber`]) that decode, validate and count bad messages
 //! instead of passing them on ([`Drops`]), liveliness tokens at `veer/<cell>/health/<service>`,
-//! a parameters queryable at `veer/<cell>/params/<service>` ([`serve_params`]), and batches
-//! of a topic's messages for watchers ([`Batcher`]).
+//! the parameters queryables at `veer/<cell>/params/<service>` (read) and
+//! `…/params/<service>/set/<identity>` (changed) ([`serve_params`]), and batches of a topic's
+//! messages for watchers ([`Batcher`]).
 //!
-//! Also the plumbing every bus node shares: a stop signal flipped by Ctrl-C ([`stop`]),
+//! Also the plumbing every bus node shares: a stop signal flipped by Ctrl-C, SIGTERM or
+//! SIGHUP ([`stop`]), sessions on a free loopback port ([`open_on_free_port`]),
 //! warnings logged at most once a second ([`Throttled`]), and a Zenoh router ([`router`]).
 
 mod args;
@@ -19,13 +21,15 @@ mod session;
 pub mod stop;
 mod throttle;
 
-pub use args::{BusArgs, LEASE_MS, Mode, ServiceArgs};
+pub use args::{BusArgs, LEASE_MS, Mode, ServiceArgs, zenoh_config_from_json5};
 pub use batch::{Batcher, WATCH_PERIOD};
-pub use params::{latest, serve_params};
+pub use params::{apply_change, latest, serve_params};
 pub use pubsub::{Drops, Handler, Pub, Sub};
 pub use raw::{RawPub, RawSample, RawSub};
-pub use session::{AliveWatch, Bus, open};
-pub use stop::{Stop, ctrl_c, router, stopped, wait_stop};
+pub use session::{
+    AliveWatch, Bus, FREE_PORT_TRIES, free_loopback_endpoint, is_address_in_use, open, open_on_free_port,
+};
+pub use stop::{Stop, on_signals, router, stopped, wait_stop};
 pub use throttle::Throttled;
 
 /// Bus errors.
@@ -37,6 +41,24 @@ pub enum BusError {
     /// Zenoh failed.
     #[error("zenoh: {0}")]
     Zenoh(String),
+    /// A query answered with a refusal.
+    #[error("{key} refused: {reason}")]
+    Refused {
+        /// The key queried.
+        key: String,
+        /// The answer's text.
+        reason: String,
+    },
+    /// A query nobody answered.
+    #[error(
+        "no answer from {key} within {timeout_s} s: the service is not running in this cell, or the cell's access control does not let this identity query that key"
+    )]
+    NoAnswer {
+        /// The key queried.
+        key: String,
+        /// How long it waited.
+        timeout_s: f64,
+    },
     /// A cell name that cannot be a key expression chunk.
     #[error("cell name `{0}` must be a non-empty key chunk without `/`, `*`, `$`, `?`, `#`")]
     Cell(String),

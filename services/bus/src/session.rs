@@ -47,6 +47,44 @@ pub async fn open(args: &BusArgs) -> Result<Bus, BusError> {
     Ok(Bus { session, cell })
 }
 
+/// How many free ports [`open_on_free_port`] tries before it gives up.
+pub const FREE_PORT_TRIES: usize = 8;
+
+/// Open a session as `args` say, listening on a free loopback TCP port instead of
+/// `args.listen`: the session and its endpoint (`tcp/127.0.0.1:PORT`), for the sessions
+/// that others on this machine join (`veer up`'s hub, `veer bench loop`). A port the kernel
+/// hands out can be taken by another process before Zenoh binds it; then another is tried
+/// ([`FREE_PORT_TRIES`] at most).
+pub async fn open_on_free_port(args: &BusArgs) -> Result<(Bus, String), BusError> {
+    let mut last = None;
+    for _ in 0..FREE_PORT_TRIES {
+        let ep = free_loopback_endpoint()?;
+        match open(&BusArgs { listen: vec![ep.clone()], ..args.clone() }).await {
+            Ok(bus) => return Ok((bus, ep)),
+            Err(e) if is_address_in_use(&e.to_string()) => {
+                tracing::debug!(%ep, "taken before Zenoh bound it: trying another port");
+                last = Some(e);
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| BusError::Zenoh("no free port".into())))
+}
+
+/// A loopback TCP endpoint on a port the kernel says is free now (`tcp/127.0.0.1:PORT`).
+pub fn free_loopback_endpoint() -> Result<String, BusError> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map_err(|e| BusError::Zenoh(format!("finding a free port: {e}")))?
+        .port();
+    Ok(format!("tcp/127.0.0.1:{port}"))
+}
+
+/// Whether an error (Zenoh's, or a service's log line) says a listening address was taken.
+pub fn is_address_in_use(text: &str) -> bool {
+    text.contains("Address already in use") || text.contains("os error 98") || text.contains("AddrInUse")
+}
+
 impl Bus {
     /// The cell name.
     pub fn cell(&self) -> &str {
@@ -228,18 +266,52 @@ impl Bus {
     pub fn params_blocking(&self, service: &str, timeout: Duration) -> Result<serde_json::Value, BusError> {
         let key = protocol::cell::params(&self.cell, service);
         let replies = self.session.get(key.as_str()).timeout(timeout).wait().map_err(zerr)?;
-        let reply = replies.recv().map_err(|e| BusError::Zenoh(format!("no reply from {key}: {e}")))?;
-        let sample = reply.result().map_err(|e| {
-            BusError::Zenoh(format!("{key} refused: {}", e.payload().try_to_string().unwrap_or_default()))
-        })?;
-        serde_json::from_slice(&sample.payload().to_bytes())
-            .map_err(|e| BusError::Zenoh(format!("{key} answered with something that is not JSON: {e}")))
+        let reply =
+            replies.recv().map_err(|_| BusError::NoAnswer { key: key.clone(), timeout_s: timeout.as_secs_f64() })?;
+        params_answer(&key, reply)
+    }
+
+    /// Read the parameters of `service` (`change` `None`), or change them as `identity`
+    /// (`change` `Some((identity, json_object))`, at
+    /// `veer/<cell>/params/<service>/set/<identity>`): the parameters in force after it, as
+    /// JSON, waiting up to `timeout` for the answer.
+    pub async fn params(
+        &self,
+        service: &str,
+        change: Option<(&str, &str)>,
+        timeout: Duration,
+    ) -> Result<serde_json::Value, BusError> {
+        let key = match change {
+            None => protocol::cell::params(&self.cell, service),
+            Some((identity, _)) => protocol::cell::params_set(&self.cell, service, identity),
+        };
+        let get = self.session.get(key.as_str()).timeout(timeout);
+        let replies = match change {
+            None => get.await,
+            Some((_, json)) => get.payload(json.to_string()).await,
+        }
+        .map_err(zerr)?;
+        let reply = replies
+            .recv_async()
+            .await
+            .map_err(|_| BusError::NoAnswer { key: key.clone(), timeout_s: timeout.as_secs_f64() })?;
+        params_answer(&key, reply)
     }
 
     /// Close the session.
     pub async fn close(self) -> Result<(), BusError> {
         self.session.close().await.map_err(zerr)
     }
+}
+
+/// The parameters in a parameters query's answer, or its refusal.
+fn params_answer(key: &str, reply: zenoh::query::Reply) -> Result<serde_json::Value, BusError> {
+    let sample = reply.result().map_err(|e| BusError::Refused {
+        key: key.to_string(),
+        reason: e.payload().try_to_string().map(|s| s.to_string()).unwrap_or_default(),
+    })?;
+    serde_json::from_slice(&sample.payload().to_bytes())
+        .map_err(|e| BusError::Zenoh(format!("{key} answered with something that is not JSON: {e}")))
 }
 
 /// A running liveliness watch ([`Bus::watch_alive`]); dropping it ends the watch.

@@ -1,4 +1,5 @@
-//! How a bus node stops: a [`Stop`] signal (a watch channel) flipped by Ctrl-C or by the
+//! How a bus node stops: a [`Stop`] signal (a watch channel) flipped by a signal (Ctrl-C,
+//! SIGTERM, SIGHUP: [`on_signals`]) or by the
 //! node that started it, and a Zenoh router that runs until it is flipped.
 
 use tokio::sync::watch;
@@ -8,16 +9,50 @@ use crate::{BusArgs, BusError, Mode, zerr};
 /// The stop signal every service loop watches: `true` once it must stop.
 pub type Stop = watch::Receiver<bool>;
 
-/// A stop signal flipped on Ctrl-C (SIGINT). Call it inside a Tokio runtime.
-pub fn ctrl_c() -> Stop {
+/// A stop signal flipped on Ctrl-C (SIGINT), SIGTERM (what `kill`, systemd and Docker send)
+/// or SIGHUP (the terminal closed): the service stops as it does at its end (a recording is
+/// closed with its summary, sessions closed, liveliness tokens gone). A second signal while
+/// it stops ends the process at once (exit code 128 + the signal's number). Call it inside a
+/// Tokio runtime.
+pub fn on_signals() -> Stop {
     let (tx, rx) = watch::channel(false);
     tokio::spawn(async move {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            tracing::info!("Ctrl-C: stopping");
-            let _ = tx.send(true);
+        let Some((name, number)) = next_signal().await else { return };
+        tracing::info!("{name}: stopping (a second signal ends the process at once)");
+        let _ = tx.send(true);
+        if let Some((name, number2)) = next_signal().await {
+            tracing::warn!("{name} again: exiting now");
+            std::process::exit(128 + number2.max(number));
         }
     });
     rx
+}
+
+/// The next of SIGINT, SIGTERM and SIGHUP (Ctrl-C elsewhere), with its name and number;
+/// `None` if no handler could be installed (logged).
+async fn next_signal() -> Option<(&'static str, i32)> {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        let (mut int, mut term, mut hup) =
+            match (signal(SignalKind::interrupt()), signal(SignalKind::terminate()), signal(SignalKind::hangup())) {
+                (Ok(i), Ok(t), Ok(h)) => (i, t, h),
+                (i, t, h) => {
+                    let e = [i.err(), t.err(), h.err()].into_iter().flatten().next();
+                    tracing::warn!("cannot watch SIGINT, SIGTERM and SIGHUP: {e:?}; the service stops only at its end");
+                    return None;
+                }
+            };
+        tokio::select! {
+            _ = int.recv() => Some(("Ctrl-C (SIGINT)", 2)),
+            _ = term.recv() => Some(("SIGTERM", 15)),
+            _ = hup.recv() => Some(("SIGHUP", 1)),
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        tokio::signal::ctrl_c().await.ok().map(|()| ("Ctrl-C", 2))
+    }
 }
 
 /// Whether `stop` is set.

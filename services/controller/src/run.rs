@@ -38,13 +38,15 @@ pub async fn run(args: ControlArgs, bus: Bus, stop: Stop, board: Arc<panel::Boar
     if let Some(ms) = args.max_perception_age_ms {
         s.controller.max_perception_age_s = ms / 1e3;
     }
-    s.controller.validate().context("--max-perception-age-ms")?;
+    // A cell holds the safety floor: no value that switches avoidance off, from the scenario
+    // or from a change.
+    s.controller.validate_for_cell().with_context(|| format!("the controller parameters of {}", s.name))?;
     let setup = scenario::build(&s)?;
     let names = setup.arm_names();
     let cores = crate::cores(&setup, &s.controller)?;
     let params = Arc::new(Mutex::new(s.controller.clone()));
     let _params_task = bus::serve_params(&bus, "control", params.clone(), |p: &ControllerParams| {
-        p.validate().map_err(|e| e.to_string())
+        p.validate_for_cell().map_err(|e| e.to_string())
     })
     .await?;
     let c = bus.cell().to_string();

@@ -15,7 +15,7 @@
 use std::path::{Path, PathBuf};
 
 use image::RgbImage;
-use protocol::{CameraImage, ImageEncoding, Message, foxglove};
+use protocol::{CameraImage, ImageEncoding, foxglove};
 use vision::DepthFrame;
 
 /// A frame from a camera.
@@ -140,24 +140,15 @@ impl RecordedFrames {
     /// a bad frame, its index and topic.
     pub fn open(path: &Path, looping: bool) -> Result<Self, String> {
         let name = path.display();
-        let bytes = std::fs::read(path).map_err(|e| format!("--frames {name}: {e}"))?;
-        let stream = mcap::MessageStream::new(&bytes).map_err(|e| format!("--frames {name}: not MCAP ({e})"))?;
-        let mut frames = Vec::new();
+        // The project's one MCAP reader: a recording cut short gives its complete chunks.
+        let (found, end) = recording::camera_frames(path).map_err(|e| format!("--frames {e}"))?;
+        if let recording::End::CutShort { reason } = end {
+            tracing::warn!(file = %name, frames = found.len(), "the recording is cut short ({reason}): playing the frames of its complete chunks");
+        }
+        let mut frames = Vec::with_capacity(found.len());
         let mut topics = std::collections::BTreeSet::new();
-        for (i, m) in stream.enumerate() {
-            let m = m.map_err(|e| format!("--frames {name}: message {i}: {e} (a recording cut short?)"))?;
-            let Some(schema) = &m.channel.schema else { continue };
-            let img = if m.channel.message_encoding == foxglove::ENCODING
-                && [foxglove::COMPRESSED_IMAGE, foxglove::RAW_IMAGE].contains(&schema.name.as_str())
-            {
-                foxglove::decode_image(&schema.name, &m.data).map_err(|e| e.to_string())
-            } else if schema.name == CameraImage::TYPE_NAME {
-                protocol::decode::<CameraImage>(&m.data).map_err(|e| e.to_string())
-            } else {
-                continue;
-            };
-            let img = img.map_err(|e| format!("--frames {name}: message {i} on {:?}: {e}", m.channel.topic))?;
-            topics.insert(m.channel.topic.clone());
+        for (channel, img) in found {
+            topics.insert(channel.topic.clone());
             frames.push(img);
         }
         if topics.len() > 1 {

@@ -9,7 +9,7 @@
 //!   state until it is answered) gets the last batch again. Stamps are the cell clock's, so a
 //!   recording of a lockstep run replays into a lockstep run message for message.
 
-use crate::file::Recorded;
+use recording::Recorded;
 
 /// Slack for stamps that went through seconds and back (ns).
 pub const STAMP_SLACK_NS: u64 = 1_000;

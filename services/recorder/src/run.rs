@@ -1,6 +1,7 @@
-//! `veer record` and `veer replay` on the bus. The recorder has its own session and a
-//! bounded queue (it never holds the control loop back; what it cannot keep up with is
-//! dropped and counted); the replay checks the whole file before it publishes anything.
+//! `veer record` and `veer replay` on the bus, and `veer recover`. The recorder has its own
+//! session and a bounded queue (it never holds the control loop back; what it cannot keep up
+//! with is dropped and counted) and closes a chunk at least every second, also when no
+//! message comes; the replay checks the whole file before it publishes anything.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -12,7 +13,8 @@ use clap::Args;
 use protocol::any::{check_named, type_of_key};
 use protocol::arm;
 
-use crate::file::{McapRecorder, Recorded, read};
+use recording::{End, McapRecorder, Recorded, Strictness};
+
 use crate::replay::{Lockstep, Timed};
 
 /// Messages the recorder may hold waiting for the disk (about 4 s of a dual-arm cell at
@@ -28,9 +30,14 @@ pub struct RecordArgs {
     /// The MCAP file to write.
     #[arg(short = 'o', long = "out", value_name = "FILE.mcap")]
     pub out: PathBuf,
-    /// Stop after this many seconds (default: until Ctrl-C).
+    /// Stop after this many seconds (default: until Ctrl-C, SIGTERM or SIGHUP, which close
+    /// the file as well).
     #[arg(long)]
     pub duration_s: Option<f64>,
+    /// Close a chunk once it holds this many seconds of messages (and at most 1 MiB): a
+    /// recorder killed (SIGKILL, a power cut) loses at most the open chunk.
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    pub chunk_s: f64,
     /// The bus flags.
     #[command(flatten)]
     pub bus: BusArgs,
@@ -50,6 +57,10 @@ pub struct ReplayArgs {
     /// Replay only the keys containing one of these (e.g. `perception/`, `arm/left/target`).
     #[arg(long, value_delimiter = ',')]
     pub topics: Vec<String>,
+    /// Refuse a recording cut short (a recorder killed before it closed the file). Without
+    /// it the complete chunks of such a file are replayed, with a warning saying how much.
+    #[arg(long)]
+    pub strict: bool,
     /// The scenario (its first arm's state is the lockstep clock), lockstep, bus flags.
     #[command(flatten)]
     pub common: ServiceArgs,
@@ -60,16 +71,24 @@ pub async fn record(args: RecordArgs, bus: Bus, stop: Stop) -> anyhow::Result<()
     let cell = bus.cell().to_string();
     let keys: Vec<String> = if args.keys.is_empty() { vec!["**".into()] } else { args.keys.clone() };
     let exprs: Vec<String> = keys.iter().map(|k| format!("veer/{cell}/{k}")).collect();
-    let mut file = McapRecorder::create(&args.out)?;
+    if !(args.chunk_s.is_finite() && args.chunk_s > 0.0) {
+        return Err(anyhow!("--chunk-s {} must be a positive number of seconds", args.chunk_s));
+    }
+    let options = recording::WriteOptions { chunk_period_s: args.chunk_s, ..Default::default() };
+    let mut file = McapRecorder::create_with(&args.out, options)?;
     let sub = bus.raw_subscriber(&exprs, RECORD_QUEUE).await?;
     let _token = bus.liveliness("record").await?;
-    tracing::info!(keys = ?exprs, out = %args.out.display(), "recording");
+    tracing::info!(keys = ?exprs, out = %args.out.display(), chunk_s = args.chunk_s, "recording");
     let until = args.duration_s.map(|d| Instant::now() + Duration::from_secs_f64(d.max(0.0)));
     let out = args.out.clone();
     let (written, skipped, file) = tokio::task::spawn_blocking(move || -> anyhow::Result<(u64, u64, McapRecorder)> {
         let (mut written, mut skipped) = (0u64, 0u64);
         while !stopped(&stop) && until.is_none_or(|u| Instant::now() < u) {
-            let Some(s) = sub.recv_timeout(Duration::from_millis(50)) else { continue };
+            let Some(s) = sub.recv_timeout(Duration::from_millis(50)) else {
+                // A quiet cell: its last messages are not left in an open chunk.
+                file.tick(now_ns())?;
+                continue;
+            };
             // Only veer's messages, valid, are recorded: liveliness, queries and foreign keys
             // are skipped.
             let Some(type_name) = type_of_key(&s.key) else {
@@ -97,13 +116,31 @@ pub async fn record(args: RecordArgs, bus: Bus, stop: Stop) -> anyhow::Result<()
     Ok(())
 }
 
+/// Wall-clock time, ns since the Unix epoch (the log times' clock).
+fn now_ns() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
 /// Read and check the recording of `args` whole, before any session opens: what replay
-/// would publish (the `--topics` kept).
+/// would publish (the `--topics` kept). A file cut short gives its complete chunks, with a
+/// warning (an error with `--strict`).
 pub fn load(args: &ReplayArgs) -> anyhow::Result<Vec<Recorded>> {
     if !(args.speed.is_finite() && args.speed > 0.0) {
         return Err(anyhow!("--speed {} must be a positive number", args.speed));
     }
-    let mut msgs = read(&args.file)?;
+    let strictness = if args.strict { Strictness::Strict } else { Strictness::Recover };
+    let rec = recording::read(&args.file, strictness)?;
+    if let End::CutShort { reason } = &rec.end {
+        tracing::warn!(
+            file = %args.file.display(),
+            messages = rec.messages.len(),
+            span_s = format!("{:.2}", rec.span_s()),
+            "the recording is cut short ({reason}): replaying the {} messages of its complete chunks ({:.2} s); `veer recover` writes a complete file",
+            rec.messages.len(),
+            rec.span_s()
+        );
+    }
+    let mut msgs = rec.messages;
     if !args.topics.is_empty() {
         msgs.retain(|m| args.topics.iter().any(|t| m.key.contains(t.as_str())));
     }
@@ -111,6 +148,45 @@ pub fn load(args: &ReplayArgs) -> anyhow::Result<Vec<Recorded>> {
         return Err(anyhow!("{}: no message to replay (topics {:?})", args.file.display(), args.topics));
     }
     Ok(msgs)
+}
+
+/// `veer recover`.
+#[derive(Debug, Clone, Args)]
+pub struct RecoverArgs {
+    /// The recording cut short (or any veer recording).
+    #[arg(value_name = "IN.mcap")]
+    pub input: PathBuf,
+    /// The complete recording to write (not the input).
+    #[arg(short = 'o', long = "out", value_name = "OUT.mcap")]
+    pub out: PathBuf,
+}
+
+/// What [`recover`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recovered {
+    /// Messages written.
+    pub messages: usize,
+    /// Their span (s of log time).
+    pub span_s: f64,
+    /// Whether the input was complete already.
+    pub was_complete: bool,
+}
+
+/// Write the messages of the complete chunks of `args.input` into a complete recording at
+/// `args.out` (every message checked as replay checks it; times kept).
+pub fn recover(args: &RecoverArgs) -> anyhow::Result<Recovered> {
+    let same = args.input == args.out
+        || matches!((args.input.canonicalize(), args.out.canonicalize()), (Ok(a), Ok(b)) if a == b);
+    if same {
+        return Err(anyhow!("--out {} is the input: give another file", args.out.display()));
+    }
+    let rec = recording::read(&args.input, Strictness::Recover)?;
+    let mut file = McapRecorder::create_with(&args.out, recording::WriteOptions { sync: false, ..Default::default() })?;
+    for m in &rec.messages {
+        file.write(&m.key, m.type_name, m.log_time_ns, m.stamp_ns, &m.bytes)?;
+    }
+    file.finish()?;
+    Ok(Recovered { messages: rec.messages.len(), span_s: rec.span_s(), was_complete: rec.end.is_complete() })
 }
 
 /// Replay the checked messages `msgs` ([`load`]) until their end (or `stop`).

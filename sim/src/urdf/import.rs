@@ -247,9 +247,19 @@ fn check_joint(j: &urdf_rs::Joint) -> Result<(), UrdfError> {
     Ok(())
 }
 
+/// The most links (and joints) a URDF may have: far beyond any arm, and a bound on the
+/// depth of the recursive walks over its tree (a chain of 10⁵ fixed joints from outside
+/// would overflow the stack).
+pub const MAX_LINKS: usize = 1024;
+
 /// Parse a URDF document into a [`Cell`] of serial arms.
 pub fn from_urdf_str(text: &str) -> Result<UrdfImport, UrdfError> {
     let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse(e.to_string()))?;
+    for (what, got) in [("links", robot.links.len()), ("joints", robot.joints.len())] {
+        if got > MAX_LINKS {
+            return Err(UrdfError::TooLarge { what, got, max: MAX_LINKS });
+        }
+    }
     for l in &robot.links {
         let i = &l.inertial;
         let values =
