@@ -288,6 +288,9 @@ fn refused<E: std::fmt::Display>(e: E) -> Outcome {
     Outcome::Refused(e.to_string())
 }
 
+/// A decoder under test: input bytes in, its outcome out.
+type Run = Box<dyn Fn(&[u8]) -> Outcome>;
+
 struct Decoder {
     name: &'static str,
     seeds: Vec<Vec<u8>>,
@@ -295,7 +298,7 @@ struct Decoder {
     /// Bytes live at the peak may be at most `k × len + c`.
     k: usize,
     c: usize,
-    run: Box<dyn Fn(&[u8]) -> Outcome>,
+    run: Run,
     /// A known failure not fixed yet: the decoder runs only when `--only` names it, and the
     /// run says so.
     open: Option<&'static str>,

@@ -309,10 +309,13 @@ pub fn camera_image(m: &Raw) -> Option<Result<CameraImage, String>> {
     }
 }
 
+/// A camera frame of a recording, with its channel.
+pub type Frame = (Arc<Channel>, CameraImage);
+
 /// The camera frames of the MCAP file at `path` with their topics, in file order, and
 /// whether the file has its end; other channels are ignored, a frame that does not decode is
 /// an error naming its index and topic.
-pub fn camera_frames(path: &Path) -> Result<(Vec<(Arc<Channel>, CameraImage)>, End), RecordingError> {
+pub fn camera_frames(path: &Path) -> Result<(Vec<Frame>, End), RecordingError> {
     let scan = scan(path)?;
     let mut frames = Vec::new();
     for (index, m) in scan.messages.iter().enumerate() {

@@ -23,9 +23,11 @@ fn fixed_chain(n: usize) -> String {
 /// stack of the thread reading it (a crash no error can report); now it is refused by size.
 #[test]
 fn a_chain_too_long_for_any_arm_is_refused_not_walked() {
-    let e = sim::urdf::from_urdf_str(&fixed_chain(100_000)).err().expect("refused").to_string();
+    let Err(e) = sim::urdf::from_urdf_str(&fixed_chain(100_000)) else { panic!("a chain of 10⁵ links accepted") };
+    let e = e.to_string();
     assert!(e.contains("100000 links") && e.contains("at most 1024"), "{e}");
     // Within the limit the same chain is read and found to have no moving joint.
-    let e = sim::urdf::from_urdf_str(&fixed_chain(1000)).err().expect("no joints").to_string();
+    let Err(e) = sim::urdf::from_urdf_str(&fixed_chain(1000)) else { panic!("a chain without joints accepted") };
+    let e = e.to_string();
     assert!(e.contains("no revolute or continuous joints"), "{e}");
 }
