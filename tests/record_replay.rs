@@ -153,10 +153,21 @@ fn bad_recordings_are_refused_before_anything_is_published() {
     write_mcap(&good, "veer.TaskTarget", &now, &target);
     assert_eq!(recording::read(&good, recording::Strictness::Strict).unwrap().messages.len(), 1);
 
-    // Cut short inside its only chunk: nothing to replay, and `--strict` says it is cut short.
+    // Cut short in its only chunk, as late as it can be and lose the message: nothing to
+    // replay, and `--strict` says it is cut short. (Cut later, in its summary, the file still
+    // replays its message: tests/record_kill.rs.)
     let bytes = std::fs::read(&good).unwrap();
     let cut = dir.join("cut.mcap");
-    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let at = (8..bytes.len())
+        .rev()
+        .find(|&n| {
+            std::fs::write(&cut, &bytes[..n]).unwrap();
+            recording::read(&cut, recording::Strictness::Recover).unwrap().messages.is_empty()
+                && !recording::read(&cut, recording::Strictness::Recover).unwrap().end.is_complete()
+        })
+        .unwrap();
+    assert!(at > 40, "{at} of {}", bytes.len());
+    std::fs::write(&cut, &bytes[..at]).unwrap();
     let (code, err) = replay(&cut);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("no message to replay"), "{err}");

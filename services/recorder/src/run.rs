@@ -121,33 +121,42 @@ fn now_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
 }
 
+/// A recording read and checked ([`load`]): what replay publishes, and the warning for a
+/// file cut short (logged when the replay starts).
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    /// The messages to replay (the `--topics` kept).
+    pub messages: Vec<Recorded>,
+    /// Why and how much, for a file without its end.
+    pub cut_short: Option<String>,
+}
+
 /// Read and check the recording of `args` whole, before any session opens: what replay
 /// would publish (the `--topics` kept). A file cut short gives its complete chunks, with a
 /// warning (an error with `--strict`).
-pub fn load(args: &ReplayArgs) -> anyhow::Result<Vec<Recorded>> {
+pub fn load(args: &ReplayArgs) -> anyhow::Result<Loaded> {
     if !(args.speed.is_finite() && args.speed > 0.0) {
         return Err(anyhow!("--speed {} must be a positive number", args.speed));
     }
     let strictness = if args.strict { Strictness::Strict } else { Strictness::Recover };
     let rec = recording::read(&args.file, strictness)?;
-    if let End::CutShort { reason } = &rec.end {
-        tracing::warn!(
-            file = %args.file.display(),
-            messages = rec.messages.len(),
-            span_s = format!("{:.2}", rec.span_s()),
-            "the recording is cut short ({reason}): replaying the {} messages of its complete chunks ({:.2} s); `veer recover` writes a complete file",
+    let cut_short = match &rec.end {
+        End::CutShort { reason } => Some(format!(
+            "{}: the recording is cut short ({reason}): replaying the {} messages of its complete chunks ({:.2} s); `veer recover` writes a complete file",
+            args.file.display(),
             rec.messages.len(),
             rec.span_s()
-        );
-    }
-    let mut msgs = rec.messages;
+        )),
+        End::Complete => None,
+    };
+    let mut messages = rec.messages;
     if !args.topics.is_empty() {
-        msgs.retain(|m| args.topics.iter().any(|t| m.key.contains(t.as_str())));
+        messages.retain(|m| args.topics.iter().any(|t| m.key.contains(t.as_str())));
     }
-    if msgs.is_empty() {
+    if messages.is_empty() {
         return Err(anyhow!("{}: no message to replay (topics {:?})", args.file.display(), args.topics));
     }
-    Ok(msgs)
+    Ok(Loaded { messages, cut_short })
 }
 
 /// `veer recover`.
@@ -189,8 +198,12 @@ pub fn recover(args: &RecoverArgs) -> anyhow::Result<Recovered> {
     Ok(Recovered { messages: rec.messages.len(), span_s: rec.span_s(), was_complete: rec.end.is_complete() })
 }
 
-/// Replay the checked messages `msgs` ([`load`]) until their end (or `stop`).
-pub async fn replay(args: ReplayArgs, mut msgs: Vec<Recorded>, bus: Bus, stop: Stop) -> anyhow::Result<()> {
+/// Replay the checked messages ([`load`]) until their end (or `stop`).
+pub async fn replay(args: ReplayArgs, loaded: Loaded, bus: Bus, stop: Stop) -> anyhow::Result<()> {
+    if let Some(warning) = &loaded.cut_short {
+        tracing::warn!("{warning}");
+    }
+    let mut msgs = loaded.messages;
     // Keys are replayed into this session's cell.
     let cell = bus.cell().to_string();
     for m in &mut msgs {
