@@ -15,10 +15,15 @@ pub struct ParamArgs {
     /// What to do.
     #[command(subcommand)]
     pub action: ParamAction,
+}
+
+/// The flags of both actions.
+#[derive(Args, Debug)]
+pub struct ParamSession {
     /// How long to wait for the service's answer (s).
-    #[arg(long, global = true, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0)]
     pub timeout_s: f64,
-    /// The cell's session (a secured cell: the operator's `--zenoh-config`).
+    /// The cell's session (a secured cell: the operator's `--zenoh-config` to change).
     #[command(flatten)]
     pub bus: bus::BusArgs,
 }
@@ -30,6 +35,9 @@ pub enum ParamAction {
     Get {
         /// The service, as its liveliness token names it.
         service: String,
+        /// The session.
+        #[command(flatten)]
+        session: ParamSession,
     },
     /// Change some of a service's parameters: a JSON object of the ones to change, e.g.
     /// '{"d_m_m": 0.15}'. Validated by the service (a refusal names the parameter and value
@@ -44,20 +52,26 @@ pub enum ParamAction {
         /// operator's (certificate and login).
         #[arg(long = "as", default_value = "operator", value_name = "IDENTITY")]
         identity: String,
+        /// The session.
+        #[command(flatten)]
+        session: ParamSession,
     },
 }
 
 /// Run `veer param`.
 pub fn run(args: ParamArgs) -> Result<(), crate::CliError> {
-    if !(args.timeout_s.is_finite() && args.timeout_s > 0.0 && args.timeout_s <= 600.0) {
+    let session = match &args.action {
+        ParamAction::Get { session, .. } | ParamAction::Set { session, .. } => session,
+    };
+    if !(session.timeout_s.is_finite() && session.timeout_s > 0.0 && session.timeout_s <= 600.0) {
         return Err(crate::CliError::input(anyhow!(
             "--timeout-s {} is invalid: finite, above 0 and at most 600",
-            args.timeout_s
+            session.timeout_s
         )));
     }
     let (service, change) = match &args.action {
-        ParamAction::Get { service } => (service.clone(), None),
-        ParamAction::Set { service, json, identity } => {
+        ParamAction::Get { service, .. } => (service.clone(), None),
+        ParamAction::Set { service, json, identity, .. } => {
             let value: serde_json::Value =
                 serde_json::from_str(json).map_err(|e| crate::CliError::input(anyhow!("{json:?} is not JSON: {e}")))?;
             if !value.is_object() {
@@ -78,9 +92,10 @@ pub fn run(args: ParamArgs) -> Result<(), crate::CliError> {
             "`{service}` is not a service name (sim, control, perceive, view)"
         )));
     }
-    let timeout = Duration::from_secs_f64(args.timeout_s);
+    let timeout = Duration::from_secs_f64(session.timeout_s);
+    let bus_args = session.bus.clone();
     crate::runtime(async move {
-        let bus = bus::open(&args.bus).await?;
+        let bus = bus::open(&bus_args).await?;
         let change = change.as_ref().map(|(i, j)| (i.as_str(), j.as_str()));
         let result = bus.params(&service, change, timeout).await;
         let _ = bus.close().await;
