@@ -842,23 +842,39 @@ fn decoders(dir: &Path) -> Vec<Decoder> {
 const MCAP_OPEN: &str =
     "the mcap crate reserves what a damaged file's inner lengths say (2^58, 2^32 bytes): not fixed yet";
 
-/// Inputs that crashed a decoder or broke its bound once, fixed since: run first, every time.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = 0xFFFF_FFFFu32;
+    for &b in bytes {
+        c ^= u32::from(b);
+        for _ in 0..8 {
+            c = if c & 1 == 1 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+        }
+    }
+    !c
+}
+
+/// Inputs that crashed a decoder or broke its bound (found reading the decoders for this
+/// test, issue 25), fixed since: run first, every time.
 fn regressions() -> Vec<(&'static str, Vec<u8>)> {
     let huge_raw = |enc| encode(&CameraImage::new(1, "c", enc, [u32::MAX, u32::MAX], vec![0; 4]));
     let mut huge_fox = foxglove::encode_image(&CameraImage::new(1, "c", ImageEncoding::Rgb8, [1, 1], vec![1, 2, 3])).1;
     // The RawImage's width and height fields (3 and 4, varints) set to 2³² − 1 at the end.
     huge_fox.extend([0x18, 0xFF, 0xFF, 0xFF, 0xFF, 0x0F, 0x20, 0xFF, 0xFF, 0xFF, 0xFF, 0x0F]);
-    let mut jpeg = vec![0xFF, 0xD8, 0xFF, 0xC0, 0x00, 0x11, 0x08, 0x1F, 0x40, 0x1F, 0x40, 0x03];
-    jpeg.extend([0x01, 0x22, 0x00, 0x02, 0x11, 0x01, 0x03, 0x11, 0x01, 0xFF, 0xD9]);
+    // A 1 × 1 PNG whose header says 8000 × 8000 px (CRC made good).
+    let mut png = vision::frame::encode_png(&image::RgbImage::from_pixel(1, 1, image::Rgb([9, 9, 9]))).unwrap();
+    png[16..20].copy_from_slice(&8000u32.to_be_bytes());
+    png[20..24].copy_from_slice(&8000u32.to_be_bytes());
+    let crc = crc32(&png[12..29]);
+    png[29..33].copy_from_slice(&crc.to_be_bytes());
     let small_bvh_many_frames = SMALL_BVH.replace("Frames: 2", "Frames: 1000000").into_bytes();
     vec![
-        // CameraImage::check multiplied width × height × 3 without a check: a panic in debug.
+        // CameraImage::check multiplied width × height × 3 unchecked: a panic in debug builds.
         ("veer.CameraImage", huge_raw(ImageEncoding::Rgb8)),
         ("veer.CameraImage", huge_raw(ImageEncoding::Mono16)),
         ("protocol::foxglove::decode_image", [&[1u8][..], &huge_fox].concat()),
-        // A JPEG header of 8000 × 8000 px in 23 bytes: 192 MB allocated before the data was
-        // found missing.
-        ("vision::frame::decode_color", jpeg),
+        // A PNG header of 8000 × 8000 px in 70 bytes: the decoder's buffer would be 192 MB.
+        ("vision::frame::decode_color", png.clone()),
+        ("vision::frame::decode_depth", png),
         // `Frames: 1000000` in a tiny file reserved 8 B × 10⁶ × 9 channels.
         ("human::bvh::Bvh::parse", small_bvh_many_frames),
     ]

@@ -407,7 +407,7 @@ fn parse_motion(motion: &str, first_line: usize, channels: usize) -> Result<(f64
     }
     // The declared count is the file's word: reserve no more than the text can hold (a
     // value takes a digit and a separator), so a tiny file saying `Frames: 1000000` reserves
-    // nothing like 8 bytes × 10⁶ × its channels (tests/fuzz.rs).
+    // nothing like 8 bytes × 10⁶ × its channels (a regression case of tests/fuzz.rs).
     let mut values = Vec::with_capacity(declared.saturating_mul(channels).min(motion.len() / 2 + 1));
     let mut found = 0;
     for (line, text) in lines {

@@ -126,7 +126,7 @@ pub fn parse_line(line: &str, placement: &Placement) -> Result<TrackerFrame, Jso
     }
     derive_midpoints(&mut joints);
     // Finite numbers can still overflow to infinity in the placement (scale, turn) or a
-    // midpoint (both hips at 1.7e308): refused like a non-finite number (tests/fuzz.rs).
+    // midpoint (both hips at 1.7e308): refused like a non-finite number (tests/fuzz.rs checks it).
     if let Some(j) = joints.iter().find(|j| !j.position_m.iter().all(|x| x.is_finite())) {
         return Err(JsonLineError::Value {
             joint: j.joint.to_string(),
@@ -144,7 +144,7 @@ mod tests {
 
     #[test]
     fn numbers_that_overflow_in_the_cell_are_refused() {
-        // Finite in the line, infinite once the hips' midpoint is taken (tests/fuzz.rs).
+        // Finite in the line, infinite once the hips' midpoint is taken.
         let line = r#"{"joints": {"HipLeft": [1.7e308, 0.9, 2.0], "HipRight": [1.7e308, 0.9, 2.0]}}"#;
         let e = parse_line(line, &Placement::default()).unwrap_err().to_string();
         assert!(e.contains("not finite"), "{e}");

@@ -73,7 +73,7 @@ impl CameraImage {
             return Err(ValidationError::new("data", format!("{} bytes, at most {MAX_IMAGE_BYTES}", self.data.len())));
         }
         // In u64 with checked products: a header of 2³² − 1 × 2³² − 1 px from outside must be
-        // refused, not overflow (found by `tests/fuzz.rs`).
+        // refused, not overflow (a regression case of `tests/fuzz.rs`).
         let px = u64::from(self.width_px) * u64::from(self.height_px);
         let raw = match self.encoding {
             ImageEncoding::Rgb8 => Some(px.checked_mul(3)),

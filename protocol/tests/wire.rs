@@ -317,7 +317,7 @@ fn camera_image_golden_bytes_and_refusals() {
     assert!(e.contains("6 bytes for a 2 × 2 Mono16 image, expected 8"), "{e}");
     let empty = CameraImage::new(9, "cam", ImageEncoding::Jpeg, [0, 480], vec![0xFF]);
     assert!(decode::<CameraImage>(&encode(&empty)).is_err());
-    // Regression (tests/fuzz.rs): a raw frame of 2³² − 1 × 2³² − 1 px overflowed the size
+    // Regression (issue 25, also a case of tests/fuzz.rs): a raw frame of 2³² − 1 × 2³² − 1 px overflowed the size
     // check (a panic in debug builds, a wrong answer in release); now a clear refusal.
     for enc in [ImageEncoding::Rgb8, ImageEncoding::Mono16] {
         let huge = CameraImage::new(9, "cam", enc, [u32::MAX, u32::MAX], vec![0; 6]);

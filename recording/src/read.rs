@@ -138,11 +138,11 @@ pub fn scan_bytes(path: &Path, buf: &[u8]) -> Result<Scan, RecordingError> {
 const LZ4_MAX_RATIO: u64 = 255;
 
 /// How much of `buf` the MCAP library may be given: up to the first chunk whose header
-/// claims more uncompressed bytes than its compressed bytes can give (the library would
-/// reserve what the header says — 2⁶⁴ from a damaged or hostile file: found by
-/// `tests/fuzz.rs`), with why it stops there. The top-level records are walked by their
-/// lengths (opcode, u64 length, body); a record that does not fit is left to the library,
-/// which reports the file cut short.
+/// claims more uncompressed bytes than its compressed bytes can give (a damaged or hostile
+/// file), with why it stops there. The top-level records are walked by their lengths
+/// (opcode, u64 length, body); a record that does not fit is left to the library, which
+/// reports the file cut short. (What the library still trusts — the lengths of the records
+/// inside a chunk and of strings — is open: `tests/fuzz.rs`, `MCAP_OPEN`.)
 fn trusted_prefix(buf: &[u8]) -> (usize, Option<String>) {
     const CHUNK: u8 = 0x06;
     const FOOTER: u8 = 0x02;

@@ -271,13 +271,27 @@ mod tests {
 
     #[test]
     fn a_header_promising_more_pixels_than_its_bytes_hold_is_refused_before_decoding() {
-        // A JPEG start of frame claiming 8000 × 8000 px in 23 bytes: a decoder would allocate
-        // 192 MB for it before finding the data missing (tests/fuzz.rs).
-        let mut jpeg = vec![0xFF, 0xD8, 0xFF, 0xC0, 0x00, 0x11, 0x08, 0x1F, 0x40, 0x1F, 0x40, 0x03];
-        jpeg.extend([0x01, 0x22, 0x00, 0x02, 0x11, 0x01, 0x03, 0x11, 0x01, 0xFF, 0xD9]);
-        let e = decode_color("huge.jpg", &jpeg).expect_err("refused");
+        // A 1 × 1 PNG whose header is made to say 8000 × 8000 px (its CRC made good): a
+        // decoder would allocate 192 MB for it before finding the data missing.
+        let crc32 = |bytes: &[u8]| {
+            let mut c = 0xFFFF_FFFFu32;
+            for &b in bytes {
+                c ^= u32::from(b);
+                for _ in 0..8 {
+                    c = if c & 1 == 1 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+                }
+            }
+            !c
+        };
+        let mut png = encode_png(&RgbImage::from_pixel(1, 1, image::Rgb([9, 9, 9]))).expect("png");
+        png[16..20].copy_from_slice(&8000u32.to_be_bytes());
+        png[20..24].copy_from_slice(&8000u32.to_be_bytes());
+        let crc = crc32(&png[12..29]);
+        png[29..33].copy_from_slice(&crc.to_be_bytes());
+        let e = decode_color("huge.png", &png).expect_err("refused");
         assert!(matches!(e, FrameError::TooLarge { w: 8000, h: 8000, .. }), "{e}");
-        assert!(e.to_string().contains("8000 × 8000 px frame in 23 bytes is refused"), "{e}");
+        assert!(e.to_string().contains(&format!("8000 × 8000 px frame in {} bytes is refused", png.len())), "{e}");
+        assert!(matches!(decode_depth("huge.png", &png), Err(FrameError::TooLarge { .. })));
         // A real frame of the same kind is far inside the bound.
         let img = RgbImage::from_pixel(640, 480, image::Rgb([0, 0, 0]));
         assert_eq!(
