@@ -497,6 +497,37 @@ fn recording_bytes(dir: &Path) -> Vec<u8> {
     std::fs::read(&path).unwrap()
 }
 
+/// A veer recording as another writer may make it: uncompressed chunks without CRCs, so
+/// that mutations reach the records inside the chunks (an LZ4 chunk with a CRC mostly stops
+/// at the CRC).
+fn plain_recording_bytes() -> Vec<u8> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .calculate_chunk_crcs(false)
+        .chunk_size(Some(256))
+        .create(&mut out)
+        .unwrap();
+    let meta =
+        std::collections::BTreeMap::from([(recording::VERSION_KEY.to_string(), protocol::SCHEMA_VERSION.to_string())]);
+    let mut seq = 0;
+    let mut put = |w: &mut mcap::Writer<_>, key: &str, t: &str, bytes: Vec<u8>| {
+        let s = w.add_schema(t, recording::SCHEMA_ENCODING, b"").unwrap();
+        let c = w.add_channel(s, &format!("veer/lab/{key}"), recording::MESSAGE_ENCODING, &meta).unwrap();
+        seq += 1;
+        let h = mcap::records::MessageHeader { channel_id: c, sequence: seq, log_time: seq.into(), publish_time: 0 };
+        w.write_to_known_channel(&h, &bytes).unwrap();
+    };
+    for i in 0..3u64 {
+        put(&mut w, "arm/a/state", ArmState::TYPE_NAME, encode(&state(i)));
+        put(&mut w, "arm/a/command", ArmCommand::TYPE_NAME, encode(&command(i)));
+    }
+    put(&mut w, "perception/obstacles", ObstacleSet::TYPE_NAME, encode(&obstacles()[1]));
+    w.finish().unwrap();
+    drop(w);
+    out.into_inner()
+}
+
 /// The CMU capture's hierarchy with its first two frames.
 fn bvh_seed() -> Vec<u8> {
     let text = std::fs::read_to_string(common_repo().join("data/mocap/cmu_131_01_scaled.bvh")).unwrap();
@@ -651,10 +682,11 @@ fn decoders(dir: &Path) -> Vec<Decoder> {
     });
     let mcap = recording_bytes(dir);
     let cut = mcap[..mcap.len() * 2 / 3].to_vec();
+    let plain = plain_recording_bytes();
     d.push(Decoder {
-        open: Some(MCAP_OPEN),
+        open: None,
         name: "recording::read_bytes",
-        seeds: vec![mcap.clone(), cut.clone()],
+        seeds: vec![mcap.clone(), cut.clone(), plain.clone()],
         text: false,
         // The file in memory, its chunks decompressed (LZ4: at most 255 × the input), the
         // messages checked.
@@ -666,9 +698,9 @@ fn decoders(dir: &Path) -> Vec<Decoder> {
         }),
     });
     d.push(Decoder {
-        open: Some(MCAP_OPEN),
+        open: None,
         name: "recording::scan_bytes (camera frames)",
-        seeds: vec![mcap, cut],
+        seeds: vec![mcap, cut, plain],
         text: false,
         k: 1024,
         c: 4 << 20,
@@ -833,26 +865,6 @@ fn decoders(dir: &Path) -> Vec<Decoder> {
     d
 }
 
-/// Why the MCAP decoders are left out of the default run (issue 25 is open on it): the mcap
-/// crate's message stream reserves what a damaged file's lengths say — a record inside a
-/// chunk claiming 2⁵⁸ bytes, a string claiming 2³² − 1 — and the process aborts. The chunk
-/// headers are checked now (`recording::read::trusted_prefix`); records inside chunks and
-/// strings need a reader of the records with a length bound (mcap's sans-io reader with
-/// `record_length_limit` hung in its decompressor in a first try).
-const MCAP_OPEN: &str =
-    "the mcap crate reserves what a damaged file's inner lengths say (2^58, 2^32 bytes): not fixed yet";
-
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut c = 0xFFFF_FFFFu32;
-    for &b in bytes {
-        c ^= u32::from(b);
-        for _ in 0..8 {
-            c = if c & 1 == 1 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
-        }
-    }
-    !c
-}
-
 /// Inputs that crashed a decoder or broke its bound (found reading the decoders for this
 /// test, issue 25), fixed since: run first, every time.
 fn regressions() -> Vec<(&'static str, Vec<u8>)> {
@@ -864,9 +876,26 @@ fn regressions() -> Vec<(&'static str, Vec<u8>)> {
     let mut png = vision::frame::encode_png(&image::RgbImage::from_pixel(1, 1, image::Rgb([9, 9, 9]))).unwrap();
     png[16..20].copy_from_slice(&8000u32.to_be_bytes());
     png[20..24].copy_from_slice(&8000u32.to_be_bytes());
-    let crc = crc32(&png[12..29]);
+    let crc = crc32fast::hash(&png[12..29]);
     png[29..33].copy_from_slice(&crc.to_be_bytes());
     let small_bvh_many_frames = SMALL_BVH.replace("Frames: 2", "Frames: 1000000").into_bytes();
+    // MCAP records (opcode, u64 length, body) after the magic.
+    let record = |op: u8, body: &[u8]| [&[op][..], &(body.len() as u64).to_le_bytes(), body].concat();
+    let mcap_of = |records: &[Vec<u8>]| [&b"\x89MCAP0\r\n"[..], &records.concat()].concat();
+    // A Channel (id 1, no schema) whose topic claims 2³² − 1 bytes.
+    let long_topic = mcap_of(&[record(0x04, &[&[1, 0, 0, 0][..], &u32::MAX.to_le_bytes()].concat())]);
+    // An uncompressed chunk holding a record that claims 2⁵⁸ bytes.
+    let inner = [&[0x05u8][..], &(1u64 << 58).to_le_bytes()].concat();
+    let chunk = [
+        &[0u8; 16][..],
+        &(inner.len() as u64).to_le_bytes(),
+        &[0; 4],
+        &[0; 4],
+        &(inner.len() as u64).to_le_bytes(),
+        &inner,
+    ]
+    .concat();
+    let huge_inner = mcap_of(&[record(0x06, &chunk)]);
     vec![
         // CameraImage::check multiplied width × height × 3 unchecked: a panic in debug builds.
         ("veer.CameraImage", huge_raw(ImageEncoding::Rgb8)),
@@ -877,6 +906,12 @@ fn regressions() -> Vec<(&'static str, Vec<u8>)> {
         ("vision::frame::decode_depth", png),
         // `Frames: 1000000` in a tiny file reserved 8 B × 10⁶ × 9 channels.
         ("human::bvh::Bvh::parse", small_bvh_many_frames),
+        // The mcap crate's reader reserved what these lengths say and aborted the process;
+        // the project's reader (recording::records) checks every length against its bytes.
+        ("recording::read_bytes", long_topic.clone()),
+        ("recording::scan_bytes (camera frames)", long_topic),
+        ("recording::read_bytes", huge_inner.clone()),
+        ("recording::scan_bytes (camera frames)", huge_inner),
     ]
 }
 

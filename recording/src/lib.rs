@@ -25,6 +25,7 @@
 //! such a file.
 
 pub mod read;
+mod records;
 pub mod write;
 
 pub use read::{
@@ -58,7 +59,7 @@ pub enum RecordingError {
     Mcap {
         /// File.
         path: PathBuf,
-        /// The MCAP library's reason.
+        /// Why.
         reason: String,
     },
     /// A file cut short, read strictly.

@@ -1,8 +1,7 @@
 //! Reading recordings — the project's one MCAP reader.
 //!
 //! [`scan`] reads any MCAP file from its start, chunk by chunk, and keeps every message of
-//! every complete chunk (and of a chunk cut short, the complete messages its LZ4 stream gave
-//! before the cut); where the file stops without its end (a recorder killed, a disk full, a
+//! every complete chunk (a chunk cut short is lost whole: its CRC cannot be checked); where the file stops without its end (a recorder killed, a disk full, a
 //! copy cut short) or a record does not parse, it stops and says so ([`End::CutShort`])
 //! instead of failing. [`read`] checks a veer recording on top of that
 //! (veer's types only, this build's schema version, every message valid) and, with
@@ -15,33 +14,10 @@ use std::sync::Arc;
 use protocol::any::{TYPE_NAMES, check_named};
 use protocol::{CameraImage, Message, SCHEMA_VERSION, foxglove};
 
-use crate::{MESSAGE_ENCODING, RecordingError, VERSION_KEY};
+use crate::records::{self, MAGIC};
+use crate::{MESSAGE_ENCODING, RecordingError};
 
-/// A channel of a recording.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Channel {
-    /// Its topic (for veer's recordings, the key expression).
-    pub topic: String,
-    /// Its schema's name (`""` without a schema).
-    pub schema: String,
-    /// Its message encoding.
-    pub message_encoding: String,
-    /// The `schema_version` of its metadata, if any.
-    pub schema_version: Option<String>,
-}
-
-/// A message as stored, with its channel.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Raw {
-    /// Its channel (shared by the channel's messages).
-    pub channel: Arc<Channel>,
-    /// Log time (ns).
-    pub log_time_ns: u64,
-    /// Publish time (ns).
-    pub publish_time_ns: u64,
-    /// The bytes.
-    pub data: Vec<u8>,
-}
+pub use crate::records::{Channel, Raw};
 
 /// Whether a file was read to its end.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -78,112 +54,27 @@ pub fn scan(path: &Path) -> Result<Scan, RecordingError> {
 }
 
 /// Scan the MCAP bytes `buf` (`path` names them in errors): every message up to the first
-/// record that is missing or damaged. An error only for bytes that are not MCAP at all (no
-/// MCAP start).
+/// record that is missing or damaged ([`crate::records`]: no length in the file is trusted).
+/// An error only for bytes that are not MCAP at all (no MCAP start).
 pub fn scan_bytes(path: &Path, buf: &[u8]) -> Result<Scan, RecordingError> {
-    if !buf.starts_with(mcap::MAGIC) {
-        let reason = if buf.len() < mcap::MAGIC.len() {
+    if !buf.starts_with(MAGIC) {
+        let reason = if buf.len() < MAGIC.len() {
             format!("{} bytes, shorter than the MCAP magic", buf.len())
         } else {
             "no MCAP magic at its start".to_string()
         };
         return Err(RecordingError::Mcap { path: path.to_path_buf(), reason });
     }
-    // Chunks whose header promises more than their bytes can hold are the end of what is read.
-    let (readable, damaged) = trusted_prefix(buf);
-    let stream = mcap::MessageStream::new_with_options(&buf[..readable], mcap::read::Options::IgnoreEndMagic.into())
-        .map_err(|e| RecordingError::Mcap { path: path.to_path_buf(), reason: e.to_string() })?;
-    let mut channels: std::collections::HashMap<u16, Arc<Channel>> = std::collections::HashMap::new();
-    let mut messages = Vec::new();
-    let mut cut = None;
-    for m in stream {
-        let m = match m {
-            Ok(m) => m,
-            Err(e) => {
-                cut = Some(e.to_string());
-                break;
-            }
-        };
-        let channel = channels
-            .entry(m.channel.id)
-            .or_insert_with(|| {
-                Arc::new(Channel {
-                    topic: m.channel.topic.clone(),
-                    schema: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-                    message_encoding: m.channel.message_encoding.clone(),
-                    schema_version: m.channel.metadata.get(VERSION_KEY).cloned(),
-                })
-            })
-            .clone();
-        messages.push(Raw {
-            channel,
-            log_time_ns: m.log_time,
-            publish_time_ns: m.publish_time,
-            data: m.data.into_owned(),
-        });
-    }
-    let end = match damaged.or(cut) {
+    let walk = records::walk(buf);
+    let end = match walk.stopped {
         Some(reason) => End::CutShort { reason },
-        // The stream also ends quietly where a file stops between two chunks: only a
-        // footer and the end magic make a file complete.
-        None => match mcap::read::footer(buf) {
-            Ok(_) => End::Complete,
+        // Data End read: only a footer and the end magic make the file complete.
+        None => match records::has_footer(buf) {
+            Ok(()) => End::Complete,
             Err(e) => End::CutShort { reason: format!("no footer ({e})") },
         },
     };
-    Ok(Scan { messages, end })
-}
-
-/// LZ4 expands a byte into at most 255: a chunk claiming more is damaged.
-const LZ4_MAX_RATIO: u64 = 255;
-
-/// How much of `buf` the MCAP library may be given: up to the first chunk whose header
-/// claims more uncompressed bytes than its compressed bytes can give (a damaged or hostile
-/// file), with why it stops there. The top-level records are walked by their lengths
-/// (opcode, u64 length, body); a record that does not fit is left to the library, which
-/// reports the file cut short. (What the library still trusts — the lengths of the records
-/// inside a chunk and of strings — is open: `tests/fuzz.rs`, `MCAP_OPEN`.)
-fn trusted_prefix(buf: &[u8]) -> (usize, Option<String>) {
-    const CHUNK: u8 = 0x06;
-    const FOOTER: u8 = 0x02;
-    const DATA_END: u8 = 0x0F;
-    let u64_at =
-        |at: usize| -> Option<u64> { Some(u64::from_le_bytes(buf.get(at..at.checked_add(8)?)?.try_into().ok()?)) };
-    let u32_at =
-        |at: usize| -> Option<u32> { Some(u32::from_le_bytes(buf.get(at..at.checked_add(4)?)?.try_into().ok()?)) };
-    let mut at = mcap::MAGIC.len();
-    while let (Some(&op), Some(len)) = (buf.get(at), u64_at(at + 1)) {
-        let body = at + 9;
-        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= buf.len()) else {
-            break;
-        };
-        if op == CHUNK {
-            // start time, end time, uncompressed size, uncompressed CRC, compression (a u32
-            // length and the name), then the records' length.
-            let header = (|| {
-                let uncompressed = u64_at(body + 16)?;
-                let name_len = u32_at(body + 28)? as usize;
-                let compressed = u64_at(body.checked_add(32)?.checked_add(name_len)?)?;
-                Some((uncompressed, name_len, compressed))
-            })();
-            if let Some((uncompressed, name_len, compressed)) = header {
-                let most = if name_len == 0 { compressed } else { compressed.saturating_mul(LZ4_MAX_RATIO) + 64 };
-                if uncompressed > most {
-                    return (
-                        at,
-                        Some(format!(
-                            "the chunk at byte {at} claims {uncompressed} bytes uncompressed from {compressed}: damaged"
-                        )),
-                    );
-                }
-            }
-        }
-        if op == FOOTER || op == DATA_END {
-            break;
-        }
-        at = end;
-    }
-    (buf.len(), None)
+    Ok(Scan { messages: walk.messages, end })
 }
 
 /// One recorded message of veer's, checked.

@@ -93,9 +93,9 @@ fn a_file_cut_anywhere_gives_back_its_complete_chunks() {
         assert!(e.contains("cut short") && e.contains(&format!("{n} messages")), "{e}");
     }
     assert_eq!(last, 40, "a file cut in its summary still has every message");
-    // Chunks of 0.05 s hold 5 messages each: every whole chunk comes back, and of a chunk
-    // cut short the messages its stream decompressed before the cut (LZ4 streams).
-    assert!((0..=40).step_by(5).all(|n| counts.contains(&n)), "{counts:?}");
+    // Chunks of 0.05 s hold 5 messages each: every whole chunk comes back, and a chunk cut
+    // short is lost whole (its CRC cannot be checked): the counts are the multiples of 5.
+    assert_eq!(counts, (0..=40).step_by(5).collect(), "{counts:?}");
     // Shorter than the magic: not MCAP at all.
     let e = recording::scan_bytes(&path, &whole[..4]).unwrap_err().to_string();
     assert!(e.contains("not a readable MCAP file"), "{e}");

@@ -273,20 +273,10 @@ mod tests {
     fn a_header_promising_more_pixels_than_its_bytes_hold_is_refused_before_decoding() {
         // A 1 × 1 PNG whose header is made to say 8000 × 8000 px (its CRC made good): a
         // decoder would allocate 192 MB for it before finding the data missing.
-        let crc32 = |bytes: &[u8]| {
-            let mut c = 0xFFFF_FFFFu32;
-            for &b in bytes {
-                c ^= u32::from(b);
-                for _ in 0..8 {
-                    c = if c & 1 == 1 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
-                }
-            }
-            !c
-        };
         let mut png = encode_png(&RgbImage::from_pixel(1, 1, image::Rgb([9, 9, 9]))).expect("png");
         png[16..20].copy_from_slice(&8000u32.to_be_bytes());
         png[20..24].copy_from_slice(&8000u32.to_be_bytes());
-        let crc = crc32(&png[12..29]);
+        let crc = crc32fast::hash(&png[12..29]);
         png[29..33].copy_from_slice(&crc.to_be_bytes());
         let e = decode_color("huge.png", &png).expect_err("refused");
         assert!(matches!(e, FrameError::TooLarge { w: 8000, h: 8000, .. }), "{e}");

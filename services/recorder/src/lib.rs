@@ -13,4 +13,4 @@ pub mod replay;
 pub mod run;
 
 pub use recording::{McapRecorder, Recorded, RecordingError};
-pub use run::{Loaded, RecordArgs, RecoverArgs, ReplayArgs, load, record, recover, replay};
+pub use run::{Loaded, RecordArgs, RecoverArgs, Recovered, ReplayArgs, load, record, recover, replay};
