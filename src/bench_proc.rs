@@ -118,14 +118,19 @@ mod tests {
 
     #[test]
     fn process_figures_are_read_and_grow() {
+        // Spin until this thread has used 30 ms of CPU (not 30 ms of wall time: on a loaded
+        // machine the thread may get a fraction of a core), 10 s at most.
         let (a, ta) = (cpu_s().unwrap(), thread_cpu_s().unwrap());
         let t = Instant::now();
         let mut x = 0u64;
-        while t.elapsed().as_millis() < 60 {
-            x = x.wrapping_add(std::hint::black_box(1));
+        while thread_cpu_s().unwrap() < ta + 0.03 && t.elapsed().as_secs() < 10 {
+            for _ in 0..10_000 {
+                x = x.wrapping_add(std::hint::black_box(1));
+            }
         }
         let (b, tb) = (cpu_s().unwrap(), thread_cpu_s().unwrap());
-        assert!(b >= a + 0.03 && tb >= ta + 0.03, "{a} → {b}, thread {ta} → {tb} after 60 ms of spinning ({x})");
+        assert!(tb >= ta + 0.03, "thread {ta} → {tb} after {:?} of spinning ({x})", t.elapsed());
+        assert!(b >= a + (tb - ta) - 1e-3, "the process's {a} → {b} grew less than its thread's {ta} → {tb}");
         let me = std::process::id();
         assert!(cpu_of_pid(me).is_some_and(|c| c >= 0.0));
         assert!(rss_mb(me).is_some_and(|m| m > 1.0), "{:?}", rss_mb(me));

@@ -688,10 +688,10 @@ fn decoders(dir: &Path) -> Vec<Decoder> {
         name: "recording::read_bytes",
         seeds: vec![mcap.clone(), cut.clone(), plain.clone()],
         text: false,
-        // The file in memory, its chunks decompressed (LZ4: at most 255 × the input), the
-        // messages checked.
+        // The file in memory, its chunks decompressed (all of them together at most 1024 × the
+        // file + 64 MiB: recording::records), the messages checked.
         k: 1024,
-        c: 4 << 20,
+        c: 68 << 20,
         run: Box::new(|b| match recording::read_bytes(Path::new("fuzz.mcap"), b, recording::Strictness::Recover) {
             Ok(_) => Outcome::Accepted,
             Err(e) => refused(e),
@@ -703,7 +703,7 @@ fn decoders(dir: &Path) -> Vec<Decoder> {
         seeds: vec![mcap, cut, plain],
         text: false,
         k: 1024,
-        c: 4 << 20,
+        c: 68 << 20,
         run: Box::new(|b| match recording::scan_bytes(Path::new("fuzz.mcap"), b) {
             Ok(scan) => {
                 for m in &scan.messages {

@@ -11,9 +11,11 @@
 //! or hostile file of a few hundred bytes made it ask for 2⁵⁸ bytes and abort the process
 //! (found by `tests/fuzz.rs`). Here no length is trusted: a string, a record or a chunk that
 //! claims more than its enclosing bytes is damage, reported with where it is; a chunk is
-//! decompressed only up to the size its header claims, and only if LZ4 could give that much
-//! from its compressed bytes (at most 255 × them); its CRC is checked when the writer wrote
-//! one. Memory is therefore bounded by a multiple of the input, whatever the input.
+//! decompressed only up to the size its header claims, only if its codec could give that much
+//! from its compressed bytes (LZ4: 255 × them, Zstandard: 32 768 ×), and only while all the
+//! chunks of the file claim at most 1024 × its bytes + 64 MiB; its CRC is checked when the
+//! writer wrote one. Names kept (topics, schema names, encodings) are at most 1024 bytes.
+//! Memory is therefore bounded by a multiple of the input, whatever the input.
 
 use std::collections::HashMap;
 use std::io::Read;
@@ -37,11 +39,19 @@ const FOOTER_BODY: usize = 20;
 const RECORD_HEAD: usize = 9;
 
 /// How much a chunk may claim uncompressed, as (ratio, slack): at most `ratio × its
-/// compressed bytes + slack`. LZ4 expands a byte into at most 255, so a chunk claiming more is
-/// damaged. Zstandard can do far more (a long run of zeros), but nobody records such chunks:
-/// 1024 × plus 1 MiB keeps what a file can make the reader allocate proportional to the file.
+/// compressed bytes + slack`, what the format can give at all. LZ4 expands a byte into at most
+/// 255; Zstandard's densest block (4 bytes of run-length for 128 KiB) into 32 768. A chunk
+/// claiming more is damaged.
 const LZ4_MOST: (u64, u64) = (255, 64);
-const ZSTD_MOST: (u64, u64) = (1024, 1 << 20);
+const ZSTD_MOST: (u64, u64) = (32_768, 1024);
+/// What all the chunks of a file may claim together, as (ratio, slack): 1024 × the file's
+/// bytes + 64 MiB. The decompressed messages are kept, so this bounds what a file can make the
+/// reader hold — a legitimate file stays far below it (veer's LZ4 recordings ~3 ×; a black
+/// camera frame of 6 MB in a few hundred bytes of Zstandard is inside the slack).
+const FILE_MOST: (u64, u64) = (1024, 64 << 20);
+/// The longest topic, schema name, message encoding or schema version read (bytes): each
+/// channel keeps them and each message of veer's its topic, so their length is bounded too.
+const MAX_NAME: u64 = 1024;
 /// The largest Zstandard window read: 2²³ bytes.
 const ZSTD_WINDOW_LOG_MAX: u32 = 23;
 
@@ -103,7 +113,10 @@ pub(crate) fn has_footer(buf: &[u8]) -> Result<(), String> {
 /// Walk the records of `buf` (which starts with the magic) up to Data End, the footer, the
 /// end of the bytes, or the first damaged record.
 pub(crate) fn walk(buf: &[u8]) -> Walk {
-    let mut state = State::default();
+    let mut state = State {
+        budget: (buf.len() as u64).saturating_mul(FILE_MOST.0).saturating_add(FILE_MOST.1),
+        ..State::default()
+    };
     let stopped = match state.records(buf, MAGIC.len(), None) {
         Ok(Stop::DataEnd) => None,
         Ok(Stop::EndOfBytes) => Some(format!("the data ends after byte {} without its Data End record", buf.len())),
@@ -123,6 +136,8 @@ struct State {
     schemas: HashMap<u16, String>,
     channels: HashMap<u16, Arc<Channel>>,
     messages: Vec<Raw>,
+    /// Uncompressed bytes the rest of the file's chunks may still claim ([`FILE_MOST`]).
+    budget: u64,
 }
 
 impl State {
@@ -157,7 +172,7 @@ impl State {
                 CHANNEL => self.channel(body).map_err(damaged)?,
                 MESSAGE => self.message(body).map_err(damaged)?,
                 CHUNK if chunk.is_none() => {
-                    let records = decompress(body).map_err(damaged)?;
+                    let records = decompress(body, &mut self.budget).map_err(damaged)?;
                     match self.records(&records, 0, Some(at))? {
                         Stop::EndOfBytes => {}
                         Stop::DataEnd => return Err(damaged("a Data End record inside a chunk".into())),
@@ -176,13 +191,13 @@ impl State {
     fn schema(&mut self, body: &[u8]) -> Result<(), String> {
         let mut c = Fields::new(body);
         let id = c.u16("id")?;
-        let name = c.string("name")?;
-        let _encoding = c.string("encoding")?;
+        let name = c.name("name")?;
+        let _encoding = c.bytes_u32("encoding")?;
         let _data = c.bytes_u32("data")?;
-        if id == 0 {
-            return Err("schema id 0 (reserved for no schema)".into());
+        // Id 0 is invalid, "should be ignored by readers" (the specification).
+        if id != 0 {
+            self.schemas.entry(id).or_insert(name);
         }
-        self.schemas.entry(id).or_insert(name);
         Ok(())
     }
 
@@ -190,17 +205,21 @@ impl State {
         let mut c = Fields::new(body);
         let id = c.u16("id")?;
         let schema_id = c.u16("schema id")?;
-        let topic = c.string("topic")?;
-        let message_encoding = c.string("message encoding")?;
+        let topic = c.name("topic")?;
+        let message_encoding = c.name("message encoding")?;
         let map = c.bytes_u32("metadata")?;
         let mut m = Fields::new(map);
         let mut schema_version = None;
         while !m.rest().is_empty() {
-            let key = m.string("metadata key")?;
-            let value = m.string("metadata value")?;
-            if key == VERSION_KEY {
-                schema_version = Some(value);
+            let key = m.bytes_u32("metadata key")?;
+            if key == VERSION_KEY.as_bytes() {
+                schema_version = Some(m.name("schema version")?);
+            } else {
+                let _value = m.bytes_u32("metadata value")?;
             }
+        }
+        if self.channels.contains_key(&id) {
+            return Ok(());
         }
         let schema = match schema_id {
             0 => String::new(),
@@ -210,9 +229,7 @@ impl State {
                 .cloned()
                 .ok_or_else(|| format!("channel {id} names schema {s}, not defined before it"))?,
         };
-        self.channels
-            .entry(id)
-            .or_insert_with(|| Arc::new(Channel { topic, schema, message_encoding, schema_version }));
+        self.channels.insert(id, Arc::new(Channel { topic, schema, message_encoding, schema_version }));
         Ok(())
     }
 
@@ -233,13 +250,13 @@ impl State {
 }
 
 /// A chunk's records, decompressed and checked against its header.
-fn decompress(body: &[u8]) -> Result<Vec<u8>, String> {
+fn decompress(body: &[u8], budget: &mut u64) -> Result<Vec<u8>, String> {
     let mut c = Fields::new(body);
     let _start = c.u64("message start time")?;
     let _end = c.u64("message end time")?;
     let size = c.u64("uncompressed size")?;
     let crc = c.u32("uncompressed CRC")?;
-    let compression = c.string("compression")?;
+    let compression = c.name("compression")?;
     let records = c.bytes_u64("records")?;
     let compressed = records.len() as u64;
     let out = match compression.as_str() {
@@ -247,6 +264,7 @@ fn decompress(body: &[u8]) -> Result<Vec<u8>, String> {
             if size != compressed {
                 return Err(format!("an uncompressed chunk of {compressed} bytes claims {size}"));
             }
+            spend(budget, size)?;
             records.to_vec()
         }
         "lz4" | "zstd" => {
@@ -256,8 +274,9 @@ fn decompress(body: &[u8]) -> Result<Vec<u8>, String> {
                     "the chunk claims {size} bytes uncompressed from {compressed}: more than {ratio} × them + {slack} ({compression})"
                 ));
             }
-            // size ≤ ratio × records.len() + slack, so it fits a usize and the buffer is bounded by the input.
-            let size = size as usize;
+            spend(budget, size)?;
+            let size =
+                usize::try_from(size).map_err(|_| format!("a chunk of {size} bytes does not fit this machine"))?;
             let codec = |e: std::io::Error| format!("{compression}: {e}");
             if compression == "lz4" {
                 read_exactly(lz4::Decoder::new(records).map_err(codec)?, size, &compression)?
@@ -285,10 +304,27 @@ fn decompress(body: &[u8]) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
+/// Take a chunk's `size` from what the file's chunks may still claim ([`FILE_MOST`]).
+fn spend(budget: &mut u64, size: u64) -> Result<(), String> {
+    if size > *budget {
+        return Err(format!(
+            "the chunk claims {size} bytes uncompressed, more than the file's chunks may claim in all \
+             ({} × its bytes + {} MiB; {} left)",
+            FILE_MOST.0,
+            FILE_MOST.1 >> 20,
+            *budget
+        ));
+    }
+    *budget -= size;
+    Ok(())
+}
+
 /// Exactly `size` bytes from the decompressor `r` (a stream that gives fewer or more is
 /// damaged), read in pieces so that a stream that stops early costs what it gave.
 fn read_exactly(mut r: impl Read, size: usize, codec: &str) -> Result<Vec<u8>, String> {
-    let mut out = Vec::with_capacity(size);
+    // Room for what a real chunk usually gives; a header's claim costs nothing until the
+    // bytes come.
+    let mut out = Vec::with_capacity(size.min(1 << 20));
     // One byte more than claimed tells a chunk that holds more than its header says.
     let mut piece = [0u8; 16 * 1024];
     while out.len() <= size {
@@ -355,8 +391,12 @@ impl<'a> Fields<'a> {
         self.take(n, what)
     }
 
-    fn string(&mut self, what: &str) -> Result<String, String> {
+    /// A string kept by the reader: UTF-8, at most [`MAX_NAME`] bytes.
+    fn name(&mut self, what: &str) -> Result<String, String> {
         let b = self.bytes_u32(what)?;
+        if b.len() as u64 > MAX_NAME {
+            return Err(format!("its {what} is {} bytes long, this reader takes at most {MAX_NAME}", b.len()));
+        }
         String::from_utf8(b.to_vec()).map_err(|_| format!("its {what} is not UTF-8"))
     }
 }
@@ -443,6 +483,26 @@ mod tests {
         assert!(w.stopped.unwrap().contains("names schema 3, not defined before it"));
     }
 
+    #[test]
+    fn schema_zero_is_ignored_and_long_names_are_refused() {
+        let mut schema0 = 0u16.to_le_bytes().to_vec();
+        schema0.extend(string("x"));
+        schema0.extend(string("y"));
+        schema0.extend_from_slice(&0u32.to_le_bytes());
+        let w = walk(&file(&[record(SCHEMA, &schema0), channel(1, 0), message(1, b"m"), record(DATA_END, &[0; 4])]));
+        assert!(w.stopped.is_none(), "{:?}", w.stopped);
+        assert_eq!(w.messages.len(), 1);
+        // A topic of 1025 bytes: each message of a channel keeps its topic, so it is bounded.
+        let mut long = 1u16.to_le_bytes().to_vec();
+        long.extend_from_slice(&0u16.to_le_bytes());
+        long.extend(string(&"t".repeat(1025)));
+        let why = walk(&file(&[record(CHANNEL, &long)])).stopped.unwrap();
+        assert!(why.contains("its topic is 1025 bytes long, this reader takes at most 1024"), "{why}");
+        // A channel defined twice keeps its first definition.
+        let w = walk(&file(&[channel(1, 0), channel(1, 0), message(1, b"m"), record(DATA_END, &[0; 4])]));
+        assert_eq!(w.messages.len(), 1);
+    }
+
     fn chunk(compression: &str, size: u64, crc: u32, records: &[u8]) -> Vec<u8> {
         let mut b = [0u8; 16].to_vec();
         b.extend_from_slice(&size.to_le_bytes());
@@ -471,7 +531,11 @@ mod tests {
         assert!(why.contains("more than 255 × them + 64 (lz4)"), "{why}");
         let w = walk(&file(&[chunk("zstd", 1 << 40, 0, &inner)]));
         let why = w.stopped.unwrap();
-        assert!(why.contains("more than 1024 × them + 1048576 (zstd)"), "{why}");
+        assert!(why.contains("more than 32768 × them + 1024 (zstd)"), "{why}");
+        // Within the format's ratio but beyond the file's budget (1024 × the file + 64 MiB).
+        let w = walk(&file(&[chunk("zstd", 80 << 20, 0, &vec![0; 4096])]));
+        let why = w.stopped.unwrap();
+        assert!(why.contains("more than the file's chunks may claim in all"), "{why}");
         let w = walk(&file(&[chunk("brotli", n, 0, &inner)]));
         assert!(w.stopped.unwrap().contains("\"brotli\""));
     }
