@@ -1,7 +1,7 @@
 //! `veer certs`: a secured cell's files — a test certificate authority, a certificate and key
 //! per identity (each service, the recorder, the replay and the operator) and for the router,
 //! a login per identity, and the Zenoh configurations of
-//! `config/secure/` filled in (README, "Across machines").
+//! `config/secure/` filled in (docs/guide/deployment.md).
 //!
 //! The CA is a test CA made on this machine (ECDSA P-256, `rcgen`): fine for a lab cell,
 //! not a replacement for an organisation's PKI. Its key (`ca-key.pem`) signs nothing after

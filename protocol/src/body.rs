@@ -4,7 +4,7 @@
 //! The vocabulary is the subset of joints that the CMU/BVH motion captures, the Kinect v2
 //! body tracker and MediaPipe BlazePose all give (or give enough to derive: BlazePose has no
 //! pelvis and no neck, a source takes the midpoints of the hips and of the shoulders). The
-//! mapping from each source's names is `human::names` (and the table in README.md).
+//! mapping from each source's names is `human::names` (and the table in docs/guide/person.md).
 
 use serde::{Deserialize, Serialize};
 

@@ -39,8 +39,8 @@ pub struct SimArgs {
     #[arg(long, value_name = "HZ")]
     pub rate_hz: Option<f64>,
     /// Real time: drop a command answering a state more than this many periods before the
-    /// current one (a link slower than this round trip holds the arm; see README, "Across
-    /// machines").
+    /// current one (a link slower than this round trip holds the arm; see the guide, docs/guide/
+    /// deployment.md).
     #[arg(long, default_value_t = 3, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub max_command_age_periods: u32,
 }
