@@ -100,7 +100,7 @@ pub(crate) fn has_footer(buf: &[u8]) -> Result<(), String> {
         return Err("no end magic".into());
     }
     let at = buf.len() - tail;
-    let len = u64::from_le_bytes(buf[at + 1..at + RECORD_HEAD].try_into().unwrap_or_default());
+    let len = Fields::new(&buf[at + 1..at + RECORD_HEAD]).u64("record length")?;
     if buf[at] != FOOTER || len != FOOTER_BODY as u64 {
         return Err(format!(
             "no footer record before the end magic (byte {at}: opcode {:#04x}, length {len})",
@@ -154,7 +154,7 @@ impl State {
                 return Err(format!("a record cut short at {}: {left} of its {RECORD_HEAD} header bytes", place(at)));
             }
             let op = buf[at];
-            let len = u64::from_le_bytes(buf[at + 1..at + RECORD_HEAD].try_into().unwrap_or_default());
+            let len = Fields::new(&buf[at + 1..at + RECORD_HEAD]).u64("record length")?;
             let body_at = at + RECORD_HEAD;
             let room = (buf.len() - body_at) as u64;
             if len > room {
@@ -369,16 +369,23 @@ impl<'a> Fields<'a> {
         Ok(s)
     }
 
+    /// The next `N` bytes as an array (for the little-endian integers).
+    fn array<const N: usize>(&mut self, what: &str) -> Result<[u8; N], String> {
+        let mut a = [0u8; N];
+        a.copy_from_slice(self.take(N as u64, what)?);
+        Ok(a)
+    }
+
     fn u16(&mut self, what: &str) -> Result<u16, String> {
-        Ok(u16::from_le_bytes(self.take(2, what)?.try_into().unwrap_or_default()))
+        self.array(what).map(u16::from_le_bytes)
     }
 
     fn u32(&mut self, what: &str) -> Result<u32, String> {
-        Ok(u32::from_le_bytes(self.take(4, what)?.try_into().unwrap_or_default()))
+        self.array(what).map(u32::from_le_bytes)
     }
 
     fn u64(&mut self, what: &str) -> Result<u64, String> {
-        Ok(u64::from_le_bytes(self.take(8, what)?.try_into().unwrap_or_default()))
+        self.array(what).map(u64::from_le_bytes)
     }
 
     fn bytes_u32(&mut self, what: &str) -> Result<&'a [u8], String> {
