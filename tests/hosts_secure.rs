@@ -106,10 +106,11 @@ fn only_the_cells_identities_get_in_and_a_foreign_controller_moves_nothing() {
     assert!(st.success(), "{log}");
     let (n, of) = answered(&log);
     eprintln!("the cell's controller: {n}/{of} periods answered");
-    // Against the foreign controller's 0: most periods answered. (How well the loop runs
-    // across hosts is tests/hosts.rs's; over QUIC with TLS in a debug build on two loaded
-    // cores a clean-clone run answered 1107 of 1200, with 3 holds.)
-    assert!(of > 1000 && n as f64 >= 0.85 * of as f64, "answered {n} of {of}: {log}");
+    // Against the foreign controller's 0: the loop runs, half the periods answered at least.
+    // (How well it runs across hosts is tests/hosts.rs's. Over QUIC with TLS in a debug
+    // build: 1107 of 1200 with 3 holds in a clean-clone run, 827 of 1199 with 21 holds with
+    // a cold build beside it on the same two cores.)
+    assert!(of > 1000 && n * 2 >= of, "answered {n} of {of}: {log}");
     // And nobody else gets in: without a certificate, with another CA's, on plain TCP.
     let control = std::fs::read_to_string(cell.join("control.json5")).unwrap();
     let no_cert: String = control
