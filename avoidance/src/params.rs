@@ -166,7 +166,7 @@ pub struct ParamError {
 }
 
 /// The stopping horizon of the abort at the velocity level when none is given (s): the
-/// servo's lag (suite case `ap-sphere-0.2741--0.1797`, `tests/after_abort.rs`).
+/// servo's lag (suite case `ap-sphere-0.2741--0.1797`, `tests/system/after_abort.rs`).
 pub const VELOCITY_LEVEL_HORIZON_S: f64 = 0.02;
 /// The stopping horizon of the abort at the torque level when none is given (s): an arm at
 /// its torque limits needs longer to stop (20 ms let suite case planar 0 with VF run 3 mm into

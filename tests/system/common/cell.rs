@@ -18,13 +18,6 @@ pub fn lan(dir: &Path, router_args: &[&str]) -> (Lan, String) {
     (lan, ip)
 }
 
-/// One cell at a time in a test binary: real-time cells on two cores would measure each
-/// other.
-pub fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
-}
-
 /// `veer ARGS` on host `host` to its end, which must be a success (else its log is shown).
 pub fn run_ok(lan: &Lan, host: &str, args: &[String], log: &Path) {
     let st = lan.run(host, &strs(args), log);

@@ -5,17 +5,15 @@
 //! missing or late, no late command is applied, liveliness shows a lost service within 2 s,
 //! and the loop comes back by itself.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::alone;
 use std::time::Duration;
 
-use common::cell::{
-    answered, bench_loop, client_of, field, first_after, hold_wall_starts, now_day_s, one_at_a_time, start_services,
-    strs, times, wall_times, watched,
+use crate::common::cell::{
+    answered, bench_loop, client_of, field, first_after, hold_wall_starts, now_day_s, start_services, strs, times,
+    wall_times, watched,
 };
-use common::netns::{Lan, ready};
+use crate::common::netns::{Lan, ready};
 
 const SCENARIO: &str = "fig4a-ex";
 
@@ -44,7 +42,7 @@ fn nft(lan: &Lan, host: &str, script: &str) -> String {
 
 #[test]
 fn five_percent_loss_on_the_controllers_link_holds_the_arm_at_times_and_the_loop_goes_on() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }
@@ -88,7 +86,7 @@ fn five_percent_loss_on_the_controllers_link_holds_the_arm_at_times_and_the_loop
 
 #[test]
 fn a_cut_longer_than_the_lease_holds_the_arm_shows_in_liveliness_and_the_loop_comes_back() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }
@@ -147,7 +145,7 @@ fn a_cut_longer_than_the_lease_holds_the_arm_shows_in_liveliness_and_the_loop_co
 
 #[test]
 fn a_slow_link_holds_the_arm_unless_the_command_age_allows_it_and_reports_the_latency() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }

@@ -2,13 +2,11 @@
 //! applicable method on each, writes the tables, the plot and the case files; a case file
 //! reruns alone to the same result, and a seed always draws the same case.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::path::Path;
 
-use common::veer;
+use crate::common::veer;
 use serde_json::Value;
 
 fn suite(out: &Path, args: &[&str]) -> String {
@@ -32,6 +30,7 @@ fn deterministic(o: &Value) -> Value {
 
 #[test]
 fn the_suite_writes_tables_plots_and_cases_that_rerun_alone() {
+    let _machine = shared();
     let out = common::tmp("suite", "run");
     let stdout = suite(&out, &["planar", "dual-lwr", "--seeds", "2", "--jobs", "2"]);
     // Every applicable method of each family has a row, in the table printed and written.
@@ -89,11 +88,12 @@ fn the_suite_writes_tables_plots_and_cases_that_rerun_alone() {
 /// obstacle by 5 cm) the methods that sense distances — EX, AP, PT, VF and the QP baseline —
 /// never collide. A few seeds per Cartesian family here; `veer suite run --seeds 100` (the
 /// README) is the benchmark. VF failed this on lab-arm seeds 0 and 1 before its escape after
-/// an abort and the 60 ms stopping horizon (`tests/after_abort.rs`). And point 3 on every
+/// an abort and the 60 ms stopping horizon (`tests/system/after_abort.rs`). And point 3 on every
 /// case of these seeds, feasible or not: after an abort no link comes closer than at the
 /// abort or than stopping the arm at once brings it (`closer_after_abort_m`).
 #[test]
 fn no_distance_method_collides_on_a_feasible_case() {
+    let _machine = shared();
     let out = common::tmp("suite", "feasible");
     suite(&out, &["planar", "lwr", "--seeds", "6", "--no-plots"]);
     let (mut feasible, mut aborted) = (0, 0);
@@ -126,6 +126,7 @@ fn no_distance_method_collides_on_a_feasible_case() {
 
 #[test]
 fn bad_suite_flags_exit_2_naming_the_value() {
+    let _machine = shared();
     let out = common::tmp("suite", "bad");
     for (args, says) in [
         (&["suite", "run", "nope"][..], "no suite family `nope`"),
@@ -146,6 +147,7 @@ fn bad_suite_flags_exit_2_naming_the_value() {
 /// obstacle's velocity (as perception sends it) the link keeps pace: no abort, 15.8 mm clear.
 #[test]
 fn lwr_7_qp_keeps_pace_with_the_moving_box_instead_of_aborting() {
+    let _machine = shared();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/lwr-7-qp.toml");
     let s = scenario::catalog::load(path.to_str().unwrap()).unwrap();
     let r = veer::inprocess::run(&s, |_| {}).unwrap();
@@ -163,6 +165,7 @@ fn lwr_7_qp_keeps_pace_with_the_moving_box_instead_of_aborting() {
 /// steps. A bound above what any velocity within the limits reaches is now capped there.
 #[test]
 fn lwr_25_vf_escapes_with_every_step_solved() {
+    let _machine = shared();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/lwr-25-vf.toml");
     let s = scenario::catalog::load(path.to_str().unwrap()).unwrap();
     let r = veer::inprocess::run(&s, |_| {}).unwrap();

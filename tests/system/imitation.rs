@@ -1,13 +1,11 @@
 //! System tests of the imitation experiment (section 6.2, Figs. 14 and 16): the real binary
 //! plays the CMU capture into two LWRs with avoidance between the arms as the primary task.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::path::{Path, PathBuf};
 
-use common::veer;
+use crate::common::veer;
 use serde_json::Value;
 
 fn run(scenario: &str, out: &Path, extra: &[&str]) -> Value {
@@ -46,6 +44,7 @@ fn without_avoidance(name: &str, d_i: &str, dir: &Path) -> PathBuf {
 
 #[test]
 fn the_arms_imitate_and_never_come_closer_than_d_b() {
+    let _machine = shared();
     let dir = common::tmp("imitation", "pt");
     let m = run("dual-lwr-imitation", &dir, &[]);
     assert_eq!(m["method"], "PT");
@@ -71,6 +70,7 @@ fn the_arms_imitate_and_never_come_closer_than_d_b() {
 
 #[test]
 fn a_robot_keeps_clear_of_a_persons_swinging_arm() {
+    let _machine = shared();
     // The person's limbs are capsule obstacles of the world: the recorded distance is to them.
     let m = run("lwr-person", &common::tmp("imitation", "person"), &[]);
     let closest = num(&m, "min_distance_m");
@@ -86,6 +86,7 @@ fn a_robot_keeps_clear_of_a_persons_swinging_arm() {
 
 #[test]
 fn any_bvh_can_be_played_and_a_bad_one_is_refused() {
+    let _machine = shared();
     // The shipped capture given as a file plays exactly as the built-in one.
     let dir = common::tmp("imitation", "bvh");
     let file = common::repo().join("data/mocap/cmu_131_01_scaled.bvh");
@@ -123,6 +124,7 @@ fn any_bvh_can_be_played_and_a_bad_one_is_refused() {
 
 #[test]
 fn lockstep_services_imitate_exactly_as_the_in_process_run() {
+    let _machine = shared();
     // The person is perception's: the capture played at the simulator's clock, the mapping's
     // limiter stepped once per state. Over the bus it must give the in-process numbers.
     let (a, b) = common::lockstep_and_in_process("dual-lwr-imitation", &common::tmp("imitation", "lockstep"));

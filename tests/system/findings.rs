@@ -1,8 +1,7 @@
 //! The paper's findings, each on its scenario (issue 3, point 5), and the scenario files
 //! themselves.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
+use crate::common::shared;
 use std::collections::BTreeMap;
 
 use scenario::catalog::{BUILTIN, load};
@@ -10,6 +9,7 @@ use scenario::findings::evaluate;
 
 #[test]
 fn every_finding_of_the_paper_holds() {
+    let _machine = shared();
     let mut runs = BTreeMap::new();
     for (name, _) in BUILTIN {
         let s = load(name).unwrap();
@@ -29,6 +29,7 @@ fn every_finding_of_the_paper_holds() {
 
 #[test]
 fn scenario_files_are_strict_and_checked() {
+    let _machine = shared();
     let base = BUILTIN[0].1;
     // A typo in a field name is an error, not a silent default.
     let typo = base.replace("d_m_m = 0.2", "d_mm = 0.2");
@@ -55,6 +56,7 @@ fn scenario_files_are_strict_and_checked() {
 
 #[test]
 fn metrics_hold_the_documented_fields() {
+    let _machine = shared();
     let r = veer::inprocess::run(&load("dual-lwr-self-collision").unwrap(), |_| {}).unwrap();
     let v = serde_json::to_value(&r.metrics).unwrap();
     for key in [

@@ -3,13 +3,11 @@
 //! angles measured by hand on that photo, and `veer perceive --source camera` publishes its
 //! skeletons and survives the sidecar's end and a camera that is not there.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::time::Duration;
 
-use common::{camera_python, connect, free_port, have_camera_python, interrupt, runtime, spawn, wait_alive};
+use crate::common::{camera_python, connect, free_port, have_camera_python, interrupt, runtime, spawn, wait_alive};
 use protocol::{BodyJoint, cell};
 use serde_json::Value;
 
@@ -35,6 +33,7 @@ fn angle_between(a: (f64, f64), b: (f64, f64)) -> f64 {
 
 #[test]
 fn the_sidecar_finds_the_arm_angles_measured_by_hand() {
+    let _machine = shared();
     if !have_camera_python() {
         return;
     }
@@ -85,6 +84,7 @@ fn the_sidecar_finds_the_arm_angles_measured_by_hand() {
 
 #[test]
 fn perceive_runs_the_sidecar_and_survives_its_end_and_a_missing_camera() {
+    let _machine = shared();
     if !have_camera_python() {
         return;
     }

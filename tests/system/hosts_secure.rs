@@ -6,15 +6,13 @@
 //! certificate, with another CA's or on plain TCP never get in, and the cell's own services
 //! run their loop.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::alone;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use common::cell::{answered, count, field, one_at_a_time, run_ok, strs};
-use common::netns::{Lan, ready};
+use crate::common::cell::{answered, count, field, run_ok, strs};
+use crate::common::netns::{Lan, ready};
 
 const SCENARIO: &str = "fig4a-ex";
 const CELL: &str = "sec";
@@ -60,7 +58,7 @@ fn gets_in(lan: &mut Lan, host: &str, args: &[String], log: &Path, secs: u64) ->
 
 #[test]
 fn only_the_cells_identities_get_in_and_a_foreign_controller_moves_nothing() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }
@@ -107,7 +105,7 @@ fn only_the_cells_identities_get_in_and_a_foreign_controller_moves_nothing() {
     let (n, of) = answered(&log);
     eprintln!("the cell's controller: {n}/{of} periods answered");
     // Against the foreign controller's 0: the loop runs, half the periods answered at least.
-    // (How well it runs across hosts is tests/hosts.rs's. Over QUIC with TLS in a debug
+    // (How well it runs across hosts is tests/system/hosts.rs's. Over QUIC with TLS in a debug
     // build: 1107 of 1200 with 3 holds in a clean-clone run, 827 of 1199 with 21 holds with
     // a cold build beside it on the same two cores.)
     assert!(of > 1000 && n * 2 >= of, "answered {n} of {of}: {log}");
@@ -151,7 +149,7 @@ fn only_the_cells_identities_get_in_and_a_foreign_controller_moves_nothing() {
 
 #[test]
 fn the_secured_cell_runs_its_loop_and_reports_the_latency() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }
@@ -186,7 +184,7 @@ fn param_in(log: &str, name: &str) -> f64 {
 /// avoidance off is refused even from the operator.
 #[test]
 fn only_the_operator_changes_parameters_and_every_change_names_it() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }
@@ -247,7 +245,7 @@ fn only_the_operator_changes_parameters_and_every_change_names_it() {
 /// a replay must not drive an arm).
 #[test]
 fn the_recorder_and_the_replay_have_identities_with_their_rights_only() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }

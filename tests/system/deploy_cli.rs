@@ -3,10 +3,8 @@
 //! that Zenoh accepts, `veer relay` delays a TCP stream by what it is told, and bad flags of
 //! each are refused naming the value.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
@@ -16,6 +14,7 @@ fn veer(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn bad_flags_exit_2_naming_the_value() {
+    let _machine = shared();
     for (args, needle) in [
         (&["soak", "--duration-s", "nan"][..], "--duration-s NaN"),
         (&["soak", "--rate-hz", "0"][..], "--rate-hz 0"),
@@ -35,6 +34,7 @@ fn bad_flags_exit_2_naming_the_value() {
 
 #[test]
 fn the_soak_reports_steps_holds_memory_and_drift_of_every_process() {
+    let _machine = shared();
     let out = veer(&["soak", "--duration-s", "12", "--report-s", "4", "--warm-up-s", "4", "--rate-hz", "500"]);
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
@@ -62,6 +62,7 @@ fn the_soak_reports_steps_holds_memory_and_drift_of_every_process() {
 
 #[test]
 fn certs_writes_a_cell_that_zenoh_accepts_and_refuses_to_overwrite_it() {
+    let _machine = shared();
     let dir = common::tmp("deploy_cli", "certs");
     let out = veer(&["certs", "--cell", "lab2", "--router", "quic/10.1.2.3:7447", "--out", dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -123,6 +124,7 @@ fn certs_writes_a_cell_that_zenoh_accepts_and_refuses_to_overwrite_it() {
 
 #[test]
 fn the_relay_delays_each_direction_by_the_delay_asked() {
+    let _machine = shared();
     let dir = common::tmp("deploy_cli", "relay");
     let echo = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let to = echo.local_addr().unwrap().to_string();

@@ -1,16 +1,15 @@
 //! `veer bench`: bad flags are refused with the value named; the clock probe and the
 //! camera latency bench report (what they measure is in BENCHMARKS.md, not asserted here).
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 fn veer(args: &[&str]) -> std::process::Output {
     common::veer().args(args).output().unwrap()
 }
 
 #[test]
 fn bad_flags_exit_2_naming_the_value() {
+    let _machine = shared();
     for (args, needle) in [
         (&["bench", "clock", "--rate-hz", "nan"][..], "--rate-hz NaN"),
         (&["bench", "loop", "--rate-hz", "0"][..], "--rate-hz 0"),
@@ -40,6 +39,7 @@ fn bad_flags_exit_2_naming_the_value() {
 
 #[test]
 fn the_clock_probe_reports_lateness_and_counts() {
+    let _machine = shared();
     let out = veer(&["bench", "clock", "--rate-hz", "200", "--duration-s", "0.25"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
@@ -49,6 +49,7 @@ fn the_clock_probe_reports_lateness_and_counts() {
 
 #[test]
 fn the_camera_bench_follows_frames_to_commands() {
+    let _machine = shared();
     let out = veer(&["bench", "camera", "--duration-s", "1"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
@@ -69,6 +70,7 @@ fn the_camera_bench_follows_frames_to_commands() {
 
 #[test]
 fn the_scenario_throughput_and_the_bridge_bench_report_their_figures() {
+    let _machine = shared();
     let out = veer(&["bench", "scenarios", "fig4a-ex", "--repeat", "1"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

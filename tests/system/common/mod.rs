@@ -7,14 +7,30 @@
 //! there fails with the install hint, unless `VEER_SKIP_EXTERNAL=1` is set: the one way to
 //! skip, which `.ci/run` never sets.
 
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)] // each test file uses a part
-
 pub mod cell;
 pub mod netns;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::{PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::{Duration, Instant};
+
+/// The machine the tests share: every test takes it first, [`shared`] or [`alone`].
+static MACHINE: RwLock<()> = RwLock::new(());
+
+/// The machine shared with the test beside it (the test threads run two at a time on two
+/// cores, as when each file of `tests/` was a binary of its own and ran its tests in
+/// parallel). A failed test's poisoned lock is taken all the same: the next test is its own.
+pub fn shared() -> RwLockReadGuard<'static, ()> {
+    MACHINE.read().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// The machine alone: the real-time cells across network namespaces (`hosts*`), whose
+/// bounds on answered periods and hold times a second cell on the same two cores would
+/// measure too.
+pub fn alone() -> RwLockWriteGuard<'static, ()> {
+    MACHINE.write().unwrap_or_else(PoisonError::into_inner)
+}
 
 /// The `veer` binary under test (logs at info, no stdin).
 pub fn veer() -> Command {

@@ -3,17 +3,16 @@
 //! second instead of a pair of lines per hold, and at start-up the controller does not call
 //! perception stale before perception could answer (issue 13, point 3).
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::{free_port, spawn};
+use crate::common::{free_port, spawn};
 
 #[test]
 fn redirected_logs_are_plain_and_hold_storms_come_aggregated() {
+    let _machine = shared();
     let dir = common::tmp("console", "storm");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
@@ -99,6 +98,7 @@ fn up_to_log(dir: &std::path::Path, name: &str, duration_s: &str, extra: &[&str]
 
 #[test]
 fn veer_up_does_not_call_perception_stale_at_start_up() {
+    let _machine = shared();
     // The simulator starts once the others are up; its first states still reach the
     // controller before perception's first answer, which used to be reported as stale
     // perception (and fresh again 2 ms later).
@@ -126,6 +126,7 @@ fn summary_of_one_arm(text: &str) -> u64 {
 
 #[test]
 fn a_terminal_shows_a_status_line_per_arm_and_the_summary() {
+    let _machine = shared();
     // `script` gives the command a pseudo-terminal (made 200 columns wide: the lines are cut
     // to the terminal's width) and keeps what it drew.
     let dir = common::tmp("console", "tty");
@@ -159,6 +160,7 @@ fn a_terminal_shows_a_status_line_per_arm_and_the_summary() {
 
 #[test]
 fn json_logs_are_one_object_per_line_and_quiet_keeps_only_warnings() {
+    let _machine = shared();
     let dir = common::tmp("console", "json");
     let run = |extra: &[&str], name: &str| up_to_log(&dir, name, "0.5", extra);
     let json = run(&["--log-format", "json"], "json.log");

@@ -1,11 +1,10 @@
 //! The data the project ships (data/README.md) is in the repository, whole.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 #[test]
 fn the_cmu_capture_is_here_with_its_credit() {
+    let _machine = shared();
     let text = std::fs::read_to_string(common::repo().join("data/mocap/cmu_131_01_scaled.bvh")).unwrap();
     assert!(text.starts_with("HIERARCHY\nROOT Hips"), "a BVH hierarchy");
     let frames: usize =
@@ -19,6 +18,7 @@ fn the_cmu_capture_is_here_with_its_credit() {
 
 #[test]
 fn the_photo_of_a_person_is_here_with_its_credit() {
+    let _machine = shared();
     let png = std::fs::read(common::repo().join("data/images/astronaut.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "a PNG");
     // IHDR: width and height, big-endian, at bytes 16..24.

@@ -3,16 +3,14 @@
 //! metrics; truncated, foreign, other-version and invalid recordings are refused before
 //! anything is published.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::{connect, free_port, interrupt, runtime, spawn, veer, wait_alive};
+use crate::common::{connect, free_port, interrupt, runtime, spawn, veer, wait_alive};
 use serde_json::Value;
 
 const SCENARIO: &str = "dual-lwr-imitation";
@@ -46,6 +44,7 @@ fn sim(ep: &str, cell: &str, out: &Path) -> Value {
 
 #[test]
 fn a_recorded_perception_stream_replays_to_the_same_metrics() {
+    let _machine = shared();
     let dir = common::tmp("record", "lockstep");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
@@ -141,6 +140,7 @@ fn write_mcap(path: &Path, schema: &str, version: &str, data: &[u8]) {
 
 #[test]
 fn bad_recordings_are_refused_before_anything_is_published() {
+    let _machine = shared();
     let dir = common::tmp("record", "bad");
     let target = protocol::encode(&protocol::TaskTargetMsg::new(
         1,
@@ -155,7 +155,7 @@ fn bad_recordings_are_refused_before_anything_is_published() {
 
     // Cut short in its only chunk, as late as it can be and lose the message: nothing to
     // replay, and `--strict` says it is cut short. (Cut later, in its summary, the file still
-    // replays its message: tests/record_kill.rs.)
+    // replays its message: tests/system/record_kill.rs.)
     let bytes = std::fs::read(&good).unwrap();
     let cut = dir.join("cut.mcap");
     let at = (8..bytes.len())

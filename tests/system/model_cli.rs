@@ -1,13 +1,11 @@
 //! System tests of `veer model`: the real binary against the Pinocchio fixtures, and its
 //! errors on bad input.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::path::PathBuf;
 
-use common::veer;
+use crate::common::veer;
 
 use serde_json::{Value, json};
 
@@ -31,6 +29,7 @@ fn flat(v: &Value) -> Vec<f64> {
 
 #[test]
 fn urdf_export_and_eval_match_pinocchio_for_every_robot() {
+    let _machine = shared();
     for robot in ["lab-arm", "lwr", "dual-lwr"] {
         let out = veer().args(["model", "urdf", robot]).output().expect("run veer");
         assert!(out.status.success(), "{robot}: {}", String::from_utf8_lossy(&out.stderr));
@@ -83,6 +82,7 @@ fn expect_input_error(args: &[&str], configs: Option<&str>, needles: &[&str]) {
 
 #[test]
 fn bad_input_exits_2_with_a_clear_error() {
+    let _machine = shared();
     let eval = ["model", "eval", "lab-arm"];
     expect_input_error(&eval, Some("[{\"q\": [0, 0, 0]}]"), &["configuration 0", "\"q\"", "3 values", "4 joints"]);
     expect_input_error(
@@ -116,6 +116,7 @@ fn bad_input_exits_2_with_a_clear_error() {
 
 #[test]
 fn a_user_urdf_round_trips_through_the_cli() {
+    let _machine = shared();
     // Export the LWR, load it back as a user's file, and get the same numbers.
     let out = veer().args(["model", "urdf", "lwr"]).output().expect("run veer");
     let path = tmp("user-lwr.urdf", &String::from_utf8_lossy(&out.stdout));

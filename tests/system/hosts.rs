@@ -7,15 +7,13 @@
 //! restarted — hold the arm or stop the task as ARCHITECTURE.md's safety rules say, and
 //! the loop resumes by itself.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
-use common::cell::{
-    answered, bench_loop, client_of, count, first_after, hold_times, now_day_s, one_at_a_time, start_services, strs,
-    times, wait_end, watched,
+use crate::common;
+use crate::common::alone;
+use crate::common::cell::{
+    answered, bench_loop, client_of, count, first_after, hold_times, now_day_s, start_services, strs, times, wait_end,
+    watched,
 };
-use common::netns::{Lan, ready};
+use crate::common::netns::{Lan, ready};
 
 /// The cell's LAN with `veer router` on plain TCP; the router's endpoint.
 fn cell_lan(dir: &std::path::Path) -> (Lan, String) {
@@ -31,7 +29,7 @@ fn metrics(path: &std::path::Path) -> serde_json::Value {
 
 #[test]
 fn lockstep_across_hosts_gives_the_in_process_metrics() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }
@@ -67,7 +65,7 @@ fn lockstep_across_hosts_gives_the_in_process_metrics() {
 
 #[test]
 fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }
@@ -103,7 +101,7 @@ fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
 
 #[test]
 fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }
@@ -192,7 +190,7 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
 
 #[test]
 fn killed_perception_and_router_come_back_and_the_loop_resumes() {
-    let _serial = one_at_a_time();
+    let _machine = alone();
     if !ready() {
         return;
     }

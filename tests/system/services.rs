@@ -3,20 +3,19 @@
 //! queryable; bad messages are dropped, counted and survived; the watchdog holds the arm
 //! when the controller dies and resumes when it returns.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::{Proc, connect, free_port, runtime, signal, spawn, veer};
+use crate::common::{Proc, connect, free_port, runtime, signal, spawn, veer};
 
 use protocol::{ArmCommand, CommandMode, SCHEMA_VERSION, arm, cell};
 use serde_json::Value;
 
 #[test]
 fn lockstep_processes_reproduce_the_in_process_metrics() {
+    let _machine = shared();
     let (a, b) = common::lockstep_and_in_process("fig10-tf", &common::tmp("services", "lockstep"));
     assert_eq!(a, b, "lockstep over the bus differs from the in-process run");
     assert!(a["contact_time_s"].as_f64().unwrap() > 0.0, "the scenario exercised contacts");
@@ -24,6 +23,7 @@ fn lockstep_processes_reproduce_the_in_process_metrics() {
 
 #[test]
 fn the_qp_baseline_runs_as_services_as_it_runs_in_process() {
+    let _machine = shared();
     // The QP baseline behind the same controller interface: the controller service runs it
     // from the scenario's parameters, to the same metrics as the in-process run.
     let (a, b) = common::lockstep_and_in_process("fig4-qp", &common::tmp("services", "lockstep-qp"));
@@ -34,6 +34,7 @@ fn the_qp_baseline_runs_as_services_as_it_runs_in_process() {
 
 #[test]
 fn liveliness_params_bad_messages_and_the_watchdog() {
+    let _machine = shared();
     let dir = common::tmp("services", "live");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
@@ -213,6 +214,7 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
 
 #[test]
 fn services_meet_across_a_router() {
+    let _machine = shared();
     let dir = common::tmp("services", "router");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
@@ -240,6 +242,7 @@ fn services_meet_across_a_router() {
 
 #[test]
 fn ctrl_c_sigterm_and_sighup_stop_every_service_cleanly_in_real_time_across_a_router() {
+    let _machine = shared();
     let dir = common::tmp("services", "ctrlc");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
@@ -305,6 +308,7 @@ fn ctrl_c_sigterm_and_sighup_stop_every_service_cleanly_in_real_time_across_a_ro
 
 #[test]
 fn up_fails_fast_naming_a_service_that_cannot_start() {
+    let _machine = shared();
     let started = Instant::now();
     let out = veer().args(["up", "no-such-scenario", "--duration-s", "1"]).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
@@ -315,6 +319,7 @@ fn up_fails_fast_naming_a_service_that_cannot_start() {
 
 #[test]
 fn a_client_started_before_its_router_waits_and_joins_and_status_sees_it() {
+    let _machine = shared();
     let dir = common::tmp("services", "early");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");

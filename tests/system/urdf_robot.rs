@@ -4,10 +4,8 @@
 //! every number at full precision, the roll-pitch-yaw round trip of the joint origins may
 //! move the last bits).
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use serde_json::Value;
 
 fn metrics(args: &[&str], out: &std::path::Path) -> Value {
@@ -66,16 +64,19 @@ fn same_metrics_from_urdf(name: &str, robot: &str) {
 
 #[test]
 fn the_dual_lwr_from_urdf_avoids_itself_as_the_built_in_does() {
+    let _machine = shared();
     same_metrics_from_urdf("dual-lwr-self-collision", "dual-lwr");
 }
 
 #[test]
 fn the_lab_arm_from_urdf_avoids_the_obstacle_as_the_built_in_does() {
+    let _machine = shared();
     same_metrics_from_urdf("fig4a-ex", "lab-arm");
 }
 
 #[test]
 fn a_missing_or_bad_urdf_is_named() {
+    let _machine = shared();
     let dir = common::tmp("urdf-robot", "bad");
     let (_, text) = scenario::catalog::BUILTIN.iter().find(|(n, _)| *n == "fig4a-ex").unwrap();
     let file = dir.join("missing.toml");

@@ -2,16 +2,14 @@
 //! standard input) become skeletons on the bus and imitation targets of the arms; bad lines
 //! are refused, counted and survived, and never move a target by a jump.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::io::Write;
 use std::net::UdpSocket;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::{connect, free_port, interrupt, runtime, spawn, wait_alive};
+use crate::common::{connect, free_port, interrupt, runtime, spawn, wait_alive};
 use protocol::{ArmState, BodyJoint, SCHEMA_VERSION, TargetKind, arm, cell};
 
 /// A tracker line of a y-up person (Kinect names) with the right arm raised forward by
@@ -58,6 +56,7 @@ fn state(seq: u64, t_s: f64) -> ArmState {
 
 #[test]
 fn udp_lines_become_skeletons_and_targets_and_bad_lines_are_survived() {
+    let _machine = shared();
     let dir = common::tmp("skeleton-feed", "udp");
     let port = free_port();
     let udp_port = free_port();
@@ -160,6 +159,7 @@ fn udp_lines_become_skeletons_and_targets_and_bad_lines_are_survived() {
 
 #[test]
 fn stdin_lines_too_long_or_broken_are_refused_and_the_service_goes_on() {
+    let _machine = shared();
     let dir = common::tmp("skeleton-feed", "stdin");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");

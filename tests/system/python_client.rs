@@ -3,14 +3,13 @@
 //! the package it fails with the install hint (`tools/test` installs it), unless
 //! `VEER_SKIP_EXTERNAL` is set.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::process::Stdio;
 
 #[test]
 fn python_zenoh_client_sees_veer_up() {
+    let _machine = shared();
     if !common::have_python_zenoh() {
         return;
     }

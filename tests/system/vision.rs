@@ -4,16 +4,15 @@
 //! of the in-process run bit for bit (perception waits for every arm's state of a step, so
 //! the self-filter sees the same arms).
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use nalgebra::Vector3;
 use vision::render::{Disc, TableScene, render_table};
 use vision::{Calibration, Camera, CameraPose, Intrinsics};
 
 #[test]
 fn veer_calibrate_fits_the_markers_of_a_calibration_image() {
+    let _machine = shared();
     let dir = common::tmp("vision", "calibrate");
     let pose = CameraPose::look_at(Vector3::new(0.1, -0.45, 1.1), Vector3::new(0.2, -0.15, 0.0), Vector3::x()).unwrap();
     let cam = Camera { intrinsics: Intrinsics::WEBCAM_VGA, pose };
@@ -72,6 +71,7 @@ fn veer_calibrate_fits_the_markers_of_a_calibration_image() {
 
 #[test]
 fn a_depth_camera_scenario_runs_the_same_across_the_bus() {
+    let _machine = shared();
     let (bus, inproc) = common::lockstep_and_in_process("dual-lwr-depth", &common::tmp("vision", "lockstep"));
     assert_eq!(bus, inproc, "lockstep over the bus and the in-process run differ");
     assert_eq!(inproc["perceived_obstacles_max"], 1, "{inproc}");
@@ -79,6 +79,7 @@ fn a_depth_camera_scenario_runs_the_same_across_the_bus() {
 
 #[test]
 fn recorded_frames_with_bad_files_drive_the_cell_and_their_end_stops_the_task() {
+    let _machine = shared();
     let dir = common::tmp("vision", "frames");
     let frames = dir.join("frames");
     std::fs::create_dir_all(&frames).unwrap();
@@ -122,6 +123,7 @@ fn recorded_frames_with_bad_files_drive_the_cell_and_their_end_stops_the_task() 
 
 #[test]
 fn the_camera_stream_is_on_the_bus_and_recorded() {
+    let _machine = shared();
     use common::{connect, free_port, interrupt, runtime, spawn, wait_alive};
     let dir = common::tmp("vision", "record");
     let port = free_port();
@@ -262,6 +264,7 @@ fn perceive_fails(args: &[&str]) -> String {
 
 #[test]
 fn a_live_camera_that_is_not_there_is_named() {
+    let _machine = shared();
     let dir = common::tmp("vision", "live");
     let cal = dir.join("cal.toml");
     calibration_of("fig15-camera", &cal);

@@ -8,13 +8,11 @@
 //! first and the last message a killed file gives back are the ones the killed recorder
 //! received up to its last closed chunk.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use common::{free_port, signal, spawn, veer};
+use crate::common::{free_port, signal, spawn, veer};
 
 fn now_ns() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64
@@ -39,6 +37,7 @@ impl Moments {
 
 #[test]
 fn a_killed_recorder_loses_at_most_its_open_chunk_and_sigterm_loses_nothing() {
+    let _machine = shared();
     let dir = common::tmp("record_kill", "kills");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");

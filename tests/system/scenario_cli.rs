@@ -1,12 +1,10 @@
 //! System tests of `veer scenario`: the real binary lists, runs and writes results.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
-mod common;
-
+use crate::common;
+use crate::common::shared;
 use std::path::PathBuf;
 
-use common::veer;
+use crate::common::veer;
 
 use serde_json::Value;
 
@@ -27,6 +25,7 @@ fn is_png(p: &std::path::Path) -> bool {
 
 #[test]
 fn the_catalogue_holds_every_scenario_file() {
+    let _machine = shared();
     let mut files: Vec<String> = std::fs::read_dir(common::repo().join("scenarios"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -41,6 +40,7 @@ fn the_catalogue_holds_every_scenario_file() {
 
 #[test]
 fn list_names_every_scenario() {
+    let _machine = shared();
     let out = veer().args(["scenario", "list"]).output().unwrap();
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
@@ -51,6 +51,7 @@ fn list_names_every_scenario() {
 
 #[test]
 fn run_writes_metrics_and_plots() {
+    let _machine = shared();
     let dir = tmp("one");
     let out = veer().args(["scenario", "run", "fig12-vf", "--out"]).arg(&dir).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -68,6 +69,7 @@ fn run_writes_metrics_and_plots() {
 
 #[test]
 fn run_all_prints_one_table_and_every_finding() {
+    let _machine = shared();
     let dir = tmp("all");
     let out = veer().args(["scenario", "run", "--all", "--no-plots", "--out"]).arg(&dir).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -82,6 +84,7 @@ fn run_all_prints_one_table_and_every_finding() {
 
 #[test]
 fn bad_scenarios_exit_2_with_the_reason() {
+    let _machine = shared();
     let dir = tmp("bad");
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("bad.toml");

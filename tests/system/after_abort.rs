@@ -8,8 +8,7 @@
 //! the abort or, if that is closer, than stopping at once brings it
 //! (`scenario::suite::stats::closer_after_abort`, which the suite applies to every case).
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
+use crate::common::shared;
 use scenario::Scenario;
 use scenario::catalog::load;
 use scenario::suite::stats::closer_after_abort;
@@ -48,6 +47,7 @@ fn after_the_abort(s: &Scenario) -> (f64, f64, f64) {
 
 #[test]
 fn ap_sphere_0_2741_m0_1797_no_link_closer_after_the_abort() {
+    let _machine = shared();
     let s = ap_sphere_0_2741_m0_1797();
     assert_eq!(s.controller.abort_horizon(), 0.02, "the velocity level's default stopping horizon");
     let (closer, after, _) = after_the_abort(&s);
@@ -63,6 +63,7 @@ fn ap_sphere_0_2741_m0_1797_no_link_closer_after_the_abort() {
 /// method's own command after the abort ran it 1.4 mm in.)
 #[test]
 fn ap_sphere_0_2741_m0_1797_without_the_horizon_aborts_late_and_the_escape_beats_a_stop() {
+    let _machine = shared();
     let mut s = ap_sphere_0_2741_m0_1797();
     s.controller.abort_horizon_s = Some(0.0);
     let (closer, after, stopped) = after_the_abort(&s);
@@ -78,6 +79,7 @@ fn ap_sphere_0_2741_m0_1797_without_the_horizon_aborts_late_and_the_escape_beats
 /// 8.6 mm (a stop at the abort 8.2 mm).
 #[test]
 fn planar_7_ex_no_link_closer_after_the_abort() {
+    let _machine = shared();
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/planar-7-ex.toml");
     let s = scenario::catalog::load(path.to_str().unwrap()).unwrap();
     let (closer, after, _) = after_the_abort(&s);
@@ -97,6 +99,7 @@ fn planar_7_ex_no_link_closer_after_the_abort() {
 /// its torque limits it cannot brake in time; the escape turns it away).
 #[test]
 fn planar_0_vf_keeps_clear_after_the_abort() {
+    let _machine = shared();
     let s = planar_0_vf();
     assert_eq!(s.controller.abort_horizon(), 0.06, "the torque level's default stopping horizon");
     let (closer, after, _) = after_the_abort(&s);
@@ -109,6 +112,7 @@ fn planar_0_vf_keeps_clear_after_the_abort() {
 /// limits, out of the sphere. So the test above can fail.
 #[test]
 fn planar_0_vf_with_a_20_ms_horizon_still_runs_in() {
+    let _machine = shared();
     let mut s = planar_0_vf();
     s.controller.abort_horizon_s = Some(0.02);
     let (closer, after, _) = after_the_abort(&s);

@@ -3,16 +3,15 @@
 //! Without the CLI they fail with the install hint (`tools/test` installs it), unless
 //! `VEER_SKIP_EXTERNAL` is set.
 
-#![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
-
+use crate::common;
+use crate::common::shared;
 use std::collections::BTreeMap;
-mod common;
 
 use std::path::Path;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::{have_rerun, interrupt, rerun, spawn, veer};
+use crate::common::{have_rerun, interrupt, rerun, spawn, veer};
 
 /// `rerun rrd print` of `path`: rows of data per entity path (summed over chunks; the
 /// static series styles, `SeriesLines`, left out), and the text.
@@ -57,6 +56,7 @@ fn scenes(steps: u64, dt_ns: u64) -> usize {
 
 #[test]
 fn scenario_run_writes_a_recording_with_every_step() {
+    let _machine = shared();
     if !have_rerun() {
         return;
     }
@@ -110,12 +110,14 @@ fn scenario_run_writes_a_recording_with_every_step() {
 
 #[test]
 fn veer_view_records_the_services_with_events() {
+    let _machine = shared();
     // States and commands from their batches (the default).
     view_a_lockstep_run("view", &[]);
 }
 
 #[test]
 fn veer_view_every_message_records_the_same() {
+    let _machine = shared();
     // States and commands message by message, as for a replay: the same rows.
     view_a_lockstep_run("view-each", &["--every-message"]);
 }
@@ -200,6 +202,7 @@ fn view_a_lockstep_run(name: &str, flags: &[&str]) {
 
 #[test]
 fn veer_up_shows_the_person_beside_the_imitating_robots() {
+    let _machine = shared();
     if !have_rerun() {
         return;
     }
@@ -232,6 +235,7 @@ fn veer_up_shows_the_person_beside_the_imitating_robots() {
 
 #[test]
 fn up_with_spawn_and_no_viewer_says_how_to_install_it() {
+    let _machine = shared();
     let out = veer().env("PATH", "/nonexistent").args(["up", "--spawn", "--duration-s", "0.1"]).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
@@ -243,6 +247,7 @@ fn up_with_spawn_and_no_viewer_says_how_to_install_it() {
 /// critical points with virtual forces, bumpers, contacts and a human skeleton.
 #[test]
 fn the_bridge_logs_every_scene_element_and_event() {
+    let _machine = shared();
     use protocol::*;
     if !have_rerun() {
         return;
@@ -433,6 +438,7 @@ fn the_bridge_logs_every_scene_element_and_event() {
 
 #[test]
 fn the_viewer_shows_the_cameras_frames_blobs_and_cloud() {
+    let _machine = shared();
     if !have_rerun() {
         return;
     }
