@@ -33,7 +33,7 @@ fn make_frames(
         .camera
         .as_ref()
         .ok_or_else(|| anyhow!("{} has no [camera]: take fig15-camera, fig19-vf-3-camera or dual-lwr-depth", s.name))?;
-    let source = perception::ScenarioSource::of(s, setup).map_err(|e| anyhow!(e))?;
+    let source = perception::Scene::of(s, setup).map_err(|e| anyhow!(e))?;
     let mut cam = perception::CameraCell::of(spec, &setup.models).map_err(|e| anyhow!(e))?;
     for (a, arm) in setup.world.arms.iter().enumerate() {
         cam.set_state(a, arm.state.q.as_slice());

@@ -33,7 +33,7 @@ enum BenchCommand {
         #[arg(long, default_value_t = 10.0)]
         duration_s: f64,
         /// Scenario whose arm and controller are used.
-        #[arg(long, default_value = "fig4a-ex")]
+        #[arg(long, default_value = crate::BENCH_SCENARIO)]
         scenario: String,
         /// Also measure the loop with the Rerun bridge (`veer view --save FILE.rrd`) on the
         /// same bus: three phases of --duration-s each (without, with, without again) and

@@ -26,7 +26,7 @@ const SERVICE_TEMPLATE: &str = include_str!("../config/secure/service.json5");
 #[derive(Args, Debug)]
 pub struct CertsArgs {
     /// The cell the files are for (its keys `veer/<cell>/…` are the ones the ACL opens).
-    #[arg(long, default_value = "lab")]
+    #[arg(long, default_value = bus::DEFAULT_CELL)]
     pub cell: String,
     /// The router's QUIC endpoint (TLS 1.3 over UDP) as the services will connect to it,
     /// e.g. quic/192.168.1.10:7447; its host goes into the router's certificate.

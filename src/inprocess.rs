@@ -7,8 +7,8 @@
 use std::time::Instant;
 
 use controller::ControlCore;
-use perception::ScenarioSource;
-use protocol::{ArmState, TaskTargetMsg};
+use perception::{Outputs, PerceptionCore, Scene};
+use protocol::{ArmState, ObstacleSet};
 use scenario::{Answer, BoxError, Exchange, Observer, RunError, RunResult, Scenario, Stepper};
 use simulator::SimCore;
 
@@ -24,13 +24,12 @@ struct ArmError {
 /// Perception and the controllers, called directly.
 struct InProcess<'a> {
     cores: Vec<ControlCore>,
-    source: ScenarioSource,
+    perception: PerceptionCore,
+    outputs: Outputs,
     observer: &'a mut dyn Observer,
     states: Vec<ArmState>,
-    targets: Vec<TaskTargetMsg>,
-    /// Camera frames shown to the observer (used and dropped).
-    camera_frames: u64,
-    last_image_ns: Option<u64>,
+    /// The newest obstacles (perception sends them at every state here: lockstep's gap, 0).
+    obstacles: ObstacleSet,
     /// From this time on (s) every arm is commanded to stop ([`run_braking_from`]).
     brake_from_s: Option<f64>,
 }
@@ -40,30 +39,35 @@ impl Exchange<SimCore> for InProcess<'_> {
         let arms = self.cores.len();
         let t = sim.t_s();
         // Perception, then control: the messages the services exchange over the bus.
-        if let Some(sk) = self.source.play(t) {
-            self.observer.skeleton(sk);
-        }
         self.states.clear();
-        self.targets.clear();
         for a in 0..arms {
             self.states.push(sim.state(a));
-            self.source.set_state(a, &self.states[a].q_rad);
         }
-        let obstacles = self.source.obstacles(t);
-        for a in 0..arms {
-            self.targets.push(self.source.target(a, t));
+        for a in 1..arms {
+            self.perception.set_state(a, &self.states[a].q_rad);
         }
-        self.observer.obstacles(&obstacles);
-        self.show_camera();
+        self.perception.step(&self.states[0], 0, &mut self.outputs);
+        let out = &mut self.outputs;
+        if let Some(sk) = &out.skeleton {
+            self.observer.skeleton(sk);
+        }
+        if let Some(set) = out.obstacles.take() {
+            self.obstacles = set;
+        }
+        self.observer.obstacles(&self.obstacles);
+        if let Some(d) = &out.detections {
+            let image = out.image.take().and_then(Result::ok);
+            self.observer.camera(d, image.as_ref());
+        }
         for a in 0..arms {
-            self.observer.target(a, &self.targets[a]);
+            self.observer.target(a, &out.targets[a]);
             self.observer.state(a, &self.states[a]);
         }
         for a in 0..arms {
             let core = &mut self.cores[a];
             let arm_err = |source| ArmError { arm: a, source };
-            core.on_obstacles(&obstacles).map_err(arm_err)?;
-            core.on_target(&self.targets[a]).map_err(arm_err)?;
+            core.on_obstacles(&self.obstacles).map_err(arm_err)?;
+            core.on_target(&out.targets[a]).map_err(arm_err)?;
             for (i, b) in (0..arms).filter(|&b| b != a).enumerate() {
                 core.on_other_state(i, &self.states[b]).map_err(arm_err)?;
             }
@@ -80,29 +84,6 @@ impl Exchange<SimCore> for InProcess<'_> {
         }
         self.observer.contacts(&sim.contacts());
         Ok(true)
-    }
-}
-
-impl InProcess<'_> {
-    /// Show the observer what the camera found in a new frame, and the frame when one is due.
-    fn show_camera(&mut self) {
-        let Some(cam) = self.source.camera() else { return };
-        let (frames, dropped, _) = cam.counts();
-        if frames + dropped == self.camera_frames {
-            return;
-        }
-        self.camera_frames = frames + dropped;
-        let stamp = cam.detections().stamp_ns;
-        let due = self
-            .observer
-            .camera_image_gap_ns()
-            .is_some_and(|gap| self.last_image_ns.is_none_or(|l| stamp < l || stamp.saturating_sub(l) >= gap));
-        let image = if due { cam.image().and_then(Result::ok) } else { None };
-        if image.is_some() {
-            self.last_image_ns = Some(stamp);
-        }
-        let detections = cam.detections().clone();
-        self.observer.camera(&detections, image.as_ref());
     }
 }
 
@@ -143,16 +124,17 @@ fn run_with(
     };
     let cores = controller::cores(&setup, &scenario.controller).map_err(|e| scenario::SetupError::from(invalid(e)))?;
     let arms = cores.len();
+    let scene = Scene::of(scenario, &setup).map_err(|message| {
+        scenario::SetupError::from(scenario::ScenarioError::Invalid { scenario: scenario.name.clone(), message })
+    })?;
+    let image_gap_ns = observer.camera_image_gap_ns();
     let mut ex = InProcess {
         cores,
-        source: ScenarioSource::of(scenario, &setup).map_err(|message| {
-            scenario::SetupError::from(scenario::ScenarioError::Invalid { scenario: scenario.name.clone(), message })
-        })?,
+        perception: PerceptionCore::new(scene, image_gap_ns),
+        outputs: Outputs::default(),
         observer,
         states: Vec::with_capacity(arms),
-        targets: Vec::with_capacity(arms),
-        camera_frames: 0,
-        last_image_ns: None,
+        obstacles: ObstacleSet::new(0, "scenario", Vec::new()),
         brake_from_s,
     };
     let plant = SimCore::new(setup.world, scenario.control_rate_hz, scenario.substeps);

@@ -27,6 +27,10 @@ pub mod up;
 
 use anyhow::Context;
 
+/// The scenario of `veer bench` and `veer soak` unless told: the lab arm's EX (Fig. 4a), one
+/// arm at the control rate given.
+pub const BENCH_SCENARIO: &str = "fig4a-ex";
+
 /// How the commands log to stderr (`--log-format`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum LogFormat {

@@ -129,12 +129,22 @@ fn main() -> ExitCode {
         Command::Relay(args) => relay_cmd::run(args),
         Command::Soak(args) => soak_cmd::run(args),
         Command::Sim(args) => {
-            runtime(with_console(|board| service(args.common.bus.clone(), |b, s| simulator::run(args, b, s, board))))
+            let config = args.config();
+            runtime(with_console(|board| {
+                service(args.common.bus.clone(), |b, s| simulator::run(args.common, config, b, s, board))
+            }))
         }
         Command::Control(args) => {
-            runtime(with_console(|board| service(args.common.bus.clone(), |b, s| controller::run(args, b, s, board))))
+            let config = args.config();
+            runtime(with_console(|board| {
+                service(args.common.bus.clone(), |b, s| controller::run(args.common, config, b, s, board))
+            }))
         }
-        Command::Perceive(args) => runtime(service(args.common.bus.clone(), |b, s| perception::run(args, b, s))),
+        // The flags are checked before a session opens: a mistake is a usage error (exit 2).
+        Command::Perceive(args) => match args.config() {
+            Ok(config) => runtime(service(args.common.bus.clone(), |b, s| perception::run(args.common, config, b, s))),
+            Err(e) => Err(veer::CliError::input(e)),
+        },
         Command::Record(args) => runtime(service(args.bus.clone(), |b, s| recorder::record(args, b, s))),
         Command::Replay(args) => {
             // The whole file is checked before a session opens: a bad one replays nothing.
@@ -176,18 +186,12 @@ fn main() -> ExitCode {
             let sinks = up.sinks.sinks();
             let viewer = if sinks.any() { Some((sinks, up.sinks.params()?)) } else { None };
             let common = bus::ServiceArgs {
-                scenario: up.scenario.unwrap_or_else(|| "dual-lwr-imitation".into()),
+                scenario: up.scenario.unwrap_or_else(|| bus::DEFAULT_SCENARIO.into()),
                 lockstep: up.lockstep,
                 bus: up.bus.clone(),
             };
-            let sim = simulator::SimArgs {
-                common,
-                duration_s: up.duration_s,
-                out: up.out,
-                rate_hz: None,
-                max_command_age_periods: 3,
-            };
-            with_console(|board| veer::up::run(sim, up.bus, viewer, stop, board)).await
+            let sim = simulator::SimConfig { duration_s: up.duration_s, out: up.out, ..simulator::SimConfig::DEFAULT };
+            with_console(|board| veer::up::run(common, sim, viewer, stop, board)).await
         }),
     };
     match result {

@@ -27,7 +27,7 @@ pub struct SoakArgs {
     #[arg(long, default_value_t = 1000.0)]
     pub rate_hz: f64,
     /// Scenario of the cell.
-    #[arg(long, default_value = "fig4a-ex")]
+    #[arg(long, default_value = crate::BENCH_SCENARIO)]
     pub scenario: String,
     /// A report line every this many seconds.
     #[arg(long, default_value_t = 60.0)]

@@ -10,9 +10,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use bus::{Bus, BusArgs, Stop, wait_stop};
-use controller::ControlArgs;
-use perception::PerceiveArgs;
-use simulator::SimArgs;
+use controller::ControlConfig;
+use perception::PerceiveConfig;
+use simulator::SimConfig;
 use tokio::sync::watch;
 
 /// How long `veer up` waits for its services to be alive.
@@ -49,20 +49,22 @@ pub async fn wait_alive(
     }
 }
 
-/// Run the cell: `args` for the simulator (scenario, lockstep, duration, metrics), `bus_args`
-/// for every session, `viewer` the bridge's sinks and parameters when it is to run too;
-/// the simulator and the controller write their figures to `board`.
+/// Run the cell: scenario and lockstep from `common`, its bus flags for every session, `sim`
+/// for the simulator (duration, metrics), `viewer` the bridge's sinks and parameters when
+/// it is to run too; the controller and perception with their defaults. The simulator and
+/// the controller write their figures to `board`.
 pub async fn run(
-    args: SimArgs,
-    bus_args: BusArgs,
+    common: bus::ServiceArgs,
+    sim: SimConfig,
     viewer: Option<(viewer::sink::Sinks, viewer::BridgeParams)>,
     stop: Stop,
     board: std::sync::Arc<panel::Board>,
 ) -> anyhow::Result<()> {
+    let bus_args = common.bus.clone();
     // The viewer's sinks first: a missing viewer is reported before anything runs.
     let bridge = match &viewer {
         Some((sinks, params)) => {
-            let s = scenario::catalog::load(&args.common.scenario)?;
+            let s = scenario::catalog::load(&common.scenario)?;
             let b = viewer::run::open_bridge(&s, sinks, params.clone())?;
             tracing::info!(?sinks, "viewer sinks open");
             Some((s, b))
@@ -91,37 +93,14 @@ pub async fn run(
         wait_stop(stop).await;
         let _ = forward.send(true);
     });
-    let common = bus::ServiceArgs { bus: bus_args, ..args.common.clone() };
     let c = tokio::spawn(controller::run(
-        ControlArgs { common: common.clone(), max_perception_age_ms: None },
+        common.clone(),
+        ControlConfig::default(),
         control_bus.clone(),
         end.clone(),
         board.clone(),
     ));
-    let p = tokio::spawn(perception::run(
-        PerceiveArgs {
-            common: common.clone(),
-            obstacle_rate_hz: perception::PerceiveParams::default().obstacle_rate_hz,
-            source: perception::SourceKind::Scenario,
-            bvh: None,
-            speed: None,
-            start_s: None,
-            no_loop: false,
-            udp: None,
-            stdin: false,
-            camera: None,
-            camera_python: None,
-            frames: None,
-            fps: None,
-            loop_frames: false,
-            webcam: None,
-            kinect: None,
-            calibration: None,
-            image_rate_hz: 5.0,
-        },
-        perceive_bus.clone(),
-        end.clone(),
-    ));
+    let p = tokio::spawn(perception::run(common.clone(), PerceiveConfig::default(), perceive_bus.clone(), end.clone()));
     let mut needed = vec!["control", "perceive"];
     let v = match bridge {
         Some((s, b)) => {
@@ -148,7 +127,7 @@ pub async fn run(
         }
     };
     let result = match wait_alive(&sim_bus, &needed, READY_TIMEOUT, gone).await {
-        Ok(()) => simulator::run(SimArgs { common, ..args }, sim_bus.clone(), end, board).await.context("simulator"),
+        Ok(()) => simulator::run(common, sim, sim_bus.clone(), end, board).await.context("simulator"),
         Err(e) => Err(e),
     };
     let _ = end_tx.send(true);

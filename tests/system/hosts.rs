@@ -10,7 +10,7 @@
 use crate::common;
 use crate::common::alone;
 use crate::common::cell::{
-    answered, bench_loop, client_of, count, first_after, hold_times, now_day_s, start_services, strs, times, wait_end,
+    answered, bench_loop, client_of, first_after, hold_times, now_day_s, resume_times, start_services, strs, wait_end,
     watched,
 };
 use crate::common::netns::{Lan, ready};
@@ -151,9 +151,11 @@ fn a_cut_link_and_a_killed_controller_hold_the_arm_and_the_loop_resumes() {
     let holds = hold_times(&log);
     assert!(holds.iter().any(|&t| (1.5..3.5).contains(&t)), "no hold during the cut: {holds:?}\n{log}");
     assert!(holds.iter().any(|&t| (3.5..6.5).contains(&t)), "no hold for the killed controller: {holds:?}\n{log}");
-    assert!(count(&log, "commands back: resuming") >= count(&log, "holding the arm"), "{log}");
+    // Every hold is released: the arm moves again after the last one.
+    let resumed = resume_times(&log);
+    let last_hold = holds.last().copied().unwrap_or(0.0);
+    assert!(resumed.iter().any(|&t| t > last_hold), "held at {last_hold} s to the end: {resumed:?}\n{log}");
     // The restarted controller (about 0.5 s after the kill) answers within 1 s of its start.
-    let resumed = times(&log, "commands back: resuming");
     let killed_at = holds.iter().copied().find(|&t| (3.5..6.5).contains(&t)).unwrap();
     assert!(
         resumed.iter().any(|&t| t > killed_at && t < killed_at + 1.6),
@@ -251,7 +253,7 @@ fn killed_perception_and_router_come_back_and_the_loop_resumes() {
     // Router gone: every link is; the arm is held, and the loop resumes once the router is
     // back (the clients retry at most every second).
     let holds = hold_times(&log);
-    let resumed = times(&log, "commands back: resuming");
+    let resumed = resume_times(&log);
     let router_hold = holds.iter().copied().find(|&t| (4.0..6.5).contains(&t));
     let router_hold = router_hold.unwrap_or_else(|| panic!("no hold when the router died: {holds:?}\n{log}"));
     let back = resumed.iter().copied().find(|&t| t > router_hold);

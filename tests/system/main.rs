@@ -23,6 +23,7 @@ mod hosts_network;
 mod hosts_secure;
 mod imitation;
 mod model_cli;
+mod perception_core;
 mod python_client;
 mod record_kill;
 mod record_replay;

@@ -89,7 +89,8 @@ fn a_killed_recorder_loses_at_most_its_open_chunk_and_sigterm_loses_nothing() {
             (Some(first), Some(last)) => {
                 let (lo, hi) = (first.log_time_ns, last.log_time_ns);
                 let expected = ref_times.iter().filter(|&&t| t >= lo && t <= hi).count();
-                (got.messages.len(), expected, (killed_ns - hi) as f64 * 1e-9)
+                // A message logged after the kill was sent (before it took) lost nothing.
+                (got.messages.len(), expected, killed_ns.saturating_sub(hi) as f64 * 1e-9)
             }
             _ => (0, 0, *after_s),
         };

@@ -183,10 +183,19 @@ fn stdin_lines_too_long_or_broken_are_refused_and_the_service_goes_on() {
         let huge = format!("{{\"joints\": {{}}, \"source\": \"{}\"}}\n", "x".repeat(200_000));
         stdin.write_all(huge.as_bytes()).unwrap();
         stdin.write_all(b"\xff\xfe not utf-8\n").unwrap();
-        stdin.write_all(format!("{}\n", line(0.5)).as_bytes()).unwrap();
-        stdin.flush().unwrap();
-        let sk = skeletons.next_timeout(Duration::from_secs(10)).await.expect("the good line after the bad ones");
-        assert_eq!(sk.person_id, 3);
+        // The good line, again until its skeleton arrives: the subscription just declared
+        // may not have reached perception's publisher yet (a sample published before is
+        // routed to nobody; a CI run lost the first so).
+        let mut sk = None;
+        for _ in 0..20 {
+            stdin.write_all(format!("{}\n", line(0.5)).as_bytes()).unwrap();
+            stdin.flush().unwrap();
+            sk = skeletons.next_timeout(Duration::from_millis(500)).await;
+            if sk.is_some() {
+                break;
+            }
+        }
+        assert_eq!(sk.expect("the good line after the bad ones").person_id, 3);
     });
     drop(stdin);
     interrupt(&mut p, Duration::from_secs(10));

@@ -89,7 +89,7 @@ fn recorded_frames_with_bad_files_drive_the_cell_and_their_end_stops_the_task() 
     let s = scenario::catalog::load(name).unwrap();
     let setup = scenario::build(&s).unwrap();
     let cam = perception::CameraCell::of(s.camera.as_ref().unwrap(), &setup.models).unwrap();
-    let truth = perception::ScenarioSource::of(&s, &setup).unwrap().script(0.0);
+    let truth = perception::Scene::of(&s, &setup).unwrap().script(0.0);
     let perception::Frame::Color(img) = cam.render(&truth) else { panic!("a colour camera") };
     for k in 0..40 {
         match k {

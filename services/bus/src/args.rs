@@ -25,8 +25,15 @@ impl Mode {
     }
 }
 
-/// The bus flags every service takes.
-#[derive(Debug, Clone, Default, clap::Args)]
+/// The cell a service joins unless told (`--cell`): every key is `veer/lab/…`.
+pub const DEFAULT_CELL: &str = "lab";
+
+/// The scenario a service runs unless told (`--scenario`): the dual-arm imitation of the
+/// paper's section 6.2, the cell with the most to see.
+pub const DEFAULT_SCENARIO: &str = "dual-lwr-imitation";
+
+/// The bus flags every service takes; [`BusArgs::default`] is what no flag gives.
+#[derive(Debug, Clone, clap::Args)]
 pub struct BusArgs {
     /// Zenoh JSON5 configuration file; the flags below override what it sets.
     #[arg(long, value_name = "FILE")]
@@ -42,12 +49,26 @@ pub struct BusArgs {
     #[arg(long, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// Cell name: every key is `veer/<cell>/…`.
-    #[arg(long, default_value = "lab")]
+    #[arg(long, default_value = DEFAULT_CELL)]
     pub cell: String,
     /// Find peers by UDP multicast scouting (off by default: a lab network is not a
     /// laptop's loopback; give --connect/--listen instead).
     #[arg(long)]
     pub scouting: bool,
+}
+
+impl Default for BusArgs {
+    /// No configuration file, Zenoh's mode, no endpoints, [`DEFAULT_CELL`], no scouting.
+    fn default() -> Self {
+        Self {
+            zenoh_config: None,
+            mode: None,
+            connect: Vec::new(),
+            listen: Vec::new(),
+            cell: DEFAULT_CELL.to_string(),
+            scouting: false,
+        }
+    }
 }
 
 impl BusArgs {
@@ -162,7 +183,7 @@ mod tests {
 pub struct ServiceArgs {
     /// Scenario (built-in name or .toml file) that defines the cell, the obstacles, the
     /// tasks and the controller parameters.
-    #[arg(long, default_value = "dual-lwr-imitation")]
+    #[arg(long, default_value = DEFAULT_SCENARIO)]
     pub scenario: String,
     /// Lockstep: the simulator waits for the command answering each state (deterministic).
     #[arg(long)]
@@ -170,4 +191,11 @@ pub struct ServiceArgs {
     /// The bus flags.
     #[command(flatten)]
     pub bus: BusArgs,
+}
+
+impl ServiceArgs {
+    /// Scenario `scenario` on the default bus, in real time.
+    pub fn of(scenario: &str) -> Self {
+        Self { scenario: scenario.to_string(), lockstep: false, bus: BusArgs::default() }
+    }
 }

@@ -21,7 +21,7 @@ mod session;
 pub mod stop;
 mod throttle;
 
-pub use args::{BusArgs, LEASE_MS, Mode, ServiceArgs, zenoh_config_from_json5};
+pub use args::{BusArgs, DEFAULT_CELL, DEFAULT_SCENARIO, LEASE_MS, Mode, ServiceArgs, zenoh_config_from_json5};
 pub use batch::{Batcher, WATCH_PERIOD};
 pub use params::{apply_change, latest, serve_params};
 pub use pubsub::{Drops, Handler, Pub, Sub};

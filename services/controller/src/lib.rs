@@ -9,4 +9,4 @@ pub mod core;
 pub mod run;
 
 pub use crate::core::{ControlCore, CoreError, cores};
-pub use run::{ControlArgs, run};
+pub use run::{ControlArgs, ControlConfig, run};

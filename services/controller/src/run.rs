@@ -19,7 +19,7 @@ use protocol::{ArmCommand, ArmState, ControllerStatus, ObstacleSet, TaskTargetMs
 
 use crate::ControlCore;
 
-/// `veer control`.
+/// `veer control`: the flags, mapped onto a [`ControlConfig`] by [`ControlArgs::config`].
 #[derive(Debug, Clone, Args)]
 pub struct ControlArgs {
     /// The flags every scenario-driven service takes.
@@ -31,11 +31,33 @@ pub struct ControlArgs {
     pub max_perception_age_ms: Option<f64>,
 }
 
+impl ControlArgs {
+    /// The configuration these flags give.
+    pub fn config(&self) -> ControlConfig {
+        ControlConfig { max_perception_age_ms: self.max_perception_age_ms }
+    }
+}
+
+/// What the controller service runs with besides its scenario (whose `[controller]`
+/// parameters it takes); `Default` is `veer control` without flags.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ControlConfig {
+    /// Oldest perception data (ms, message time) before the task stops. Default `None`: the
+    /// scenario's `max_perception_age_s`.
+    pub max_perception_age_ms: Option<f64>,
+}
+
 /// The controller service: one core per arm of the scenario's cell; each arm's figures go
 /// to `board` (the live console's, [`panel`]).
-pub async fn run(args: ControlArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) -> anyhow::Result<()> {
-    let mut s = scenario::catalog::load(&args.common.scenario)?;
-    if let Some(ms) = args.max_perception_age_ms {
+pub async fn run(
+    common: ServiceArgs,
+    config: ControlConfig,
+    bus: Bus,
+    stop: Stop,
+    board: Arc<panel::Board>,
+) -> anyhow::Result<()> {
+    let mut s = scenario::catalog::load(&common.scenario)?;
+    if let Some(ms) = config.max_perception_age_ms {
         s.controller.max_perception_age_s = ms / 1e3;
     }
     // A cell holds the safety floor: no value that switches avoidance off, from the scenario
@@ -56,7 +78,7 @@ pub async fn run(args: ControlArgs, bus: Bus, stop: Stop, board: Arc<panel::Boar
         lp.figures.slot = Some((board.arm(&names[a]), s.control_rate_hz));
         loops.push(lp);
     }
-    let lockstep = args.common.lockstep;
+    let lockstep = common.lockstep;
     let mut tasks = Vec::new();
     let mut handlers = Vec::new();
     for mut lp in loops {

@@ -1,11 +1,15 @@
-//! The flags of `veer perceive` and their checks.
+//! The flags of `veer perceive`, checked and mapped onto a [`PerceiveConfig`]
+//! ([`PerceiveArgs::config`]): a flag that belongs to another is said so before anything is
+//! opened. What the configuration opens (files, devices, the sidecar) is `setup`'s.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use bus::ServiceArgs;
 use clap::{Args, ValueEnum};
+
+use crate::params::{FramesFrom, PerceiveConfig, PersonSource};
 
 /// Where the person's skeletons come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -29,7 +33,7 @@ pub struct PerceiveArgs {
     pub common: ServiceArgs,
     /// Obstacle (and skeleton) publication rate in real time (Hz); targets follow every
     /// state.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = PerceiveConfig::DEFAULT.obstacle_rate_hz)]
     pub obstacle_rate_hz: f64,
     /// Where the person comes from.
     #[arg(long, value_enum, default_value = "scenario")]
@@ -89,122 +93,79 @@ pub struct PerceiveArgs {
     pub calibration: Option<PathBuf>,
     /// Publish the obstacle camera's frames (for the viewer and recordings) at most this
     /// often (Hz of cell time; 0: never). What the pipeline found goes with every frame.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = PerceiveConfig::DEFAULT.image_rate_hz)]
     pub image_rate_hz: f64,
 }
 
-/// The obstacle camera of `--frames`, `--webcam`, `--kinect` and `--calibration`, set up
-/// on the scenario's.
-pub(crate) fn camera_flags(
-    args: &PerceiveArgs,
-    s: &scenario::Scenario,
-    source: &mut crate::ScenarioSource,
-) -> anyhow::Result<()> {
-    let folder = args.frames.as_ref().filter(|p| !is_mcap(p));
-    if folder.is_none() && args.fps.is_some() {
-        return Err(anyhow!("--fps belongs to --frames DIR (a recording's frames keep their times)"));
-    }
-    if args.frames.is_none() && args.loop_frames {
-        return Err(anyhow!("--loop-frames belongs to --frames"));
-    }
-    let feeds = [args.frames.is_some(), args.webcam.is_some(), args.kinect.is_some()];
-    if feeds.iter().filter(|&&f| f).count() > 1 {
-        return Err(anyhow!("--frames, --webcam and --kinect are three cameras: give one"));
-    }
-    if !feeds.contains(&true) && args.calibration.is_none() {
-        return Ok(());
-    }
-    let Some(cam) = source.camera() else {
-        return Err(anyhow!(
-            "--frames, --webcam, --kinect and --calibration need a scenario with a [camera] (its pipeline); {} has none",
-            s.name
-        ));
-    };
-    if let Some(path) = &args.calibration {
-        let cal = vision::Calibration::load(path).with_context(|| format!("--calibration {}", path.display()))?;
-        cam.set_calibration(cal).map_err(|e| anyhow!("--calibration {}: {e}", path.display()))?;
-    }
-    if let Some(path) = &args.frames {
-        if is_mcap(path) {
-            let frames = crate::frames::RecordedFrames::open(path, args.loop_frames).map_err(|e| anyhow!(e))?;
-            tracing::info!(file = %path.display(), frames = frames.len(), topic = frames.topic(), "obstacle camera plays a recording");
-            cam.play_recording(frames);
-        } else {
-            let rate = s.camera.as_ref().map_or(30.0, |c| c.rate_hz);
-            let frames = crate::frames::FolderFrames::open(path, args.fps.unwrap_or(rate), args.loop_frames)
-                .map_err(|e| anyhow!(e))?;
-            tracing::info!(dir = %path.display(), frames = frames.len(), fps = frames.fps(), "obstacle camera plays recorded frames");
-            cam.play_folder(frames);
+impl PerceiveArgs {
+    /// The configuration these flags give, or the flag that belongs to another (`--speed`
+    /// without `--source bvh`, two cameras, a webcam without its calibration, …).
+    pub fn config(&self) -> anyhow::Result<PerceiveConfig> {
+        let bvh_flags = self.bvh.is_some() || self.speed.is_some() || self.start_s.is_some() || self.no_loop;
+        if bvh_flags && self.source != SourceKind::Bvh {
+            return Err(anyhow!("--bvh, --speed, --start-s and --no-loop belong to --source bvh"));
         }
-    }
-    if let Some(device) = &args.webcam {
-        if cam.kind() != scenario::camera::CameraKind::Table {
-            return Err(anyhow!("--webcam is a table (colour) camera; {}'s [camera] is a depth camera", s.name));
+        if (self.udp.is_some() || self.stdin) && self.source != SourceKind::SkeletonJson {
+            return Err(anyhow!("--udp and --stdin belong to --source skeleton-json"));
         }
-        if args.calibration.is_none() {
+        if (self.camera.is_some() || self.camera_python.is_some()) && self.source != SourceKind::Camera {
+            return Err(anyhow!("--camera and --camera-python belong to --source camera"));
+        }
+        let person = match self.source {
+            SourceKind::Scenario => PersonSource::Scenario,
+            SourceKind::Bvh => PersonSource::Bvh {
+                path: self.bvh.clone().ok_or_else(|| anyhow!("--source bvh needs --bvh FILE"))?,
+                speed: self.speed,
+                start_s: self.start_s,
+                once: self.no_loop,
+            },
+            SourceKind::SkeletonJson => match (self.udp, self.stdin) {
+                (Some(a), false) => PersonSource::Udp(a),
+                (None, true) => PersonSource::Stdin,
+                _ => return Err(anyhow!("--source skeleton-json needs one of --udp ADDR or --stdin")),
+            },
+            SourceKind::Camera => PersonSource::Camera {
+                source: self.camera.clone().ok_or_else(|| anyhow!("--source camera needs --camera SRC"))?,
+                python: self.camera_python.clone(),
+            },
+        };
+        let folder = self.frames.as_ref().filter(|p| !is_mcap(p));
+        if folder.is_none() && self.fps.is_some() {
+            return Err(anyhow!("--fps belongs to --frames DIR (a recording's frames keep their times)"));
+        }
+        if self.frames.is_none() && self.loop_frames {
+            return Err(anyhow!("--loop-frames belongs to --frames"));
+        }
+        let feeds = [self.frames.is_some(), self.webcam.is_some(), self.kinect.is_some()];
+        if feeds.iter().filter(|&&f| f).count() > 1 {
+            return Err(anyhow!("--frames, --webcam and --kinect are three cameras: give one"));
+        }
+        let frames = match (&self.frames, &self.webcam, self.kinect) {
+            (Some(path), ..) if is_mcap(path) => {
+                FramesFrom::Recording { path: path.clone(), looping: self.loop_frames }
+            }
+            (Some(dir), ..) => FramesFrom::Folder { dir: dir.clone(), fps: self.fps, looping: self.loop_frames },
+            (None, Some(device), _) => FramesFrom::Webcam(device.clone()),
+            (None, None, Some(n)) => FramesFrom::Kinect(n),
+            (None, None, None) => FramesFrom::Scenario,
+        };
+        if let (FramesFrom::Webcam(device), None) = (&frames, &self.calibration) {
             return Err(anyhow!(
                 "--webcam {} needs --calibration FILE: where the table is in its image (veer calibrate)",
                 device.display()
             ));
         }
-        cam.play_live(open_webcam(device)?);
+        Ok(PerceiveConfig {
+            obstacle_rate_hz: self.obstacle_rate_hz,
+            image_rate_hz: self.image_rate_hz,
+            person,
+            frames,
+            calibration: self.calibration.clone(),
+        })
     }
-    if let Some(n) = args.kinect {
-        if cam.kind() != scenario::camera::CameraKind::Depth {
-            return Err(anyhow!("--kinect is a depth camera; {}'s [camera] is a table (colour) camera", s.name));
-        }
-        cam.play_live(open_kinect(n)?);
-    }
-    Ok(())
 }
 
 /// Whether `--frames` names a recording (a file) rather than a folder.
 fn is_mcap(path: &std::path::Path) -> bool {
     path.is_file() || path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
-}
-
-#[cfg(feature = "webcam")]
-fn open_webcam(device: &std::path::Path) -> anyhow::Result<crate::live::LiveFrames> {
-    crate::live::webcam(device).map_err(|e| anyhow!("--webcam: {e}"))
-}
-
-#[cfg(not(feature = "webcam"))]
-fn open_webcam(device: &std::path::Path) -> anyhow::Result<crate::live::LiveFrames> {
-    Err(anyhow!(
-        "--webcam {}: this veer was built without webcams: cargo build --release --features webcam",
-        device.display()
-    ))
-}
-
-#[cfg(feature = "kinect")]
-fn open_kinect(n: u32) -> anyhow::Result<crate::live::LiveFrames> {
-    crate::live::kinect(n).map_err(|e| anyhow!("--kinect {n}: {e}"))
-}
-
-#[cfg(not(feature = "kinect"))]
-fn open_kinect(n: u32) -> anyhow::Result<crate::live::LiveFrames> {
-    Err(anyhow!(
-        "--kinect {n}: this veer was built without the Kinect: install libfreenect-dev, then cargo build --release --features kinect"
-    ))
-}
-
-/// `--speed` etc. without `--source bvh` are mistakes, said so.
-pub(crate) fn check_flags(args: &PerceiveArgs) -> anyhow::Result<()> {
-    let bvh_flags = args.bvh.is_some() || args.speed.is_some() || args.start_s.is_some() || args.no_loop;
-    if bvh_flags && args.source != SourceKind::Bvh {
-        return Err(anyhow!("--bvh, --speed, --start-s and --no-loop belong to --source bvh"));
-    }
-    if (args.udp.is_some() || args.stdin) && args.source != SourceKind::SkeletonJson {
-        return Err(anyhow!("--udp and --stdin belong to --source skeleton-json"));
-    }
-    if (args.camera.is_some() || args.camera_python.is_some()) && args.source != SourceKind::Camera {
-        return Err(anyhow!("--camera and --camera-python belong to --source camera"));
-    }
-    Ok(())
-}
-
-/// The capture of `--source bvh`, read with context.
-pub(crate) fn read_bvh(path: &std::path::Path) -> anyhow::Result<human::Bvh> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("--bvh {}", path.display()))?;
-    human::Bvh::parse(&text).with_context(|| format!("--bvh {}", path.display()))
 }

@@ -1,7 +1,11 @@
-//! Obstacles through a camera: the pipelines of [`vision`] fed by frames — rendered from the
-//! scenario's scripted obstacles and the arms (a scenario's `[camera]`), or recorded or live
-//! frames — with the robot's capsules at its latest state for the self-filter and the
-//! occlusion. Pure: frames and states in, an [`ObstacleSet`] out.
+//! Obstacles through a camera: the pipelines of [`vision`] fed by frames from a
+//! [`FrameSource`] — rendered from the scenario's scripted obstacles and the arms
+//! ([`Renderer`], a scenario's `[camera]`), a folder, a recording or a device — with the
+//! robot's capsules at its latest state for the self-filter and the occlusion. Pure: frames
+//! and states in, an [`ObstacleSet`] out. The camera's jobs by noun: the source brings
+//! frames, the renderer draws them, the pipeline finds the obstacles, [`camera_view`] the
+//! detections and the image; this cell keeps the schedule (which frame is due when: a frame
+//! at each multiple of 1/rate of cell time), the counts and the newest obstacles.
 //!
 //! Between frames the last frame's obstacles are reported with that frame's stamp, so the
 //! controller's stale-perception rule sees a camera that stops (a device gone, a file at
@@ -9,19 +13,18 @@
 //! without a reading, out of order) is dropped and counted; the last obstacles stay, and
 //! age.
 
-use nalgebra::{Rotation3, UnitQuaternion, Vector3};
-use protocol::{CameraDetections, CameraImage, ObstacleMsg, ObstacleSet, ShapeMsg};
-use scenario::camera::{CameraKind, CameraSpec, RenderSpec};
+use protocol::{CameraDetections, CameraImage, ObstacleMsg, ObstacleSet};
+use scenario::camera::{CameraKind, CameraSpec};
 use sim::distance::ArmGeometry;
 use sim::{ArmData, ArmModel};
-use vision::render::{DepthScene, Disc, Solid, TableScene, render_depth, render_table};
 use vision::{Calibration, Camera, Capsule, DepthPipeline, TablePipeline};
 
 use crate::camera_view;
+use crate::frame_source::{FrameSource, Sight};
 pub use crate::frames::Frame;
-use crate::frames::{Due, FolderFrames, FrameKind, RecordedFrames};
+use crate::frames::{FolderFrames, FrameKind, RecordedFrames};
 use crate::live::LiveFrames;
-use crate::scenario_source::ns;
+use crate::render::Renderer;
 
 /// The pipeline behind a camera.
 #[derive(Debug, Clone)]
@@ -31,19 +34,6 @@ enum Pipeline {
     Depth(DepthPipeline),
 }
 
-/// Where the camera's frames come from.
-#[derive(Debug)]
-enum Feed {
-    /// Rendered from the script and the arms.
-    Sim,
-    /// Files of a folder.
-    Folder(FolderFrames),
-    /// The frames of a recording.
-    Recorded(RecordedFrames),
-    /// A device.
-    Live(LiveFrames),
-}
-
 #[derive(Debug, Clone)]
 struct Arm {
     model: ArmModel,
@@ -51,18 +41,74 @@ struct Arm {
     geometry: ArmGeometry,
 }
 
+/// The robot a camera must not take for an obstacle: its arms at their latest states, as
+/// capsules (the depth pipeline's self-filter, the occluders of a rendered scene).
+#[derive(Debug, Clone)]
+struct Robot {
+    arms: Vec<Arm>,
+    /// Whether each arm's state was given yet (no frame is taken before: the self-filter
+    /// would not know where that arm is).
+    seen: Vec<bool>,
+    capsules: Vec<Capsule>,
+}
+
+impl Robot {
+    /// The arms of `models`, at zero until their states come.
+    fn of(models: &[ArmModel]) -> Self {
+        let arms: Vec<Arm> = models
+            .iter()
+            .map(|m| {
+                let mut data = ArmData::new(m);
+                m.forward_kinematics(&mut data, &vec![0.0; m.dof()]);
+                let mut geometry = ArmGeometry::new(m);
+                geometry.update(&data);
+                Arm { model: m.clone(), data, geometry }
+            })
+            .collect();
+        let mut robot = Self { seen: vec![false; arms.len()], arms, capsules: Vec::new() };
+        robot.update_capsules();
+        robot
+    }
+
+    /// Arm `arm` at `q_rad` (states of other lengths, or not finite, are ignored: the
+    /// controller refuses them).
+    fn set_state(&mut self, arm: usize, q_rad: &[f64]) {
+        if let Some(a) = self.arms.get_mut(arm)
+            && q_rad.len() == a.model.dof()
+            && q_rad.iter().all(|x| x.is_finite())
+        {
+            a.model.forward_kinematics(&mut a.data, q_rad);
+            a.geometry.update(&a.data);
+            self.seen[arm] = true;
+            self.update_capsules();
+        }
+    }
+
+    fn update_capsules(&mut self) {
+        self.capsules.clear();
+        for a in &self.arms {
+            for &(_, p, q, r) in a.geometry.capsules() {
+                self.capsules.push(Capsule { a_m: p, b_m: q, radius_m: r });
+            }
+        }
+    }
+
+    /// Whether every arm's state came.
+    fn all_seen(&self) -> bool {
+        !self.seen.contains(&false)
+    }
+}
+
 /// A camera and its pipeline, with the robot it must not take for an obstacle.
 #[derive(Debug)]
 pub struct CameraCell {
     spec: CameraSpec,
     pipeline: Pipeline,
-    feed: Feed,
-    arms: Vec<Arm>,
-    /// Whether each arm's state was given yet (no frame is taken before: the self-filter
-    /// would not know where that arm is).
-    arms_seen: Vec<bool>,
-    capsules: Vec<Capsule>,
-    class_rgb: Vec<[u8; 3]>,
+    /// The simulated camera (the frames of a scenario's `[camera]`, and [`Self::render`]).
+    renderer: Renderer,
+    /// Where the frames come from: the renderer, a folder, a recording, a device.
+    source: Box<dyn FrameSource>,
+    robot: Robot,
     class_names: Vec<String>,
     next_frame: u64,
     frames: u64,
@@ -72,29 +118,6 @@ pub struct CameraCell {
     last: ObstacleSet,
     last_frame: Option<Frame>,
     view: CameraDetections,
-}
-
-/// The RGB of a class's hue range, fully saturated and fairly bright.
-fn class_rgb(c: &vision::ColorClass) -> [u8; 3] {
-    let [h0, h1] = c.hue_deg;
-    let h = if h0 <= h1 { (h0 + h1) / 2.0 } else { ((h0 + h1 + 360.0) / 2.0) % 360.0 };
-    let (s, v) = (0.85, 0.85);
-    let c = v * s;
-    let x = c * (1.0 - ((h / 60.0) % 2.0 - 1.0).abs());
-    let (r, g, b) = match (h / 60.0) as u32 {
-        0 => (c, x, 0.0),
-        1 => (x, c, 0.0),
-        2 => (0.0, c, x),
-        3 => (0.0, x, c),
-        4 => (x, 0.0, c),
-        _ => (c, 0.0, x),
-    };
-    let m = v - c;
-    [r, g, b].map(|u| ((u + m) * 255.0).round() as u8)
-}
-
-fn rotation(q: &[f64; 4]) -> Rotation3<f64> {
-    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])).to_rotation_matrix()
 }
 
 impl CameraCell {
@@ -119,31 +142,19 @@ impl CameraCell {
     }
 
     fn with(spec: CameraSpec, pipeline: Pipeline, models: &[ArmModel]) -> Result<Self, String> {
-        let arms: Vec<Arm> = models
-            .iter()
-            .map(|m| {
-                let mut data = ArmData::new(m);
-                m.forward_kinematics(&mut data, &vec![0.0; m.dof()]);
-                let mut geometry = ArmGeometry::new(m);
-                geometry.update(&data);
-                Arm { model: m.clone(), data, geometry }
-            })
-            .collect();
-        let class_rgb = spec.table.classes.iter().map(class_rgb).collect();
         let class_names = spec.table.classes.iter().map(|c| c.name.clone()).collect();
         let source = match spec.kind {
             CameraKind::Table => "camera-table",
             CameraKind::Depth => "camera-depth",
         };
-        let mut cell = Self {
+        let renderer = Renderer::of(&spec);
+        Ok(Self {
+            source: Box::new(renderer.clone()),
+            renderer,
             spec,
             pipeline,
-            feed: Feed::Sim,
-            arms_seen: vec![false; arms.len()],
-            arms,
-            capsules: Vec::new(),
+            robot: Robot::of(models),
             class_names,
-            class_rgb,
             next_frame: 0,
             frames: 0,
             dropped: 0,
@@ -152,25 +163,30 @@ impl CameraCell {
             last: ObstacleSet::new(0, source, Vec::new()),
             last_frame: None,
             view: camera_view::empty(source),
-        };
-        cell.update_capsules();
-        Ok(cell)
+        })
+    }
+
+    /// Take the frames from `source` instead of rendering them (at its rate, if it sets one).
+    pub fn play(&mut self, source: Box<dyn FrameSource>) {
+        if let Some(fps) = source.fps() {
+            self.spec.rate_hz = fps;
+        }
+        self.source = source;
     }
 
     /// Take the frames from a folder instead of rendering them (at the folder's rate).
     pub fn play_folder(&mut self, frames: FolderFrames) {
-        self.spec.rate_hz = frames.fps();
-        self.feed = Feed::Folder(frames);
+        self.play(Box::new(frames));
     }
 
     /// Take the frames of a recording instead of rendering them (at their recorded times).
     pub fn play_recording(&mut self, frames: RecordedFrames) {
-        self.feed = Feed::Recorded(frames);
+        self.play(Box::new(frames));
     }
 
     /// Take the frames of a live device (the newest at each observation).
     pub fn play_live(&mut self, frames: LiveFrames) {
-        self.feed = Feed::Live(frames);
+        self.play(Box::new(frames));
     }
 
     /// A table camera's calibration replaced (a real camera over the table).
@@ -185,24 +201,7 @@ impl CameraCell {
     /// The latest joint positions of arm `arm` (states of other lengths are ignored: the
     /// controller refuses them).
     pub fn set_state(&mut self, arm: usize, q_rad: &[f64]) {
-        if let Some(a) = self.arms.get_mut(arm)
-            && q_rad.len() == a.model.dof()
-            && q_rad.iter().all(|x| x.is_finite())
-        {
-            a.model.forward_kinematics(&mut a.data, q_rad);
-            a.geometry.update(&a.data);
-            self.arms_seen[arm] = true;
-            self.update_capsules();
-        }
-    }
-
-    fn update_capsules(&mut self) {
-        self.capsules.clear();
-        for a in &self.arms {
-            for &(_, p, q, r) in a.geometry.capsules() {
-                self.capsules.push(Capsule { a_m: p, b_m: q, radius_m: r });
-            }
-        }
+        self.robot.set_state(arm, q_rad);
     }
 
     /// Frames used, frames dropped, and why the last was dropped.
@@ -226,52 +225,21 @@ impl CameraCell {
     /// pipeline on it. Returns the obstacles perceived. No frame is taken before every
     /// arm's state is known ([`Self::set_state`]).
     pub fn observe(&mut self, t_s: f64, truth: &[ObstacleMsg]) -> &ObstacleSet {
-        if self.arms_seen.contains(&false) {
+        if !self.robot.all_seen() {
             return &self.last;
         }
         let kind = if self.spec.kind == CameraKind::Table { FrameKind::Color } else { FrameKind::Depth };
-        // The feed is taken out while the frame goes through the pipeline (which needs the
-        // cell), and put back.
-        let mut feed = std::mem::replace(&mut self.feed, Feed::Sim);
-        match &mut feed {
-            Feed::Sim if self.due(t_s) => {
-                let frame = self.render(truth);
-                self.on_frame(&frame, ns(t_s));
-            }
-            Feed::Folder(f) if self.due(t_s) => match f.index_at(t_s) {
-                Some(i) => match f.read(i, kind) {
-                    Ok(frame) => self.on_frame(&frame, ns(t_s)),
-                    Err(e) => self.drop_frame(t_s, e),
-                },
-                // After the last frame: nothing new, the obstacles age.
-                None => self.end(format!("the last of the folder's {} frames was shown", f.len())),
-            },
-            Feed::Sim | Feed::Folder(_) => {}
-            Feed::Recorded(r) => match r.take(t_s) {
-                Due::Frame(at_s, img) => {
-                    let what = format!("frame of {:.3} s", at_s);
-                    match crate::frames::of_image(&what, img, kind) {
-                        Ok(frame) => self.on_frame(&frame, ns(at_s)),
-                        Err(e) => self.drop_frame(t_s, e),
-                    }
-                }
-                Due::Nothing => {}
-                Due::Ended => self.end(format!("the last of the recording's {} frames was shown", r.len())),
-            },
-            Feed::Live(l) => {
-                let polled = l.poll();
-                for why in polled.lost {
-                    self.drop_frame(t_s, why);
-                }
-                if let Some(frame) = polled.frame {
-                    self.on_frame(&frame, ns(t_s));
-                }
-                if let Some(why) = polled.ended {
-                    self.end(why);
-                }
-            }
+        let sight = Sight { t_s, due: self.due(t_s), index: self.next_frame, kind, truth, robot: &self.robot.capsules };
+        let polled = self.source.poll(&sight);
+        for why in polled.lost {
+            self.drop_frame(t_s, why);
         }
-        self.feed = feed;
+        if let Some((frame, stamp_ns)) = polled.frame {
+            self.on_frame(&frame, stamp_ns);
+        }
+        if let Some(why) = polled.ended {
+            self.end(why);
+        }
         &self.last
     }
 
@@ -297,41 +265,7 @@ impl CameraCell {
 
     /// The frame the simulated camera takes of `truth` now.
     pub fn render(&self, truth: &[ObstacleMsg]) -> Frame {
-        let r: &RenderSpec = &self.spec.render;
-        let seed = r.seed.wrapping_add(self.next_frame);
-        match self.spec.kind {
-            CameraKind::Table => {
-                let mut scene = TableScene::new(self.spec.table_z_m);
-                scene.effects = vision::Effects {
-                    noise_sigma: r.noise_sigma,
-                    blur_sigma_px: r.blur_sigma_px,
-                    lighting_falloff: r.lighting_falloff,
-                    seed,
-                };
-                for (i, o) in truth.iter().enumerate() {
-                    let radius_m = match &o.shape {
-                        ShapeMsg::Sphere { radius_m } | ShapeMsg::Capsule { radius_m, .. } => *radius_m,
-                        ShapeMsg::Box { half_extents_m } => half_extents_m[0].max(half_extents_m[1]),
-                        ShapeMsg::Hull { points_m } => points_m.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max),
-                    };
-                    let rgb = self.class_rgb.get(i % self.class_rgb.len().max(1)).copied().unwrap_or([200, 30, 30]);
-                    scene.discs.push(Disc { center_m: [o.position_m[0], o.position_m[1]], radius_m, rgb });
-                }
-                scene.occluders = self.capsules.clone();
-                Frame::Color(render_table(&self.spec.camera, &scene))
-            }
-            CameraKind::Depth => {
-                let solids = truth.iter().map(solid).collect();
-                let scene = DepthScene {
-                    solids,
-                    robot: self.capsules.clone(),
-                    floor_z_m: r.floor_z_m,
-                    noise_mm_at_1m: r.noise_mm_at_1m,
-                    seed,
-                };
-                Frame::Depth(render_depth(&self.spec.camera, &scene).0)
-            }
-        }
+        self.renderer.render(truth, &self.robot.capsules, self.next_frame)
     }
 
     /// A frame taken at `stamp_ns`: through the pipeline; a frame that cannot be used is
@@ -348,7 +282,7 @@ impl CameraCell {
                 }
                 Err(e) => Err(e.to_string()),
             },
-            (Pipeline::Depth(p), Frame::Depth(d)) => match p.process(d, stamp_ns, &self.capsules) {
+            (Pipeline::Depth(p), Frame::Depth(d)) => match p.process(d, stamp_ns, &self.robot.capsules) {
                 Ok(o) => {
                     (v.cloud_m, v.labels) = camera_view::of_depth(o);
                     Ok(o.obstacles.clone())
@@ -404,43 +338,6 @@ impl CameraCell {
 
     /// The robot's capsules now.
     pub fn capsules(&self) -> &[Capsule] {
-        &self.capsules
-    }
-}
-
-/// The solid a depth camera sees of an obstacle (a hull as its bounding box).
-fn solid(o: &ObstacleMsg) -> Solid {
-    let c = Vector3::from(o.position_m);
-    let r = rotation(&o.orientation_xyzw);
-    match &o.shape {
-        ShapeMsg::Sphere { radius_m } => Solid::Sphere { center_m: c, radius_m: *radius_m },
-        ShapeMsg::Capsule { half_length_m, radius_m } => {
-            let axis = r * Vector3::z() * *half_length_m;
-            Solid::Capsule(Capsule { a_m: c - axis, b_m: c + axis, radius_m: *radius_m })
-        }
-        ShapeMsg::Box { half_extents_m } => {
-            Solid::Box { center_m: c, half_extents_m: (*half_extents_m).into(), rotation: r }
-        }
-        ShapeMsg::Hull { points_m } => {
-            let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
-            for p in points_m {
-                lo = lo.inf(&Vector3::from(*p));
-                hi = hi.sup(&Vector3::from(*p));
-            }
-            Solid::Box { center_m: c + r * ((lo + hi) / 2.0), half_extents_m: (hi - lo) / 2.0, rotation: r }
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn class_colours_fall_in_their_classes() {
-        for c in vision::ColorClass::defaults() {
-            let (h, s, v) = vision::color::hsv(class_rgb(&c));
-            assert!(c.contains(h, s, v), "{} → {:?}", c.name, class_rgb(&c));
-        }
+        &self.robot.capsules
     }
 }

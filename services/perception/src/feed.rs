@@ -10,16 +10,13 @@ use std::net::{SocketAddr, UdpSocket};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::anyhow;
 use bus::{Stop, Throttled, stopped};
+use human::Placement;
 use human::json::{MAX_LINE_BYTES, parse_line};
-use human::{BvhPlayer, Placement, Playback};
 use protocol::Skeleton;
 
-use crate::HumanCell;
-use crate::args::{PerceiveArgs, SourceKind, check_flags, read_bvh};
 use crate::out::{PerceiveOut, lock};
-use crate::scenario_source::{ScenarioSource, ns};
+use crate::scene::ns;
 
 /// Where lines come from.
 #[derive(Debug, Clone)]
@@ -46,52 +43,6 @@ pub(crate) enum Feed {
     None,
     /// A tracker's lines, placed in the cell by the scenario's `[human] placement`.
     Lines(Lines, Placement),
-}
-
-/// Set the person's source up from the flags.
-pub(crate) fn choose(args: &PerceiveArgs, s: &scenario::Scenario, source: &mut ScenarioSource) -> anyhow::Result<Feed> {
-    check_flags(args)?;
-    let (playback, placement) = s.human.as_ref().map_or_else(Default::default, |h| (h.playback, h.placement));
-    if args.source != SourceKind::Scenario {
-        source.go_live(s.human.as_ref().and_then(|h| h.limbs));
-    }
-    match args.source {
-        SourceKind::Scenario => Ok(Feed::None),
-        SourceKind::Bvh => {
-            let path = args.bvh.as_ref().ok_or_else(|| anyhow!("--source bvh needs --bvh FILE"))?;
-            let playback = Playback {
-                speed: args.speed.unwrap_or(playback.speed),
-                start_s: args.start_s.unwrap_or(playback.start_s),
-                looping: playback.looping && !args.no_loop,
-            };
-            let player = BvhPlayer::new(read_bvh(path)?, playback, placement)
-                .map_err(|e| anyhow!("--bvh {}: {e}", path.display()))?;
-            person(source).set_player(Some(player));
-            Ok(Feed::None)
-        }
-        SourceKind::SkeletonJson => {
-            let lines = match (args.udp, args.stdin) {
-                (Some(a), false) => Lines::Udp(a),
-                (None, true) => Lines::Stdin,
-                _ => return Err(anyhow!("--source skeleton-json needs one of --udp ADDR or --stdin")),
-            };
-            person(source).set_player(None);
-            Ok(Feed::Lines(lines, placement))
-        }
-        SourceKind::Camera => {
-            let camera = args.camera.clone().ok_or_else(|| anyhow!("--source camera needs --camera SRC"))?;
-            let python = args.camera_python.clone().unwrap_or_else(|| {
-                std::env::var_os("VEER_CAMERA_PYTHON").map_or_else(|| "python3".into(), std::path::PathBuf::from)
-            });
-            person(source).set_player(None);
-            Ok(Feed::Lines(Lines::Camera { python, source: camera }, placement))
-        }
-    }
-}
-
-/// The source's person, made when the scenario had none.
-fn person(source: &mut ScenarioSource) -> &mut HumanCell {
-    source.human_or_insert()
 }
 
 /// Read `lines` on a thread until `stop`; each good line becomes a skeleton of the person
@@ -220,7 +171,7 @@ impl LineReader {
                 let source = frame.source.as_deref().unwrap_or("skeleton-json");
                 let sk = Skeleton::new(ns(t), source, frame.person, frame.joints);
                 out.publish_skeleton(&sk);
-                if let Some(h) = out.source.human() {
+                if let Some(h) = out.core.scene().human() {
                     h.observe(sk, t);
                 }
             }

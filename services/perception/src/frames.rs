@@ -18,6 +18,9 @@ use image::RgbImage;
 use protocol::{CameraImage, ImageEncoding, foxglove};
 use vision::DepthFrame;
 
+use crate::frame_source::{FrameSource, Polled, Sight};
+use crate::scene::ns;
+
 /// A frame from a camera.
 #[derive(Debug, Clone)]
 pub enum Frame {
@@ -97,6 +100,28 @@ impl FolderFrames {
             FrameKind::Color => vision::frame::decode_color(&name, &bytes).map(Frame::Color).map_err(|e| e.to_string()),
             FrameKind::Depth => vision::frame::decode_depth(&name, &bytes).map(Frame::Depth).map_err(|e| e.to_string()),
         }
+    }
+}
+
+/// The file of the frame due, read and decoded; after the last (not looping) the end.
+impl FrameSource for FolderFrames {
+    fn poll(&mut self, s: &Sight<'_>) -> Polled {
+        let mut out = Polled::default();
+        if !s.due {
+            return out;
+        }
+        match self.index_at(s.t_s) {
+            Some(i) => match self.read(i, s.kind) {
+                Ok(frame) => out.frame = Some((frame, ns(s.t_s))),
+                Err(e) => out.lost.push(e),
+            },
+            None => out.ended = Some(format!("the last of the folder's {} frames was shown", self.len())),
+        }
+        out
+    }
+
+    fn fps(&self) -> Option<f64> {
+        Some(self.fps)
     }
 }
 
@@ -213,6 +238,24 @@ impl RecordedFrames {
             Some(i) => Due::Frame(self.frames[i].0 + offset, &self.frames[i].1),
             None => Due::Nothing,
         }
+    }
+}
+
+/// The newest frame due by the observation, decoded, at its recorded time; after the last
+/// (not looping) the end.
+impl FrameSource for RecordedFrames {
+    fn poll(&mut self, s: &Sight<'_>) -> Polled {
+        let mut out = Polled::default();
+        let frames = self.len();
+        match self.take(s.t_s) {
+            Due::Frame(at_s, img) => match of_image(&format!("frame of {at_s:.3} s"), img, s.kind) {
+                Ok(frame) => out.frame = Some((frame, ns(at_s))),
+                Err(e) => out.lost.push(e),
+            },
+            Due::Nothing => {}
+            Due::Ended => out.ended = Some(format!("the last of the recording's {frames} frames was shown")),
+        }
+        out
     }
 }
 

@@ -8,7 +8,7 @@ use human::limbs::{LimbParams, limb_obstacles};
 use human::{BvhPlayer, ImitationParams, Imitator};
 use protocol::{ObstacleMsg, Skeleton, TargetKind, TaskTargetMsg};
 
-use crate::scenario_source::ns;
+use crate::scene::ns;
 
 /// The person, the imitating arms and the limbs.
 #[derive(Debug, Clone)]

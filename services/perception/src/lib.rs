@@ -1,25 +1,35 @@
 //! # perception — where obstacles and task targets come from
 //!
-//! Sources turn time into `protocol` messages: [`ScenarioSource`] replays a scenario's
-//! obstacles, task paths and person ([`HumanCell`]: skeletons, imitation targets, limbs);
-//! `feed` brings a live person (another capture, a tracker's JSON lines). [`run`] is the bus
-//! node (`veer perceive`); [`PerceiveParams`] its tunables.
+//! [`PerceptionCore`] is perception's pure core: the arms' states in, one state's messages
+//! out, in one order, for the service and the in-process cell alike. Its [`Scene`] holds
+//! what is perceived: a scenario's obstacles and task paths, the person ([`HumanCell`]:
+//! skeletons, imitation targets, limbs) and the camera ([`CameraCell`], its frames from a
+//! [`FrameSource`]: the [`Renderer`], a folder, a recording, a device). `feed` brings a live
+//! person (another capture, a tracker's JSON lines). [`run`] is the bus node (`veer
+//! perceive`); [`PerceiveParams`] its tunables.
 
 pub mod args;
 pub mod camera_cell;
 mod camera_view;
+pub mod core;
 mod feed;
+pub mod frame_source;
 pub mod frames;
 pub mod human_cell;
 pub mod live;
 mod out;
 pub mod params;
+pub mod render;
 pub mod run;
-pub mod scenario_source;
+pub mod scene;
+mod setup;
 
+pub use crate::core::{FrameDrops, FramesEnded, Outputs, PerceptionCore};
 pub use args::{PerceiveArgs, SourceKind};
 pub use camera_cell::{CameraCell, Frame};
+pub use frame_source::{FrameSource, Polled, Sight};
 pub use human_cell::HumanCell;
-pub use params::PerceiveParams;
+pub use params::{FramesFrom, PerceiveConfig, PerceiveParams, PersonSource};
+pub use render::Renderer;
 pub use run::run;
-pub use scenario_source::{NS_PER_S, ScenarioSource, ns, quaternion_xyzw};
+pub use scene::{NS_PER_S, Scene, ns, quaternion_xyzw};

@@ -14,7 +14,9 @@
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TryRecvError, TrySendError};
 use std::time::Duration;
 
+use crate::frame_source::{FrameSource, Polled, Sight};
 use crate::frames::Frame;
+use crate::scene::ns;
 
 /// Lost frames in a row after which a device counts as gone.
 pub const MAX_LOST_IN_A_ROW: u32 = 30;
@@ -72,17 +74,6 @@ impl Sink {
     }
 }
 
-/// What a live camera has at an observation.
-#[derive(Debug, Default)]
-pub struct Polled {
-    /// The newest frame (older ones it overtook were skipped).
-    pub frame: Option<Frame>,
-    /// Frames lost since the last poll, with their reasons.
-    pub lost: Vec<String>,
-    /// Why the capture ended, when it did (once).
-    pub ended: Option<String>,
-}
-
 /// A live camera: the receiving side of its capture thread.
 #[derive(Debug)]
 pub struct LiveFrames {
@@ -122,16 +113,19 @@ impl LiveFrames {
     pub fn name(&self) -> &str {
         &self.name
     }
+}
 
-    /// Everything the capture thread sent since the last poll.
-    pub fn poll(&mut self) -> Polled {
+/// Everything the capture thread sent since the last poll: the newest frame, stamped with
+/// the observation's time.
+impl FrameSource for LiveFrames {
+    fn poll(&mut self, sight: &Sight<'_>) -> Polled {
         let mut out = Polled::default();
         if self.ended {
             return out;
         }
         loop {
             match self.rx.try_recv() {
-                Ok(Event::Frame(f)) => out.frame = Some(f),
+                Ok(Event::Frame(f)) => out.frame = Some((f, ns(sight.t_s))),
                 Ok(Event::Lost(why)) => out.lost.push(why),
                 Ok(Event::Gone(why)) => {
                     out.ended = Some(why);
@@ -267,6 +261,12 @@ pub fn kinect(index: u32) -> Result<LiveFrames, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frames::FrameKind;
+
+    /// What `live` has at an observation (the time does not matter to a device).
+    fn poll(live: &mut LiveFrames) -> Polled {
+        live.poll(&Sight { t_s: 0.0, due: true, index: 0, kind: FrameKind::Color, truth: &[], robot: &[] })
+    }
 
     fn frame() -> Frame {
         Frame::Color(image::RgbImage::new(2, 2))
@@ -302,17 +302,17 @@ mod tests {
         })
         .unwrap();
         done_rx.recv().unwrap();
-        let p = live.poll();
+        let p = poll(&mut live);
         assert!(p.frame.is_some() && p.lost == ["corrupt"] && p.ended.is_none(), "{p:?}");
         go_tx.send(()).unwrap();
         done_rx.recv().unwrap();
-        let p = live.poll();
+        let p = poll(&mut live);
         assert!(p.frame.is_some() && p.lost.is_empty() && p.ended.is_none(), "{p:?}");
-        assert!(live.poll().frame.is_none(), "nothing new");
+        assert!(poll(&mut live).frame.is_none(), "nothing new");
         go_tx.send(()).unwrap();
         done_rx.recv().unwrap();
-        assert_eq!(live.poll().ended.as_deref(), Some("cam is gone: unplugged"));
-        assert!(live.poll().ended.is_none(), "said once");
+        assert_eq!(poll(&mut live).ended.as_deref(), Some("cam is gone: unplugged"));
+        assert!(poll(&mut live).ended.is_none(), "said once");
     }
 
     #[test]
@@ -327,7 +327,7 @@ mod tests {
         .unwrap();
         let mut lost = 0;
         let ended = loop {
-            let p = live.poll();
+            let p = poll(&mut live);
             lost += p.lost.len();
             if let Some(e) = p.ended {
                 break e;

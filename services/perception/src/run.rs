@@ -11,65 +11,54 @@
 use std::sync::{Arc, Mutex};
 
 use anyhow::anyhow;
-use bus::{Bus, Drops, Stop, Throttled, latest, wait_stop};
-use clap::ValueEnum;
-use protocol::{ArmState, arm, cell};
+use bus::{Bus, BusError, Drops, Pub, ServiceArgs, Stop, Throttled, latest, wait_stop};
+use protocol::{ArmState, Topic, arm, cell};
 
-use crate::args::PerceiveArgs;
+use crate::core::{Outputs, PerceptionCore};
 use crate::feed::{self, Feed};
 use crate::out::{PerceiveOut, lock};
-use crate::{PerceiveParams, ScenarioSource};
+use crate::{PerceiveConfig, PerceiveParams, Scene};
 
-/// The perception service.
-pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()> {
-    let s = scenario::catalog::load(&args.common.scenario)?;
+/// The perception service: scenario `common.scenario` as `config` says.
+pub async fn run(common: ServiceArgs, config: PerceiveConfig, bus: Bus, stop: Stop) -> anyhow::Result<()> {
+    let s = scenario::catalog::load(&common.scenario)?;
     let setup = scenario::build(&s)?;
     let names = setup.arm_names();
-    let mut source = ScenarioSource::of(&s, &setup).map_err(|e| anyhow!(e))?;
-    crate::args::camera_flags(&args, &s, &mut source)?;
-    let feed = feed::choose(&args, &s, &mut source)?;
+    let mut scene = Scene::of(&s, &setup).map_err(|e| anyhow!(e))?;
+    crate::setup::camera(&config, &s, &mut scene)?;
+    let feed = crate::setup::person(&config, &s, &mut scene)?;
     let c = bus.cell().to_string();
-    if !(args.image_rate_hz.is_finite() && args.image_rate_hz >= 0.0) {
-        return Err(anyhow!("--image-rate-hz {} must be a rate in Hz (0: never)", args.image_rate_hz));
+    if !(config.image_rate_hz.is_finite() && config.image_rate_hz >= 0.0) {
+        return Err(anyhow!("--image-rate-hz {} must be a rate in Hz (0: never)", config.image_rate_hz));
     }
-    let initial = PerceiveParams { obstacle_rate_hz: args.obstacle_rate_hz };
+    let initial = PerceiveParams { obstacle_rate_hz: config.obstacle_rate_hz };
     initial.validate().map_err(|e| anyhow!("--obstacle-rate-hz: {e}"))?;
     let params = Arc::new(Mutex::new(initial));
     let _params_task = bus::serve_params(&bus, "perceive", params.clone(), PerceiveParams::validate).await?;
     // Lockstep: nothing may be lost on the way to any subscriber (a recorder replays it).
-    let lockstep = args.common.lockstep;
-    let (obstacles_pub, skeleton_pub, mut target_pubs) = if lockstep {
-        (
-            bus.reliable_publisher(&cell::OBSTACLES.topic(&c)).await?,
-            bus.reliable_publisher(&cell::SKELETON.topic(&c)).await?,
-            Vec::new(),
-        )
-    } else {
-        (bus.publisher(&cell::OBSTACLES.topic(&c)).await?, bus.publisher(&cell::SKELETON.topic(&c)).await?, Vec::new())
-    };
-    let mut target_batches = Vec::new();
+    let lockstep = common.lockstep;
+    let obstacles_pub = publisher(&bus, &cell::OBSTACLES.topic(&c), lockstep).await?;
+    let skeleton_pub = publisher(&bus, &cell::SKELETON.topic(&c), lockstep).await?;
+    let image_pub = publisher(&bus, &cell::CAMERA_IMAGE.topic(&c), lockstep).await?;
+    let detections_pub = publisher(&bus, &cell::CAMERA_DETECTIONS.topic(&c), lockstep).await?;
+    let (mut target_pubs, mut target_batches) = (Vec::new(), Vec::new());
     for n in &names {
-        let t = arm::TARGET.topic(&c, n);
-        target_pubs.push(if lockstep { bus.reliable_publisher(&t).await? } else { bus.publisher(&t).await? });
+        target_pubs.push(publisher(&bus, &arm::TARGET.topic(&c, n), lockstep).await?);
         target_batches.push(bus::Batcher::new(&bus, &arm::TARGET_BATCH.topic(&c, n), bus::WATCH_PERIOD).await?);
     }
+    let image_gap_ns = (config.image_rate_hz > 0.0).then(|| (1e9 / config.image_rate_hz) as u64);
     let out = Arc::new(Mutex::new(PerceiveOut {
-        source,
+        core: PerceptionCore::new(scene, image_gap_ns),
+        outputs: Outputs::default(),
         obstacles_pub,
         skeleton_pub,
         target_pubs,
         target_batches,
-        last_obstacles_ns: None,
         now_s: 0.0,
         failed: Throttled::new(),
-        image_pub: bus.publisher(&cell::CAMERA_IMAGE.topic(&c)).await?,
-        detections_pub: bus.publisher(&cell::CAMERA_DETECTIONS.topic(&c)).await?,
-        image_gap_ns: (args.image_rate_hz > 0.0).then(|| (1e9 / args.image_rate_hz) as u64),
-        last_image_ns: None,
-        frames_published: 0,
-        frames_dropped: 0,
+        image_pub,
+        detections_pub,
         frame_drops: Throttled::new(),
-        camera_ended: false,
     }));
     let _feed_task = match feed {
         Feed::Lines(lines, placement) => Some(feed::spawn(lines, placement, out.clone(), stop.clone())),
@@ -78,10 +67,10 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
     // The clock is the simulator's: perception answers the states of the first arm. The
     // token says "alive" once subscribed: whoever waits for it may publish the first state.
     let clock = arm::STATE.topic(&c, &names[0]);
-    let kind = args.source.to_possible_value().map_or_else(String::new, |v| v.get_name().to_string());
+    let kind = config.person.name();
     // A camera sees the arms too (its self-filter, the simulated camera's occlusion): it
     // follows every arm's state, in lockstep the state of the same step as the clock's.
-    let watch_arms = lock(&out).source.camera().is_some();
+    let watch_arms = lock(&out).core.scene().camera().is_some();
     if lockstep {
         let mut states = bus.queue_subscriber(&clock, 256).await?;
         let mut others = Vec::new();
@@ -107,7 +96,7 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
                         _ = wait_stop(stop.clone()) => break 'steps,
                     };
                     newest[i] = Some(other.seq);
-                    lock(&out).source.set_state(i + 1, &other.q_rad);
+                    lock(&out).core.set_state(i + 1, &other.q_rad);
                 }
             }
             lock(&out).answer(&state, 0);
@@ -119,7 +108,7 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
                 let o = out.clone();
                 watchers.push(
                     bus.on_message(&arm::STATE.topic(&c, n), move |st: ArmState, _: &Drops| {
-                        lock(&o).source.set_state(i, &st.q_rad);
+                        lock(&o).core.set_state(i, &st.q_rad);
                     })
                     .await?,
                 );
@@ -139,8 +128,15 @@ pub async fn run(args: PerceiveArgs, bus: Bus, stop: Stop) -> anyhow::Result<()>
         drop(watchers);
     }
     let mut o = lock(&out);
-    let dropped = o.source.human().map_or(0, |h| h.dropped());
-    let (frames, frames_dropped) = o.source.camera().map_or((0, 0), |c| (c.counts().0, c.counts().1));
+    let scene = o.core.scene();
+    let dropped = scene.human().map_or(0, |h| h.dropped());
+    let (frames, frames_dropped) = scene.camera().map_or((0, 0), |c| (c.counts().0, c.counts().1));
     tracing::info!(skeletons_not_followed = dropped, frames, frames_dropped, "perception stopped");
     Ok(())
+}
+
+/// A publisher of `topic`: reliable in lockstep (it waits rather than drop), else dropping
+/// on congestion (the newest matters).
+async fn publisher<M: protocol::Message>(bus: &Bus, topic: &Topic<M>, reliable: bool) -> Result<Pub<M>, BusError> {
+    if reliable { bus.reliable_publisher(topic).await } else { bus.publisher(topic).await }
 }

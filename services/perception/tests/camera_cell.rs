@@ -5,13 +5,13 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
 
-use perception::{CameraCell, Frame, ScenarioSource};
+use perception::{CameraCell, Frame, Scene};
 use protocol::ShapeMsg;
 
-fn source(name: &str) -> (scenario::Scenario, scenario::Setup, ScenarioSource) {
+fn source(name: &str) -> (scenario::Scenario, scenario::Setup, Scene) {
     let s = scenario::catalog::load(name).unwrap();
     let setup = scenario::build(&s).unwrap();
-    let src = ScenarioSource::of(&s, &setup).unwrap();
+    let src = Scene::of(&s, &setup).unwrap();
     (s, setup, src)
 }
 
@@ -64,7 +64,7 @@ fn the_depth_camera_of_the_dual_lwr_cell_sees_the_box_and_not_the_arms() {
 fn a_bad_frame_is_dropped_and_counted_and_the_obstacles_age() {
     let (s, setup, _) = source("fig15-camera");
     let mut cam = CameraCell::of(s.camera.as_ref().unwrap(), &setup.models).unwrap();
-    let truth = perception::ScenarioSource::of(&s, &setup).unwrap().script(0.0);
+    let truth = perception::Scene::of(&s, &setup).unwrap().script(0.0);
     let f0 = cam.render(&truth);
     cam.on_frame(&f0, 1);
     let f1 = cam.render(&truth);
@@ -91,7 +91,7 @@ fn a_live_camera_that_vanishes_mid_run_stops_and_its_obstacles_age() {
     // loses one, and is unplugged after the fourth.
     let (s, setup, _) = source("fig15-camera");
     let mut cam = CameraCell::of(s.camera.as_ref().unwrap(), &setup.models).unwrap();
-    let truth = ScenarioSource::of(&s, &setup).unwrap().script(0.0);
+    let truth = Scene::of(&s, &setup).unwrap().script(0.0);
     let frame = cam.render(&truth);
     assert_eq!(cam.observe(0.0, &[]).stamp_ns, 0, "no frame before the arm's state is known");
     assert_eq!(cam.counts().0, 0);

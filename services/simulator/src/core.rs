@@ -91,11 +91,12 @@ pub struct SimCore {
     stale: Vec<u64>,
     /// Per arm: the period of its first command, and the periods with a fresh command since.
     answered: Vec<(Option<u64>, u64)>,
-    /// Hold an arm after this many control periods without a command.
+    /// Hold an arm after this many control periods without a command (default
+    /// [`Self::HOLD_AFTER_PERIODS`]).
     pub hold_after_periods: u32,
     /// A command answering a state more than this many periods before the current one is
-    /// dropped (default 3, the watchdog's hold: what the watchdog would not wait for is
-    /// never applied late).
+    /// dropped (default [`Self::HOLD_AFTER_PERIODS`], the watchdog's hold: what the watchdog
+    /// would not wait for is never applied late).
     pub max_command_age_periods: u32,
 }
 
@@ -104,6 +105,10 @@ fn ns(t_s: f64) -> u64 {
 }
 
 impl SimCore {
+    /// Control periods without a command after which the watchdog holds an arm (the safety
+    /// rule of ARCHITECTURE.md).
+    pub const HOLD_AFTER_PERIODS: u32 = 3;
+
     /// A core stepping `world` at `control_rate_hz`, `substeps` physics steps a period.
     pub fn new(world: World, control_rate_hz: f64, substeps: u32) -> Self {
         let n = world.arms.len();
@@ -118,8 +123,8 @@ impl SimCore {
             last_applied: vec![None; n],
             stale: vec![0; n],
             answered: vec![(None, 0); n],
-            hold_after_periods: 3,
-            max_command_age_periods: 3,
+            hold_after_periods: Self::HOLD_AFTER_PERIODS,
+            max_command_age_periods: Self::HOLD_AFTER_PERIODS,
         }
     }
 

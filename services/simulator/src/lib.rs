@@ -11,5 +11,5 @@ pub mod params;
 pub mod run;
 
 pub use crate::core::{CommandError, RateError, SimCore};
-pub use params::SimParams;
+pub use params::{SimConfig, SimParams};
 pub use run::{SimArgs, run};

@@ -20,9 +20,9 @@ use clap::Args;
 use protocol::{ArmCommand, ArmState, ControllerStatus, arm, cell};
 use scenario::{Answer, BoxError, Exchange, Stepper};
 
-use crate::{SimCore, SimParams};
+use crate::{SimConfig, SimCore, SimParams};
 
-/// `veer sim`.
+/// `veer sim`: the flags, mapped onto a [`SimConfig`] by [`SimArgs::config`].
 #[derive(Debug, Clone, Args)]
 pub struct SimArgs {
     /// The flags every scenario-driven service takes.
@@ -41,8 +41,20 @@ pub struct SimArgs {
     /// Real time: drop a command answering a state more than this many periods before the
     /// current one (a link slower than this round trip holds the arm; see the guide, docs/guide/
     /// deployment.md).
-    #[arg(long, default_value_t = 3, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    #[arg(long, default_value_t = SimConfig::DEFAULT.max_command_age_periods, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub max_command_age_periods: u32,
+}
+
+impl SimArgs {
+    /// The configuration these flags give.
+    pub fn config(&self) -> SimConfig {
+        SimConfig {
+            duration_s: self.duration_s,
+            out: self.out.clone(),
+            rate_hz: self.rate_hz,
+            max_command_age_periods: self.max_command_age_periods,
+        }
+    }
 }
 
 /// Logs watchdog holds and resumes, storms aggregated ([`crate::holds`]), and writes each
@@ -73,7 +85,7 @@ impl HoldLog {
             |a| core.held(a),
             |e| match e {
                 HoldEvent::Held { arm } => {
-                    tracing::warn!(arm = %names[arm], t_s, "no command for 3 periods: holding the arm")
+                    tracing::warn!(arm = %names[arm], t_s, "no command for {} periods: holding the arm", core.hold_after_periods)
                 }
                 HoldEvent::Resumed { arm } => tracing::info!(arm = %names[arm], t_s, "commands back: resuming"),
                 HoldEvent::Long { arm, held_s } => tracing::warn!(
@@ -155,9 +167,15 @@ impl SimIo {
 
 /// The simulator service: the scenario's world on the bus until `stop` (or the duration);
 /// each arm's figures go to `board` (the live console's, [`panel`]).
-pub async fn run(args: SimArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) -> anyhow::Result<()> {
-    let mut s = scenario::catalog::load(&args.common.scenario)?;
-    if let Some(hz) = args.rate_hz {
+pub async fn run(
+    common: ServiceArgs,
+    config: SimConfig,
+    bus: Bus,
+    stop: Stop,
+    board: Arc<panel::Board>,
+) -> anyhow::Result<()> {
+    let mut s = scenario::catalog::load(&common.scenario)?;
+    if let Some(hz) = config.rate_hz {
         SimCore::check_rate_hz(hz).with_context(|| format!("--rate-hz {hz}"))?;
         s.at_rate(hz);
     }
@@ -175,13 +193,13 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) 
     let _token = bus.liveliness("sim").await?;
     let params = Arc::new(Mutex::new(SimParams { control_rate_hz: s.control_rate_hz }));
     let _params_task = bus::serve_params(&bus, "sim", params.clone(), SimParams::validate).await?;
-    let duration = args.duration_s.or(if args.common.lockstep { Some(s.duration_s) } else { None });
+    let duration = config.duration_s.or(if common.lockstep { Some(s.duration_s) } else { None });
     let steps = duration.map(|d| (d * s.control_rate_hz).round() as u64);
-    tracing::info!(scenario = %s.name, arms = ?names, lockstep = args.common.lockstep, rate_hz = s.control_rate_hz, "simulator running");
+    tracing::info!(scenario = %s.name, arms = ?names, lockstep = common.lockstep, rate_hz = s.control_rate_hz, "simulator running");
     let mut core = SimCore::new(setup.world, s.control_rate_hz, s.substeps);
-    core.max_command_age_periods = args.max_command_age_periods;
+    core.max_command_age_periods = config.max_command_age_periods;
     let io = SimIo { names, state_pubs, state_batches, contacts_pub, contacts_batch };
-    if !args.common.lockstep {
+    if !common.lockstep {
         let mut cmd_subs = Vec::new();
         for n in &io.names {
             cmd_subs.push(bus.subscriber(&arm::COMMAND.topic(&c, n)).await?);
@@ -210,7 +228,7 @@ pub async fn run(args: SimArgs, bus: Bus, stop: Stop, board: Arc<panel::Board>) 
     })
     .await
     .context("simulator thread")??;
-    if let Some(dir) = &args.out {
+    if let Some(dir) = &config.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let path = dir.join("metrics.json");
         std::fs::write(&path, serde_json::to_string_pretty(&metrics)? + "\n")

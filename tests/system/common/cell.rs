@@ -82,14 +82,29 @@ pub fn times(log: &str, what: &str) -> Vec<f64> {
 /// `simulator::holds::STORM_WINDOW_S` after the hold began; the hold aggregation reports a
 /// hold inside a window that way only).
 pub fn hold_times(log: &str) -> Vec<f64> {
-    let mut t = times(log, "holding the arm");
+    reported_or_storm(log, "holding the arm", "(held now)")
+}
+
+/// Times of the lines with `reported`, and of the storm lines ending with the arm `storm`
+/// (`(held now)` or `(moving now)`), in order.
+fn reported_or_storm(log: &str, reported: &str, storm: &str) -> Vec<f64> {
+    let mut t = times(log, reported);
     t.extend(
         log.lines()
-            .filter(|l| l.contains("watchdog held") && l.contains("(held now)"))
+            .filter(|l| l.contains("watchdog held") && l.contains(storm))
             .flat_map(|l| times(l, "watchdog held")),
     );
     t.sort_by(f64::total_cmp);
     t
+}
+
+/// Times (`t_s=`, sim time) at which the simulator's log shows an arm moving again after a
+/// hold: a release reported as it happened ("commands back: resuming"), or the end of a
+/// storm window with the arm moving ("watchdog held N times … (moving now)", stamped at the
+/// window's end): inside a window whose holds were not all reported one by one, the hold
+/// aggregation reports the release that way only.
+pub fn resume_times(log: &str) -> Vec<f64> {
+    reported_or_storm(log, "commands back: resuming", "(moving now)")
 }
 
 /// Wall-clock times (s since midnight UTC) at which the simulator's log shows a hold

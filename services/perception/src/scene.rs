@@ -1,11 +1,9 @@
-//! The scenario source: a scenario's obstacles (static or on scripted paths), its task
-//! paths ([`scenario::path`]) and its person ([`HumanCell`]: a capture, imitation targets,
-//! limbs as obstacles) as perception reports them — or, with a `[camera]`, what a
-//! simulated camera sees of them ([`CameraCell`]). Pure: time and states in, `protocol`
-//! messages out. Called in time order, once per state: every arm's
-//! [`ScenarioSource::set_state`], [`ScenarioSource::play`], then
-//! [`ScenarioSource::obstacles`], then every arm's [`ScenarioSource::target`] — the order
-//! the in-process run and the perception service share, so both give the same messages.
+//! The scene perception reports: a scenario's obstacles (static or on scripted paths), its
+//! task paths ([`scenario::path`]), its person ([`HumanCell`]: a capture or a live source,
+//! imitation targets, limbs as obstacles) and, with a `[camera]` or a device, what a camera
+//! sees of the obstacles ([`CameraCell`]: rendered, recorded or live frames). Pure: time and
+//! states in, `protocol` messages out. The order of one state's calls is
+//! [`crate::PerceptionCore`]'s, the one both the service and the in-process cell run.
 
 use nalgebra::{Matrix3, UnitQuaternion};
 use protocol::{ObstacleMsg, ObstacleSet, ShapeMsg, Skeleton, TargetKind, TaskTargetMsg};
@@ -23,9 +21,9 @@ pub fn ns(t_s: f64) -> u64 {
     (t_s * NS_PER_S).round().max(0.0) as u64
 }
 
-/// The obstacles and task paths of a scenario, as perception would report them.
+/// The obstacles, task paths, person and camera perception reports from.
 #[derive(Debug)]
-pub struct ScenarioSource {
+pub struct Scene {
     obstacles: Vec<WorldObstacle>,
     tasks: Vec<TaskPath>,
     human: Option<HumanCell>,
@@ -38,8 +36,8 @@ pub fn quaternion_xyzw(r: &Matrix3<f64>) -> [f64; 4] {
     [q.i, q.j, q.k, q.w]
 }
 
-impl ScenarioSource {
-    /// A source of `obstacles` and one task path per arm.
+impl Scene {
+    /// A scene of `obstacles` and one task path per arm.
     pub fn new(obstacles: Vec<WorldObstacle>, tasks: Vec<TaskPath>) -> Self {
         Self { obstacles, tasks, human: None, camera: None }
     }
@@ -131,7 +129,7 @@ impl ScenarioSource {
         TaskTargetMsg::new(ns(t_s), target)
     }
 
-    /// The source of a scenario's set-up (its `[camera]`, if any, watching its arms).
+    /// The scene of a scenario's set-up (its `[camera]`, if any, watching its arms).
     pub fn of(scenario: &scenario::Scenario, setup: &scenario::Setup) -> Result<Self, String> {
         let camera = match &scenario.camera {
             Some(spec) => {
