@@ -161,11 +161,11 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
     Ok(match args.command {
         BenchCommand::Echo { bus } => crate::runtime_anyhow(async move {
             let b = bus::open(&bus).await?;
-            let pong = raw_publisher(&b, format!("veer/{}/bench/pong", b.cell())).await?;
+            let pong = raw_publisher(&b, format!("veer/{}/{}", b.cell(), protocol::cell::BENCH_PONG)).await?;
             // Echo inside the callback, as the controller answers states inside its own.
             let _sub = b
                 .session()
-                .declare_subscriber(format!("veer/{}/bench/ping", b.cell()))
+                .declare_subscriber(format!("veer/{}/{}", b.cell(), protocol::cell::BENCH_PING))
                 .callback(move |s| {
                     let _ = pong.put(s.payload().clone()).wait();
                 })
@@ -316,11 +316,11 @@ fn bench_loop(
                 let _ = cmd_tx.send((seq, at));
             })
             .await?;
-        let ping = raw_publisher(&hub, format!("veer/{cell}/bench/ping")).await?;
+        let ping = raw_publisher(&hub, format!("veer/{cell}/{}", protocol::cell::BENCH_PING)).await?;
         let (pong_tx, pong_rx) = mpsc::channel();
         let _pong = hub
             .session()
-            .declare_subscriber(format!("veer/{cell}/bench/pong"))
+            .declare_subscriber(format!("veer/{cell}/{}", protocol::cell::BENCH_PONG))
             .callback(move |s| {
                 let at = Instant::now();
                 let b = s.payload().to_bytes();

@@ -17,7 +17,7 @@ use rcgen::{
 
 /// The identities of a cell: the services, as their liveliness tokens name them, and the
 /// operator (who changes parameters, `veer param set`).
-pub const SERVICES: [&str; 7] = ["sim", "control", "perceive", "view", "record", "replay", "operator"];
+pub const SERVICES: [protocol::Service; 7] = protocol::Service::ALL;
 
 const ROUTER_TEMPLATE: &str = include_str!("../config/secure/router.json5");
 const SERVICE_TEMPLATE: &str = include_str!("../config/secure/service.json5");
@@ -117,10 +117,10 @@ fn write_cell(args: &CertsArgs, host: &str, port: u16) -> anyhow::Result<()> {
         ]
     };
     for s in SERVICES {
-        leaf(&dir, s, &format!("{s}.{cell}"), Vec::new(), ExtendedKeyUsagePurpose::ClientAuth, &issuer)?;
+        leaf(&dir, s.name(), &format!("{s}.{cell}"), Vec::new(), ExtendedKeyUsagePurpose::ClientAuth, &issuer)?;
         let password = password()?;
         users.push_str(&format!("{s}:{password}\n"));
-        write(&dir, &format!("{s}.json5"), &fill(SERVICE_TEMPLATE, &vars(s, &password)), true)?;
+        write(&dir, &format!("{s}.json5"), &fill(SERVICE_TEMPLATE, &vars(s.name(), &password)), true)?;
     }
     write(&dir, "users.txt", &users, true)?;
     write(&dir, "router.json5", &fill(ROUTER_TEMPLATE, &vars("router", "")), false)?;
@@ -134,6 +134,7 @@ fn write_cell(args: &CertsArgs, host: &str, port: u16) -> anyhow::Result<()> {
     for s in SERVICES {
         let cfg = dir.join(format!("{s}.json5"));
         let cfg = cfg.display();
+        let s = s.name();
         match s {
             "perceive" => println!("  {s:<9} veer perceive … --zenoh-config {cfg}"),
             "view" => println!("  {s:<9} veer view … --zenoh-config {cfg}"),
@@ -220,6 +221,29 @@ mod tests {
         assert!(e.contains("not a QUIC endpoint"), "{e}");
         let e = router_host_port("quic/10.0.0.1:x").unwrap_err().to_string();
         assert!(e.contains("port `x`"), "{e}");
+    }
+
+    /// The quoted strings of the `key_exprs` list of rule `id` in the router's template.
+    fn rule_keys(id: &str) -> Vec<String> {
+        let at = ROUTER_TEMPLATE.find(&format!("id: \"{id}\"")).unwrap_or_else(|| panic!("no rule {id}"));
+        let rest = &ROUTER_TEMPLATE[at..];
+        let list = &rest[rest.find("key_exprs: [").unwrap_or_else(|| panic!("rule {id} has no key_exprs"))..];
+        let list = &list[..list.find(']').unwrap()];
+        let body: String = list.lines().filter(|l| !l.trim_start().starts_with("//")).collect();
+        body.split('"').skip(1).step_by(2).map(str::to_string).collect()
+    }
+
+    #[test]
+    fn each_identity_writes_what_the_topic_table_says_and_no_more() {
+        for s in protocol::Service::ALL.into_iter().filter(|s| *s != protocol::Service::Operator) {
+            let mut want: Vec<String> = s.writes().iter().map(|k| format!("veer/${{CELL}}/{k}")).collect();
+            // `veer bench loop` plays the simulator and `veer bench echo` runs beside the
+            // controller: their raw keys are in the table as the sim's and control's.
+            let mut got = rule_keys(&format!("{s}-writes"));
+            want.sort();
+            got.sort();
+            assert_eq!(got, want, "the router's {s}-writes rule and protocol::TOPICS");
+        }
     }
 
     #[test]

@@ -87,17 +87,16 @@ pub fn run(args: ParamArgs) -> Result<(), crate::CliError> {
             (service.clone(), Some((identity.clone(), json.clone())))
         }
     };
-    if service.is_empty() || service.contains(['/', '*', '$', '?', '#']) {
-        return Err(crate::CliError::input(anyhow!(
-            "`{service}` is not a service name (sim, control, perceive, view)"
-        )));
-    }
+    let Some(service) = protocol::Service::ALL.into_iter().find(|s| s.name() == service) else {
+        let names: Vec<&str> = protocol::Service::ALL.iter().map(|s| s.name()).collect();
+        return Err(crate::CliError::input(anyhow!("`{service}` is not a service: one of {}", names.join(", "))));
+    };
     let timeout = Duration::from_secs_f64(session.timeout_s);
     let bus_args = session.bus.clone();
     crate::runtime(async move {
         let bus = bus::open(&bus_args).await?;
         let change = change.as_ref().map(|(i, j)| (i.as_str(), j.as_str()));
-        let result = bus.params(&service, change, timeout).await;
+        let result = bus.params(service, change, timeout).await;
         let _ = bus.close().await;
         let value = result?;
         println!("{}", serde_json::to_string_pretty(&value)?);

@@ -180,7 +180,8 @@ async fn soak(args: SoakArgs) -> anyhow::Result<()> {
         let a = client(&[verb, "--scenario", &args.scenario]);
         procs.push((name, service(&a, &logs.join(format!("{name}.log")))?));
     }
-    crate::up::wait_alive(&watch, &["control", "perceive"], crate::up::READY_TIMEOUT, || None).await?;
+    let services = [protocol::Service::Control.name(), protocol::Service::Perceive.name()];
+    crate::up::wait_alive(&watch, &services, crate::up::READY_TIMEOUT, || None).await?;
     let counts: Arc<Mutex<Vec<ArmCount>>> = Arc::new(Mutex::new(vec![ArmCount::default(); names.len()]));
     let mut handlers = Vec::new();
     for (a, n) in names.iter().enumerate() {

@@ -12,6 +12,7 @@ use anyhow::{Context, bail};
 use bus::{Bus, BusArgs, Stop, wait_stop};
 use controller::ControlConfig;
 use perception::PerceiveConfig;
+use protocol::Service;
 use simulator::SimConfig;
 use tokio::sync::watch;
 
@@ -101,10 +102,10 @@ pub async fn run(
         board.clone(),
     ));
     let p = tokio::spawn(perception::run(common.clone(), PerceiveConfig::default(), perceive_bus.clone(), end.clone()));
-    let mut needed = vec!["control", "perceive"];
+    let mut needed = vec![Service::Control.name(), Service::Perceive.name()];
     let v = match bridge {
         Some((s, b)) => {
-            needed.push("view");
+            needed.push(Service::View.name());
             let view_bus = bus::open(&peer).await.context("opening the viewer's session")?;
             Some(tokio::spawn(async move {
                 let r = viewer::run::run_bridge(&s, view_bus.clone(), b, view_end, false).await;

@@ -20,26 +20,10 @@ pub const TYPE_NAMES: [&str; 9] = [
     CameraDetections::TYPE_NAME,
 ];
 
-/// The message type a key `veer/<cell>/<suffix>` carries (the topic table), by name.
+/// The message type a key `veer/<cell>/<suffix>` carries, by name: a recorded topic's of
+/// the topic table ([`crate::TOPICS`]); `None` for any other key.
 pub fn type_of_key(key: &str) -> Option<&'static str> {
-    let mut parts = key.split('/');
-    if parts.next() != Some("veer") {
-        return None;
-    }
-    let _cell = parts.next()?;
-    let rest: Vec<&str> = parts.collect();
-    Some(match rest.as_slice() {
-        ["perception", "obstacles"] => ObstacleSet::TYPE_NAME,
-        ["perception", "skeleton"] => Skeleton::TYPE_NAME,
-        ["sim", "contacts"] => Contacts::TYPE_NAME,
-        ["perception", "camera", "image"] => CameraImage::TYPE_NAME,
-        ["perception", "camera", "detections"] => CameraDetections::TYPE_NAME,
-        ["arm", _, "target"] => TaskTargetMsg::TYPE_NAME,
-        ["arm", _, "state"] => ArmState::TYPE_NAME,
-        ["arm", _, "command"] => ArmCommand::TYPE_NAME,
-        ["arm", _, "status"] => ControllerStatus::TYPE_NAME,
-        _ => return None,
-    })
+    crate::topic::of_key(key).filter(|t| t.recorded).map(|t| t.type_name)
 }
 
 fn stamp<M: Message>(bytes: &[u8], f: fn(&M) -> u64) -> Result<u64, DecodeError> {
@@ -76,5 +60,20 @@ mod tests {
         assert_eq!(check_named("veer.TaskTarget", &crate::encode(&t)), Ok(42));
         assert!(matches!(check_named("veer.ArmState", &crate::encode(&t)), Err(DecodeError::Malformed { .. })));
         assert_eq!(check_named("foo.Bar", &[]), Err(DecodeError::UnknownType("foo.Bar".into())));
+        assert_eq!(type_of_key("veer/lab/arm/left/batch/state"), None, "batches are not recorded");
+    }
+
+    #[test]
+    fn every_recorded_topic_of_the_table_has_its_type_here() {
+        let mut recorded: Vec<&str> = crate::TOPICS.iter().filter(|t| t.recorded).map(|t| t.type_name).collect();
+        recorded.sort_unstable();
+        recorded.dedup();
+        let mut named = TYPE_NAMES.to_vec();
+        named.sort_unstable();
+        assert_eq!(recorded, named, "TYPE_NAMES and the topic table's recorded types");
+        for name in TYPE_NAMES {
+            // Known to the check by name: empty bytes are malformed, not of an unknown type.
+            assert!(matches!(check_named(name, &[]), Err(DecodeError::Malformed { .. })), "{name}");
+        }
     }
 }

@@ -27,7 +27,7 @@ pub use camera::{
 };
 pub use messages::*;
 pub use shape::ShapeMsg;
-pub use topic::{ArmTopic, CellTopic, Topic, arm, cell};
+pub use topic::{ArmTopic, CellTopic, Scope, Service, TOPICS, Topic, TopicInfo, arm, cell};
 pub use vocabulary::{Avoided, Method};
 
 use serde::Serialize;

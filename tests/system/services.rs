@@ -108,7 +108,7 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
 
         // Parameters over the queryable change the controller's behaviour.
         // Reading takes no payload; a change on the reading key is refused and changes nothing.
-        let read_key = protocol::cell::params(&cellname, "control");
+        let read_key = protocol::cell::params(&cellname, protocol::Service::Control);
         let replies = bus.session().get(read_key.as_str()).payload(r#"{"method": "ap"}"#).await.unwrap();
         let err = replies
             .recv_async()
@@ -120,7 +120,7 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
             .to_bytes()
             .to_vec();
         assert!(String::from_utf8_lossy(&err).contains("only reads"), "{}", String::from_utf8_lossy(&err));
-        let key = protocol::cell::params_set(&cellname, "control", "operator");
+        let key = protocol::cell::params_set(&cellname, protocol::Service::Control, "operator");
         let replies = bus.session().get(key.as_str()).payload(r#"{"method": "ap"}"#).await.unwrap();
         let reply = replies.recv_async().await.unwrap();
         let text = String::from_utf8(reply.result().expect("params accepted").payload().to_bytes().to_vec()).unwrap();
@@ -147,7 +147,7 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
 
         // The simulator's rate is a parameter too: state stamps follow it.
         let mut state = bus.subscriber(&arm::STATE.topic(&cellname, "lab-arm")).await.unwrap();
-        let sim_key = protocol::cell::params_set(&cellname, "sim", "operator");
+        let sim_key = protocol::cell::params_set(&cellname, protocol::Service::Sim, "operator");
         let replies = bus.session().get(sim_key.as_str()).payload(r#"{"control_rate_hz": 0}"#).await.unwrap();
         assert!(replies.recv_async().await.unwrap().result().is_err(), "a zero rate is refused");
         let replies = bus.session().get(sim_key.as_str()).payload(r#"{"control_rate_hz": 100}"#).await.unwrap();
@@ -164,7 +164,7 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
         }
         let replies = bus.session().get(sim_key.as_str()).payload(r#"{"control_rate_hz": 400}"#).await.unwrap();
         assert!(replies.recv_async().await.unwrap().result().is_ok());
-        let perceive_key = protocol::cell::params(&cellname, "perceive");
+        let perceive_key = protocol::cell::params(&cellname, protocol::Service::Perceive);
         let replies = bus.session().get(perceive_key.as_str()).await.unwrap();
         let text =
             String::from_utf8(replies.recv_async().await.unwrap().result().unwrap().payload().to_bytes().to_vec())

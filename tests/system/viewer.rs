@@ -155,7 +155,7 @@ fn view_a_lockstep_run(name: &str, flags: &[&str]) {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
         // A parameter change and a bad message, before the run: both become events.
-        let key = protocol::cell::params_set(&cellname, "control", "operator");
+        let key = protocol::cell::params_set(&cellname, protocol::Service::Control, "operator");
         let replies = b.session().get(key.as_str()).payload(r#"{"d_m_m": 0.15}"#).await.unwrap();
         assert!(replies.recv_async().await.unwrap().result().is_ok());
         // On the status topic the bridge reads: the per-step one, or the batches.

@@ -145,11 +145,11 @@ impl Bridge {
             .collect();
         let mut rates = BTreeMap::new();
         for topic in [
-            "perception/obstacles",
-            "perception/skeleton",
-            "sim/contacts",
-            "perception/camera/image",
-            "perception/camera/detections",
+            protocol::cell::OBSTACLES.suffix(),
+            protocol::cell::SKELETON.suffix(),
+            protocol::cell::CONTACTS.suffix(),
+            protocol::cell::CAMERA_IMAGE.suffix(),
+            protocol::cell::CAMERA_DETECTIONS.suffix(),
         ] {
             rates.insert(topic.to_string(), (RateMeter::default(), batch.series(&layout::rate(topic), 1)));
         }
@@ -401,7 +401,7 @@ impl Bridge {
         let stamp = msg.stamp_ns;
         self.batch_due(stamp)?;
         copy::keep(&mut self.obstacles, msg);
-        self.rate("perception/obstacles", stamp)
+        self.rate(protocol::cell::OBSTACLES.suffix(), stamp)
     }
 
     /// A person's skeleton (drawn with the next scene; a person not seen for 1 s goes).
@@ -415,7 +415,7 @@ impl Bridge {
             }
         }
         self.humans.retain(|_, h| h.stamp_ns.saturating_add(1_000_000_000) >= stamp);
-        self.rate("perception/skeleton", stamp)
+        self.rate(protocol::cell::SKELETON.suffix(), stamp)
     }
 
     /// True contacts and the force sensor: force plots at the full rate.
@@ -429,7 +429,7 @@ impl Bridge {
         self.batch.push1(self.contact_force, msg.stamp_ns, total)?;
         self.batch.push1(self.sensor_force, msg.stamp_ns, Vector3::from(msg.sensor_force_n).norm())?;
         copy::keep(&mut self.contacts, msg);
-        self.rate("sim/contacts", msg.stamp_ns)
+        self.rate(protocol::cell::CONTACTS.suffix(), msg.stamp_ns)
     }
 
     /// Send the buffered scalars and flush everything logged so far to the sinks

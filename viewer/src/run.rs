@@ -262,7 +262,7 @@ pub async fn run_bridge(
     // The camera: the newest frame and what was found in it are enough.
     let mut camera_image = bus.subscriber(&cell::CAMERA_IMAGE.topic(&c)).await?;
     let mut camera_found = bus.subscriber(&cell::CAMERA_DETECTIONS.topic(&c)).await?;
-    let _token = bus.liveliness("view").await?;
+    let _token = bus.liveliness(protocol::Service::View).await?;
     tracing::info!(scenario = %s.name, arms = ?names, "viewer bridge running");
     let result = tokio::task::spawn_blocking(move || -> anyhow::Result<u64> {
         let mut logged = 0u64;
@@ -405,7 +405,7 @@ pub async fn run_bridge(
 
 /// The controller's distances from its parameters queryable.
 fn fetch_thresholds(bus: &Bus) -> anyhow::Result<Thresholds> {
-    let v = bus.params_blocking("control", Duration::from_millis(500))?;
+    let v = bus.params_blocking(protocol::Service::Control, Duration::from_millis(500))?;
     let get = |k: &str| v[k].as_f64().ok_or_else(|| anyhow!("parameter `{k}` missing in {v}"));
     Ok(Thresholds { d_i_m: get("d_i_m")?, d_m_m: get("d_m_m")?, d_b_m: get("d_b_m")? })
 }

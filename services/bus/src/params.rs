@@ -27,7 +27,7 @@ enum Op {
 /// logged with the identity.
 pub async fn serve_params<P>(
     bus: &Bus,
-    service: &str,
+    service: protocol::Service,
     params: Arc<Mutex<P>>,
     validate: impl Fn(&P) -> Result<(), String> + Send + 'static,
 ) -> Result<tokio::task::JoinHandle<()>, BusError>
@@ -38,7 +38,7 @@ where
     let set_prefix = protocol::cell::params_set(bus.cell(), service, "");
     let read = bus.session().declare_queryable(key.clone()).await.map_err(zerr)?;
     let set = bus.session().declare_queryable(format!("{set_prefix}*")).await.map_err(zerr)?;
-    let service = service.to_string();
+    let service = service.name();
     Ok(tokio::spawn(async move {
         loop {
             let (query, op) = tokio::select! {
@@ -49,7 +49,7 @@ where
                 },
             };
             let payload = query.payload().map(|p| p.to_bytes().to_vec());
-            let reply = op.and_then(|op| handle_params_query(&params, op, payload, &validate, &service));
+            let reply = op.and_then(|op| handle_params_query(&params, op, payload, &validate, service));
             let result = match reply {
                 Ok(text) => query.reply(query.key_expr().clone(), text).await,
                 Err(text) => {

@@ -213,7 +213,7 @@ impl Bus {
     }
 
     /// Declare this service alive at `veer/<cell>/health/<service>` until the token drops.
-    pub async fn liveliness(&self, service: &str) -> Result<LivelinessToken, BusError> {
+    pub async fn liveliness(&self, service: protocol::Service) -> Result<LivelinessToken, BusError> {
         self.session.liveliness().declare_token(protocol::cell::health(&self.cell, service)).await.map_err(zerr)
     }
 
@@ -263,7 +263,11 @@ impl Bus {
 
     /// Read the parameters of `service` (its queryable at `veer/<cell>/params/<service>`)
     /// as JSON, waiting up to `timeout`; blocks the calling thread.
-    pub fn params_blocking(&self, service: &str, timeout: Duration) -> Result<serde_json::Value, BusError> {
+    pub fn params_blocking(
+        &self,
+        service: protocol::Service,
+        timeout: Duration,
+    ) -> Result<serde_json::Value, BusError> {
         let key = protocol::cell::params(&self.cell, service);
         let replies = self.session.get(key.as_str()).timeout(timeout).wait().map_err(zerr)?;
         let reply =
@@ -277,7 +281,7 @@ impl Bus {
     /// JSON, waiting up to `timeout` for the answer.
     pub async fn params(
         &self,
-        service: &str,
+        service: protocol::Service,
         change: Option<(&str, &str)>,
         timeout: Duration,
     ) -> Result<serde_json::Value, BusError> {

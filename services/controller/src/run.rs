@@ -67,7 +67,7 @@ pub async fn run(
     let names = setup.arm_names();
     let cores = crate::cores(&setup, &s.controller)?;
     let params = Arc::new(Mutex::new(s.controller.clone()));
-    let _params_task = bus::serve_params(&bus, "control", params.clone(), |p: &ControllerParams| {
+    let _params_task = bus::serve_params(&bus, protocol::Service::Control, params.clone(), |p: &ControllerParams| {
         p.validate_for_cell().map_err(|e| e.to_string())
     })
     .await?;
@@ -94,7 +94,7 @@ pub async fn run(
     }
     // Alive once every subscription is declared: whoever waits for the token (`veer up`)
     // may publish the first state.
-    let _token = bus.liveliness("control").await?;
+    let _token = bus.liveliness(protocol::Service::Control).await?;
     tracing::info!(scenario = %s.name, arms = ?names, lockstep, method = s.controller.method.label(), "controller running");
     for t in tasks {
         t.await.context("controller task")??;

@@ -34,7 +34,8 @@ pub async fn run(common: ServiceArgs, config: PerceiveConfig, bus: Bus, stop: St
     let initial = PerceiveParams { obstacle_rate_hz: config.obstacle_rate_hz };
     initial.validate().map_err(|e| anyhow!("--obstacle-rate-hz: {e}"))?;
     let params = Arc::new(Mutex::new(initial));
-    let _params_task = bus::serve_params(&bus, "perceive", params.clone(), PerceiveParams::validate).await?;
+    let _params_task =
+        bus::serve_params(&bus, protocol::Service::Perceive, params.clone(), PerceiveParams::validate).await?;
     // Lockstep: nothing may be lost on the way to any subscriber (a recorder replays it).
     let lockstep = common.lockstep;
     let obstacles_pub = publisher(&bus, &cell::OBSTACLES.topic(&c), lockstep).await?;
@@ -80,7 +81,7 @@ pub async fn run(common: ServiceArgs, config: PerceiveConfig, bus: Bus, stop: St
             }
         }
         let mut newest: Vec<Option<u64>> = vec![None; others.len()];
-        let _token = bus.liveliness("perceive").await?;
+        let _token = bus.liveliness(protocol::Service::Perceive).await?;
         tracing::info!(scenario = %s.name, source = %kind, lockstep, "perception running");
         'steps: loop {
             let state = tokio::select! {
@@ -121,7 +122,7 @@ pub async fn run(common: ServiceArgs, config: PerceiveConfig, bus: Bus, stop: St
                 lock(&answering).answer(&state, gap_ns);
             })
             .await?;
-        let _token = bus.liveliness("perceive").await?;
+        let _token = bus.liveliness(protocol::Service::Perceive).await?;
         tracing::info!(scenario = %s.name, source = %kind, lockstep, "perception running");
         wait_stop(stop).await;
         drop(handler);

@@ -77,7 +77,7 @@ pub async fn record(args: RecordArgs, bus: Bus, stop: Stop) -> anyhow::Result<()
     let options = recording::WriteOptions { chunk_period_s: args.chunk_s, ..Default::default() };
     let mut file = McapRecorder::create_with(&args.out, options)?;
     let sub = bus.raw_subscriber(&exprs, RECORD_QUEUE).await?;
-    let _token = bus.liveliness("record").await?;
+    let _token = bus.liveliness(protocol::Service::Record).await?;
     tracing::info!(keys = ?exprs, out = %args.out.display(), chunk_s = args.chunk_s, "recording");
     let until = args.duration_s.map(|d| Instant::now() + Duration::from_secs_f64(d.max(0.0)));
     let out = args.out.clone();
@@ -227,7 +227,7 @@ pub async fn replay(args: ReplayArgs, loaded: Loaded, bus: Bus, stop: Stop) -> a
         let s = scenario::catalog::load(&args.common.scenario)?;
         let first = scenario::build(&s)?.arm_names().into_iter().next().ok_or_else(|| anyhow!("no arm"))?;
         let mut states = bus.queue_subscriber(&arm::STATE.topic(&cell, &first), 256).await?;
-        let _token = bus.liveliness("replay").await?;
+        let _token = bus.liveliness(protocol::Service::Replay).await?;
         let mut schedule = Lockstep::new(&msgs);
         loop {
             let state = tokio::select! {
@@ -239,7 +239,7 @@ pub async fn replay(args: ReplayArgs, loaded: Loaded, bus: Bus, stop: Stop) -> a
             }
         }
     } else {
-        let _token = bus.liveliness("replay").await?;
+        let _token = bus.liveliness(protocol::Service::Replay).await?;
         let mut schedule = Timed::new(&msgs, args.speed, args.looping);
         let t0 = Instant::now();
         while let Some((at_ns, i)) = schedule.next_due() {

@@ -190,9 +190,9 @@ pub async fn run(
     }
     let contacts_pub = bus.publisher(&cell::CONTACTS.topic(&c)).await?;
     let contacts_batch = bus::Batcher::new(&bus, &cell::CONTACTS_BATCH.topic(&c), bus::WATCH_PERIOD).await?;
-    let _token = bus.liveliness("sim").await?;
+    let _token = bus.liveliness(protocol::Service::Sim).await?;
     let params = Arc::new(Mutex::new(SimParams { control_rate_hz: s.control_rate_hz }));
-    let _params_task = bus::serve_params(&bus, "sim", params.clone(), SimParams::validate).await?;
+    let _params_task = bus::serve_params(&bus, protocol::Service::Sim, params.clone(), SimParams::validate).await?;
     let duration = config.duration_s.or(if common.lockstep { Some(s.duration_s) } else { None });
     let steps = duration.map(|d| (d * s.control_rate_hz).round() as u64);
     tracing::info!(scenario = %s.name, arms = ?names, lockstep = common.lockstep, rate_hz = s.control_rate_hz, "simulator running");

@@ -51,7 +51,7 @@ impl Bridge {
                 .with_meter(1000.0),
             )?,
         }
-        self.rate("perception/camera/image", msg.stamp_ns)
+        self.rate(protocol::cell::CAMERA_IMAGE.suffix(), msg.stamp_ns)
     }
 
     /// What the camera's pipeline found in a frame.
@@ -97,6 +97,6 @@ impl Bridge {
             let text = format!("camera: {} frame(s) dropped; last: {}", msg.dropped, msg.last_drop);
             self.event(msg.stamp_ns, "WARN", &text)?;
         }
-        self.rate("perception/camera/detections", msg.stamp_ns)
+        self.rate(protocol::cell::CAMERA_DETECTIONS.suffix(), msg.stamp_ns)
     }
 }

@@ -1,0 +1,29 @@
+//! The topic table of ARCHITECTURE.md names the keys of `protocol::TOPICS`, each once: a
+//! topic added to the table in code and not in the docs (or the other way) fails here.
+
+use protocol::TOPICS;
+
+#[test]
+fn the_architecture_table_has_every_topic_and_no_other() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../ARCHITECTURE.md");
+    let text = std::fs::read_to_string(path).expect("ARCHITECTURE.md beside the protocol crate");
+    let start = text.find("| key (after `veer/<cell>/`) |").expect("the topic table of ARCHITECTURE.md");
+    let mut documented = Vec::new();
+    for row in text[start..].lines().skip(2).take_while(|l| l.starts_with('|')) {
+        let first = row.split('|').nth(1).unwrap_or_default();
+        for key in first.split(',').map(|k| k.trim().trim_matches('`')) {
+            // Liveliness and parameters are per service, not topics of the table.
+            if key.contains("<service>") {
+                continue;
+            }
+            documented.push(key.replace("arm/<arm>/", "arm/*/"));
+        }
+    }
+    let mut table: Vec<String> = TOPICS.iter().map(|t| t.pattern()).collect();
+    table.sort();
+    let mut sorted = documented.clone();
+    sorted.sort();
+    assert_eq!(sorted, table, "ARCHITECTURE.md's topic table and protocol::TOPICS");
+    sorted.dedup();
+    assert_eq!(sorted.len(), documented.len(), "a key documented twice: {documented:?}");
+}
