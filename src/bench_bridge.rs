@@ -121,14 +121,14 @@ pub fn bench_bridge(name: &str, repeat: usize, dir: &Path, params: &viewer::Brid
     let (mut wall0, mut cpu0, mut wall1, mut cpu1) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut steps = 0usize;
     for k in 0..repeat {
-        let (r, w, c) = timed(|| Ok(crate::inprocess::run(&s, |_| {})?))?;
+        let (r, w, c) = timed(|| Ok(cell::inprocess::run(&s, |_| {})?))?;
         steps = r.metrics.steps;
         wall0.push(w);
         cpu0.push(c);
         let ((), w, c) = timed(|| {
             let bridge = viewer::run::open_bridge(&s, &sinks, params.clone())?;
             let mut obs = viewer::run::RunObserver { bridge, error: None };
-            crate::inprocess::run_observed(&s, |_| {}, &mut obs)?;
+            cell::inprocess::run_observed(&s, |_| {}, &mut obs)?;
             if let Some(e) = obs.error {
                 return Err(anyhow::Error::new(e).context("the bridge"));
             }
@@ -144,7 +144,7 @@ pub fn bench_bridge(name: &str, repeat: usize, dir: &Path, params: &viewer::Brid
 
     // 2. The bridge alone, on the messages of one run.
     let mut cap = Capture { gap_ns: Some(200_000_000), ..Capture::default() };
-    crate::inprocess::run_observed(&s, |_| {}, &mut cap)?;
+    cell::inprocess::run_observed(&s, |_| {}, &mut cap)?;
     let states = cap.msgs.iter().filter(|m| matches!(m, Msg::State(..))).count() as f64;
     let (mut per_step, mut fixed, mut here) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..repeat {

@@ -19,7 +19,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow};
 use protocol::{arm, cell};
 
-use crate::bench_proc::{child, sleep_until, stats};
+use crate::bench_proc::{child, stats};
+use simulator::pacer::{AfterStall, Pacer};
 
 /// Write the frames of `s`'s camera for `span_s` seconds into `dir` (the scripted
 /// obstacles at each frame's time, the arms at rest); their frame rate and kind.
@@ -147,9 +148,10 @@ fn measure(
             );
             let period = Duration::from_secs_f64(1.0 / rate_hz);
             let mut sent: BTreeMap<u64, Instant> = BTreeMap::new();
-            let start = Instant::now();
-            for k in 0..steps {
-                sleep_until(start + period.mul_f64(k as f64));
+            // The simulator's pacer, keeping its schedule: a stall shows in the figures.
+            let mut pacer = Pacer::new(AfterStall::Keep);
+            for _ in 0..steps {
+                pacer.wait(period);
                 let stamp = core.state(0).stamp_ns;
                 sent.insert(stamp, Instant::now());
                 for (a, p) in state_pubs.iter().enumerate() {

@@ -6,7 +6,8 @@
 
 use std::sync::{Arc, Mutex, mpsc};
 
-use crate::bench_proc::{child, sleep_until, stats};
+use crate::bench_proc::{child, stats};
+use simulator::pacer::{AfterStall, Pacer, sleep_until};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
@@ -248,15 +249,10 @@ fn bench_clock(rate_hz: f64, duration_s: f64) -> anyhow::Result<()> {
     let steps = (duration_s * rate_hz).round() as u64;
     eprintln!("sleeping to {steps} deadlines at {rate_hz} Hz …");
     let mut late_us = Vec::with_capacity(steps as usize);
-    let mut next = Instant::now();
+    // The simulator's pacer, slipping after a stall as the simulator does.
+    let mut pacer = Pacer::new(AfterStall::Slip);
     for _ in 0..steps {
-        next += period;
-        sleep_until(next);
-        let late = Instant::now().saturating_duration_since(next);
-        late_us.push(late.as_secs_f64() * 1e6);
-        if late > period {
-            next = Instant::now();
-        }
+        late_us.push(pacer.wait(period).as_secs_f64() * 1e6);
     }
     let over = late_us.iter().filter(|&&l| l > period.as_secs_f64() * 1e6).count();
     let over3 = late_us.iter().filter(|&&l| l > 3.0 * period.as_secs_f64() * 1e6).count();
@@ -366,10 +362,11 @@ fn bench_loop(
                 let (mut loop_us, mut raw_us) =
                     (Vec::with_capacity(steps as usize), Vec::with_capacity(steps as usize));
                 let (mut missed, mut raw_missed) = (0u64, 0u64);
-                let start = Instant::now();
+                // The simulator's pacer, keeping its schedule: a stall shows in the figures.
+                let mut pacer = Pacer::new(AfterStall::Keep);
                 for k in first..first + steps {
-                    let due = start + period.mul_f64((k - first) as f64);
-                    sleep_until(due);
+                    pacer.wait(period);
+                    let due = pacer.deadline();
                     let st = core.state(0);
                     let sent = Instant::now();
                     state_pub.put_blocking(&st)?;

@@ -1,62 +1,14 @@
-//! What the benches share: child services (stopped with Ctrl-C first, so they end
-//! cleanly), the figures of processes (CPU time of this process and thread from
-//! `getrusage`, of another from `/proc`, resident memory), percentiles, and sleeping to a
-//! deadline.
-
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+//! What the benches share: child services (`cell::process`, stopped with Ctrl-C first, so
+//! they end cleanly), the figures of processes (CPU time of this process and thread from
+//! `getrusage`, of another from `/proc`, resident memory) and percentiles.
 
 use anyhow::Context;
+use cell::process::{Child, Output};
 
-/// A child process, interrupted and reaped when dropped.
-pub(crate) struct Kill(Child);
-
-impl Kill {
-    /// Own `child`.
-    pub(crate) fn new(child: Child) -> Self {
-        Self(child)
-    }
-
-    /// Its process id.
-    pub(crate) fn id(&self) -> u32 {
-        self.0.id()
-    }
-
-    /// Its exit status, if it has ended.
-    pub(crate) fn try_wait(&mut self) -> Option<std::process::ExitStatus> {
-        self.0.try_wait().ok().flatten()
-    }
-}
-
-impl Drop for Kill {
-    /// Ctrl-C first (the services stop cleanly, a bridge flushes its recording), then kill.
-    fn drop(&mut self) {
-        let _ = Command::new("kill").args(["-INT", &self.0.id().to_string()]).status();
-        let deadline = Instant::now() + Duration::from_secs(3);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Start `veer ARGS` (this binary) quietly as a child service.
-pub(crate) fn child(args: &[&str]) -> anyhow::Result<Kill> {
-    let exe = std::env::current_exe().context("locating the veer binary")?;
-    Ok(Kill(
-        Command::new(exe)
-            .args(args)
-            .env("RUST_LOG", "warn")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .context("starting a child service")?,
-    ))
+/// Start `veer ARGS` (this binary) quietly as a child service (`cell::process`: Ctrl-C, then
+/// killed, when dropped).
+pub(crate) fn child(args: &[&str]) -> anyhow::Result<Child> {
+    Ok(Child::veer(args, Output::Quiet)?)
 }
 
 /// CPU time of this process so far (s): user + system, all threads (those that ended
@@ -105,16 +57,10 @@ pub(crate) fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
     (p(0.5), p(0.99), v[v.len() - 1])
 }
 
-/// Sleep until `t` (at once when it passed).
-pub(crate) fn sleep_until(t: Instant) {
-    if let Some(d) = t.checked_duration_since(Instant::now()) {
-        std::thread::sleep(d);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Instant;
 
     #[test]
     fn process_figures_are_read_and_grow() {

@@ -22,7 +22,7 @@ pub fn bench_scenarios(names: &[String], repeat: usize) -> anyhow::Result<()> {
         let mut walls = Vec::with_capacity(repeat);
         for _ in 0..repeat {
             let t = Instant::now();
-            crate::inprocess::run(&s, |_| {})?;
+            cell::inprocess::run(&s, |_| {})?;
             walls.push(t.elapsed().as_secs_f64());
         }
         walls.sort_by(f64::total_cmp);

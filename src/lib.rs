@@ -1,9 +1,10 @@
 //! # veer — on-line obstacle avoidance for redundant robot arms
 //!
-//! The `veer` command's library: what the command composes from the crates below it.
-//! [`inprocess`] runs a scenario's whole cell in this process (deterministic, the one
-//! stepper), [`up`] runs every service in one process over Zenoh, and the `*_cmd` modules
-//! implement `veer model`, `veer scenario` and `veer bench`. `main.rs` parses the command
+//! The `veer` command's library: what the command composes from the crates below it —
+//! parsing, dispatch and printing. [`up`] runs every service in one process over Zenoh, and
+//! the `*_cmd` modules implement `veer model`, `veer scenario`, `veer suite` and `veer
+//! bench`; the engines they drive (the in-process cell, the suite's pipeline, child
+//! processes) are the `cell` crate's. `main.rs` parses the command
 //! line and dispatches; the services themselves live in `services/<name>`, the viewer bridge
 //! in `viewer`. See `ARCHITECTURE.md` for the layers.
 
@@ -15,7 +16,6 @@ mod bench_proc;
 mod bench_throughput;
 pub mod calibrate_cmd;
 pub mod certs_cmd;
-pub mod inprocess;
 pub mod model_cmd;
 pub mod param_cmd;
 pub mod relay_cmd;

@@ -109,7 +109,7 @@ pub fn run(args: ScenarioArgs) -> Result<(), CliError> {
             bar.finish_and_clear();
             print_table(&rows);
             eprintln!("checking the paper's findings (their variants run too) …");
-            let findings = scenario::findings::evaluate(&runs, &mut |s| crate::inprocess::run(s, |_| {}))
+            let findings = scenario::findings::evaluate(&runs, &mut |s| cell::inprocess::run(s, |_| {}))
                 .context("running the findings' variants")?;
             println!("\nThe paper's findings:");
             for f in &findings {
@@ -149,14 +149,14 @@ fn run_one(s: &Scenario, out: &Path, plots: bool, live: &Live, verbose: bool) ->
     let result = if sinks.any() {
         let bridge = viewer::run::open_bridge(s, &sinks, viewer::BridgeParams::default())?;
         let mut obs = viewer::run::RunObserver { bridge, error: None };
-        let r = crate::inprocess::run_observed(s, progress, &mut obs).map_err(anyhow::Error::from)?;
+        let r = cell::inprocess::run_observed(s, progress, &mut obs).map_err(anyhow::Error::from)?;
         if let Some(e) = obs.error {
             return Err(anyhow::Error::new(e).context("recording the run for Rerun").into());
         }
         obs.bridge.flush().context("writing the Rerun recording")?;
         r
     } else {
-        crate::inprocess::run(s, progress).map_err(anyhow::Error::from)?
+        cell::inprocess::run(s, progress).map_err(anyhow::Error::from)?
     };
     if verbose {
         eprintln!("\r{}: done in {:.2} s wall clock              ", s.name, started.elapsed().as_secs_f64());

@@ -15,7 +15,7 @@ use anyhow::{Context, anyhow, bail};
 use clap::Args;
 use protocol::{ArmState, ControllerStatus, arm};
 
-use crate::bench_proc::Kill;
+use cell::process::{Child, Output};
 
 /// `veer soak`.
 #[derive(Args, Debug)]
@@ -88,26 +88,15 @@ impl ArmCount {
 }
 
 /// Start `veer ARGS` as a child service logging (info) to `log`.
-fn service<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &std::path::Path) -> anyhow::Result<Kill> {
-    let exe = std::env::current_exe().context("locating the veer binary")?;
-    let out = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
-    let child = std::process::Command::new(exe)
-        .args(args)
-        .env("RUST_LOG", "info")
-        .env("NO_COLOR", "1")
-        .stdin(std::process::Stdio::null())
-        .stdout(out.try_clone()?)
-        .stderr(out)
-        .spawn()
-        .context("starting a service")?;
-    Ok(Kill::new(child))
+fn service<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &std::path::Path) -> anyhow::Result<Child> {
+    Ok(Child::veer(args, Output::Log(log))?)
 }
 
 /// The soak's router on a free loopback port: started, and watched until it accepts
 /// connections; a port taken between the kernel's answer and the router's bind (its log says
 /// so) is replaced by another ([`bus::FREE_PORT_TRIES`] at most). The router and its
 /// endpoint.
-async fn start_router(log: &std::path::Path) -> anyhow::Result<(Kill, String)> {
+async fn start_router(log: &std::path::Path) -> anyhow::Result<(Child, String)> {
     for _ in 0..bus::FREE_PORT_TRIES {
         let ep = bus::free_loopback_endpoint()?;
         let addr = ep.trim_start_matches("tcp/").to_string();
@@ -167,7 +156,7 @@ async fn soak(args: SoakArgs) -> anyhow::Result<()> {
         a.extend(["--mode", "client", "--connect", &ep, "--cell", &cell].map(String::from));
         a
     };
-    let mut procs: Vec<(&str, Kill)> = Vec::new();
+    let mut procs: Vec<(&str, Child)> = Vec::new();
     procs.push(("router", router));
     let watch = bus::open(&bus::BusArgs {
         mode: Some(bus::Mode::Client),

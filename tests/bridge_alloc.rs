@@ -107,7 +107,7 @@ fn allocating_messages(name: &str, seconds: f64, warm_up_s: f64) -> (Vec<String>
     let mut s = scenario::catalog::load(name).unwrap();
     s.duration_s = seconds;
     let mut cap = Capture::default();
-    veer::inprocess::run_observed(&s, |_| {}, &mut cap).unwrap();
+    cell::inprocess::run_observed(&s, |_| {}, &mut cap).unwrap();
     let (rec, _storage) = rerun::RecordingStreamBuilder::new("alloc-test").memory().unwrap();
     let cell = viewer::run::cell_view(&s).unwrap();
     let mut bridge = viewer::Bridge::new(rec, &cell, viewer::BridgeParams::default()).unwrap();

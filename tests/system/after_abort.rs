@@ -4,7 +4,7 @@
 //! "No closer" allows what no controller can take back: a link closing fast when the abort
 //! fires runs on while its arm brakes (the velocity loop's lag, the torque limits). The
 //! reference is the same case with the arms commanded to stop at the abort
-//! (`veer::inprocess::run_braking_from`): after the abort no link may come closer than at
+//! (`cell::inprocess::run_braking_from`): after the abort no link may come closer than at
 //! the abort or, if that is closer, than stopping at once brings it
 //! (`scenario::suite::stats::closer_after_abort`, which the suite applies to every case).
 
@@ -28,9 +28,9 @@ fn ap_sphere_0_2741_m0_1797() -> Scenario {
 /// (how much closer than allowed a link came after the abort, the smallest distance after
 /// the abort, the same with the arms stopped at the abort) (m).
 fn after_the_abort(s: &Scenario) -> (f64, f64, f64) {
-    let r = veer::inprocess::run(s, |_| {}).unwrap();
+    let r = cell::inprocess::run(s, |_| {}).unwrap();
     let t = r.metrics.abort_time_s.expect("the case aborts");
-    let braked = veer::inprocess::run_braking_from(s, t).unwrap();
+    let braked = cell::inprocess::run_braking_from(s, t).unwrap();
     let closer = closer_after_abort(&r, t, &braked).unwrap();
     let k = r.series.t_s.iter().position(|&x| x >= t - 1e-9).unwrap();
     let after_of = |d: &[f64]| d[k + 1..].iter().copied().fold(f64::INFINITY, f64::min);

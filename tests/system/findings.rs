@@ -13,11 +13,11 @@ fn every_finding_of_the_paper_holds() {
     let mut runs = BTreeMap::new();
     for (name, _) in BUILTIN {
         let s = load(name).unwrap();
-        let r = veer::inprocess::run(&s, |_| {}).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let r = cell::inprocess::run(&s, |_| {}).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(r.metrics.steps, s.steps());
         runs.insert(name.to_string(), r);
     }
-    let findings = evaluate(&runs, &mut |s| veer::inprocess::run(s, |_| {})).unwrap();
+    let findings = evaluate(&runs, &mut |s| cell::inprocess::run(s, |_| {})).unwrap();
     assert!(findings.len() >= 13, "{} findings", findings.len());
     let failed: Vec<_> =
         findings.iter().filter(|f| !f.holds).map(|f| format!("{}: {}", f.figure, f.statement)).collect();
@@ -45,9 +45,9 @@ fn scenario_files_are_strict_and_checked() {
     assert!(scenario::Scenario::from_toml(&bad, "x").unwrap_err().to_string().contains("ur5"));
     let bad = base.replace("radius_m = 0.03", "radius_m = nan");
     let s = scenario::Scenario::from_toml(&bad, "x");
-    assert!(s.is_err() || veer::inprocess::run(&s.unwrap(), |_| {}).is_err(), "NaN radius accepted");
+    assert!(s.is_err() || cell::inprocess::run(&s.unwrap(), |_| {}).is_err(), "NaN radius accepted");
     let unreachable = base.replace("from_m = [0.45, 0.25, 0.0]", "from_m = [2.0, 0.0, 0.0]");
-    let e = veer::inprocess::run(&scenario::Scenario::from_toml(&unreachable, "x").unwrap(), |_| {})
+    let e = cell::inprocess::run(&scenario::Scenario::from_toml(&unreachable, "x").unwrap(), |_| {})
         .unwrap_err()
         .to_string();
     assert!(e.contains("out of reach"), "{e}");
@@ -57,7 +57,7 @@ fn scenario_files_are_strict_and_checked() {
 #[test]
 fn metrics_hold_the_documented_fields() {
     let _machine = shared();
-    let r = veer::inprocess::run(&load("dual-lwr-self-collision").unwrap(), |_| {}).unwrap();
+    let r = cell::inprocess::run(&load("dual-lwr-self-collision").unwrap(), |_| {}).unwrap();
     let v = serde_json::to_value(&r.metrics).unwrap();
     for key in [
         "scenario",

@@ -57,7 +57,7 @@ fn in_process(name: &str) -> Messages {
     let mut s = scenario::catalog::load(name).unwrap();
     s.duration_s = DURATION_S;
     let mut seen = Messages::default();
-    veer::inprocess::run_observed(&s, |_| {}, &mut seen).unwrap();
+    ::cell::inprocess::run_observed(&s, |_| {}, &mut seen).unwrap();
     seen
 }
 

@@ -150,7 +150,7 @@ fn lwr_7_qp_keeps_pace_with_the_moving_box_instead_of_aborting() {
     let _machine = shared();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/lwr-7-qp.toml");
     let s = scenario::catalog::load(path.to_str().unwrap()).unwrap();
-    let r = veer::inprocess::run(&s, |_| {}).unwrap();
+    let r = cell::inprocess::run(&s, |_| {}).unwrap();
     let d_s = s.controller.d_b_m + s.controller.damper_margin_m;
     let d = r.metrics.min_distance_m.unwrap();
     assert!(!r.metrics.aborted, "aborted at {:?} s, {d} m", r.metrics.abort_time_s);
@@ -168,7 +168,7 @@ fn lwr_25_vf_escapes_with_every_step_solved() {
     let _machine = shared();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cases/lwr-25-vf.toml");
     let s = scenario::catalog::load(path.to_str().unwrap()).unwrap();
-    let r = veer::inprocess::run(&s, |_| {}).unwrap();
+    let r = cell::inprocess::run(&s, |_| {}).unwrap();
     assert!(r.metrics.aborted, "the case aborts (the escape runs)");
     assert_eq!(r.metrics.solver_failures, Some(0), "escape steps that did not solve");
     assert!(r.metrics.min_distance_m.unwrap() > s.controller.d_b_m);

@@ -6,10 +6,27 @@
 //! through its pipeline; it keeps the schedule (which frame is due when), the counts and
 //! the obstacles.
 
+use image::RgbImage;
 use protocol::ObstacleMsg;
-use vision::Capsule;
+use vision::{Capsule, DepthFrame};
 
-use crate::frames::{Frame, FrameKind};
+/// A frame from a camera.
+#[derive(Debug, Clone)]
+pub enum Frame {
+    /// A colour frame (the table camera).
+    Color(RgbImage),
+    /// A depth frame.
+    Depth(DepthFrame),
+}
+
+/// The kind of frame a camera wants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameKind {
+    /// Colour (PNG or JPEG).
+    Color,
+    /// Depth (16-bit grey PNG, mm).
+    Depth,
+}
 
 /// What the camera knows at an observation, for its source.
 #[derive(Debug, Clone, Copy)]

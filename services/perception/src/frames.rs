@@ -18,17 +18,9 @@ use image::RgbImage;
 use protocol::{CameraImage, ImageEncoding, foxglove};
 use vision::DepthFrame;
 
+pub use crate::frame_source::{Frame, FrameKind};
 use crate::frame_source::{FrameSource, Polled, Sight};
 use crate::scene::ns;
-
-/// A frame from a camera.
-#[derive(Debug, Clone)]
-pub enum Frame {
-    /// A colour frame (the table camera).
-    Color(RgbImage),
-    /// A depth frame.
-    Depth(DepthFrame),
-}
 
 /// A folder of frames.
 #[derive(Debug, Clone)]
@@ -37,15 +29,6 @@ pub struct FolderFrames {
     files: Vec<PathBuf>,
     fps: f64,
     looping: bool,
-}
-
-/// The kind of frame a camera wants.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FrameKind {
-    /// Colour (PNG or JPEG).
-    Color,
-    /// Depth (16-bit grey PNG, mm).
-    Depth,
 }
 
 impl FolderFrames {

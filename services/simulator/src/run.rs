@@ -20,6 +20,7 @@ use clap::Args;
 use protocol::{ArmCommand, ArmState, ControllerStatus, arm, cell};
 use scenario::{Answer, BoxError, Exchange, Stepper};
 
+use crate::pacer::{AfterStall, Pacer};
 use crate::{SimConfig, SimCore, SimParams};
 
 /// `veer sim`: the flags, mapped onto a [`SimConfig`] by [`SimArgs::config`].
@@ -255,11 +256,11 @@ fn realtime(
     let mut holds = HoldLog::new(&io.names, board);
     let mut refused: Vec<Throttled> = io.names.iter().map(|_| Throttled::new()).collect();
     let mut behind = Throttled::new();
-    let mut late_periods = 0u64;
-    let mut slipped = Duration::ZERO;
     let mut rate_hz = 1.0 / core.dt_s();
     let started = Instant::now();
-    let mut next = started;
+    // Woken more than a period late (the machine stalled): the schedule slips instead of
+    // stepping in a burst to catch up. Simulated time then lags the wall clock by the stall.
+    let mut pacer = Pacer::new(AfterStall::Slip);
     loop {
         if stopped(stop) || steps.is_some_and(|n| core.seq() >= n) {
             break;
@@ -274,18 +275,9 @@ fn realtime(
         }
         io.publish(&core)?;
         let dt = Duration::from_secs_f64(core.dt_s());
-        next += dt;
-        if let Some(wait) = next.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        }
-        // Woken more than a period late (the machine stalled): slip the schedule instead of
-        // stepping in a burst to catch up, which would leave the controller no time to answer
-        // and trip the watchdog. Simulated time then lags the wall clock by the stall.
-        let late = Instant::now().saturating_duration_since(next);
+        let late = pacer.wait(dt);
         if late > dt {
-            late_periods += 1;
             board.late_period();
-            slipped += late;
             if late > dt * 5 {
                 behind.warn(|n| {
                     tracing::warn!(
@@ -295,7 +287,6 @@ fn realtime(
                     )
                 });
             }
-            next = Instant::now();
         }
         for (a, sub) in cmd_subs.iter_mut().enumerate() {
             if let Some(cmd) = sub.try_next()
@@ -312,8 +303,8 @@ fn realtime(
     tracing::info!(
         steps = core.seq(),
         wall_s = started.elapsed().as_secs_f64(),
-        late_periods,
-        slipped_s = slipped.as_secs_f64(),
+        late_periods = pacer.late_periods(),
+        slipped_s = pacer.slipped().as_secs_f64(),
         watchdog_holds = holds.total(),
         stale_commands = (0..io.names.len()).map(|a| core.stale_commands(a)).sum::<u64>(),
         answered = %answered(&core, io.names.len()),
