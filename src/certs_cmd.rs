@@ -11,13 +11,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow, bail};
 use clap::Args;
+use protocol::Service;
 use rcgen::{
     BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair, KeyUsagePurpose,
 };
 
 /// The identities of a cell: the services, as their liveliness tokens name them, and the
 /// operator (who changes parameters, `veer param set`).
-pub const SERVICES: [protocol::Service; 7] = protocol::Service::ALL;
+const SERVICES: [Service; 7] = Service::ALL;
 
 const ROUTER_TEMPLATE: &str = include_str!("../config/secure/router.json5");
 const SERVICE_TEMPLATE: &str = include_str!("../config/secure/service.json5");
@@ -123,7 +124,7 @@ fn write_cell(args: &CertsArgs, host: &str, port: u16) -> anyhow::Result<()> {
         write(&dir, &format!("{s}.json5"), &fill(SERVICE_TEMPLATE, &vars(s.name(), &password)), true)?;
     }
     write(&dir, "users.txt", &users, true)?;
-    write(&dir, "router.json5", &fill(ROUTER_TEMPLATE, &vars("router", "")), false)?;
+    write(&dir, "router.json5", &fill(&with_table_rules(ROUTER_TEMPLATE)?, &vars("router", "")), false)?;
     println!(
         "cell {cell}: a test CA, the router's certificate (for {}) and {} identities in {}",
         names.join(", "),
@@ -209,6 +210,29 @@ fn write(dir: &Path, name: &str, text: &str, secret: bool) -> anyhow::Result<()>
     Ok(())
 }
 
+/// Where the key list of rule `id` of a router configuration is: the byte range inside
+/// `key_exprs: [` … `]`.
+fn rule_keys_span(config: &str, id: &str) -> Option<std::ops::Range<usize>> {
+    let at = config.find(&format!("id: \"{id}\""))?;
+    let open = at + config[at..].find("key_exprs: [")? + "key_exprs: [".len();
+    let close = open + config[open..].find(']')?;
+    Some(open..close)
+}
+
+/// `template` with each service's write rule (`<service>-writes`) listing the keys the topic
+/// table says it writes ([`Service::writes`]): the rules come from `protocol::TOPICS`, not
+/// from the template's copy of them (which a test holds to the table, for a reader).
+fn with_table_rules(template: &str) -> anyhow::Result<String> {
+    let mut config = template.to_string();
+    for s in SERVICES.into_iter().filter(|s| *s != Service::Operator) {
+        let id = format!("{s}-writes");
+        let span = rule_keys_span(&config, &id).ok_or_else(|| anyhow!("the router template has no rule {id}"))?;
+        let keys: Vec<String> = s.writes().iter().map(|k| format!("\"veer/${{CELL}}/{k}\"")).collect();
+        config.replace_range(span, &keys.join(", "));
+    }
+    Ok(config)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -223,26 +247,27 @@ mod tests {
         assert!(e.contains("port `x`"), "{e}");
     }
 
-    /// The quoted strings of the `key_exprs` list of rule `id` in the router's template.
-    fn rule_keys(id: &str) -> Vec<String> {
-        let at = ROUTER_TEMPLATE.find(&format!("id: \"{id}\"")).unwrap_or_else(|| panic!("no rule {id}"));
-        let rest = &ROUTER_TEMPLATE[at..];
-        let list = &rest[rest.find("key_exprs: [").unwrap_or_else(|| panic!("rule {id} has no key_exprs"))..];
-        let list = &list[..list.find(']').unwrap()];
-        let body: String = list.lines().filter(|l| !l.trim_start().starts_with("//")).collect();
+    /// The quoted strings of the `key_exprs` list of rule `id` in router configuration `config`.
+    fn rule_keys(config: &str, id: &str) -> Vec<String> {
+        let span = rule_keys_span(config, id).unwrap_or_else(|| panic!("no rule {id} with key_exprs"));
+        let body: String = config[span].lines().filter(|l| !l.trim_start().starts_with("//")).collect();
         body.split('"').skip(1).step_by(2).map(str::to_string).collect()
     }
 
     #[test]
     fn each_identity_writes_what_the_topic_table_says_and_no_more() {
-        for s in protocol::Service::ALL.into_iter().filter(|s| *s != protocol::Service::Operator) {
+        let written = with_table_rules(ROUTER_TEMPLATE).unwrap();
+        for s in SERVICES.into_iter().filter(|s| *s != Service::Operator) {
             let mut want: Vec<String> = s.writes().iter().map(|k| format!("veer/${{CELL}}/{k}")).collect();
-            // `veer bench loop` plays the simulator and `veer bench echo` runs beside the
-            // controller: their raw keys are in the table as the sim's and control's.
-            let mut got = rule_keys(&format!("{s}-writes"));
             want.sort();
-            got.sort();
-            assert_eq!(got, want, "the router's {s}-writes rule and protocol::TOPICS");
+            // What `veer certs` writes, and the committed template a reader sees: both the
+            // table's (`veer bench loop` plays the simulator and `veer bench echo` runs beside
+            // the controller: their raw keys are in the table as the sim's and control's).
+            for (what, config) in [("written", written.as_str()), ("template", ROUTER_TEMPLATE)] {
+                let mut got = rule_keys(config, &format!("{s}-writes"));
+                got.sort();
+                assert_eq!(got, want, "the router's {s}-writes rule ({what}) and protocol::TOPICS");
+            }
         }
     }
 

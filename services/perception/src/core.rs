@@ -127,7 +127,7 @@ impl PerceptionCore {
         let now_ns = clock.stamp_ns;
         let t_s = now_ns as f64 / 1e9;
         self.scene.set_state(0, &clock.q_rad);
-        let skeleton = self.scene.play(t_s).cloned();
+        let played = self.scene.play(t_s).is_some();
         let mut due = gap_passed(self.last_obstacles_ns, now_ns, min_gap_ns);
         // A camera is looked at on every state; through it the obstacles are what it saw.
         let seen = match self.scene.camera().map(|c| c.counts()) {
@@ -142,7 +142,8 @@ impl PerceptionCore {
             let mut set = seen.unwrap_or_else(|| self.scene.obstacles(t_s));
             set.sent_ns = now_ns;
             out.obstacles = Some(set);
-            out.skeleton = skeleton;
+            // The skeleton just played, copied only when it goes out (at the obstacle rate).
+            out.skeleton = if played { self.scene.human().and_then(|h| h.newest().cloned()) } else { None };
             self.last_obstacles_ns = Some(now_ns);
             self.camera_report(out);
         }

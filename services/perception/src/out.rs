@@ -63,9 +63,10 @@ impl PerceiveOut {
                 "camera frames ended ({why}): the obstacles age, the controllers will stop the task"
             );
         }
-        for ((p, b), target) in self.target_pubs.iter().zip(&self.target_batches).zip(&o.targets) {
-            result = result.and(p.put_blocking(target));
-            b.push(target.clone());
+        // The targets move into the batches (the core clears them at the next state).
+        for ((p, b), target) in self.target_pubs.iter().zip(&self.target_batches).zip(self.outputs.targets.drain(..)) {
+            result = result.and(p.put_blocking(&target));
+            b.push(target);
         }
         self.warn_if_failed(result);
     }
