@@ -34,7 +34,7 @@ fn redirected_logs_are_plain_and_hold_storms_come_aggregated() {
     // A storm: the controller stopped for 30 ms every 80 ms, for 3 s (each stop is more
     // than 3 periods at 400 Hz: a hold).
     let before = std::fs::read_to_string(&sim_log).unwrap();
-    let pid = control.0.id().to_string();
+    let pid = control.id().to_string();
     let t0 = Instant::now();
     let mut stops = 0;
     while t0.elapsed() < Duration::from_secs(3) {

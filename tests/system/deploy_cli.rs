@@ -101,7 +101,7 @@ fn certs_writes_a_cell_that_zenoh_accepts_and_refuses_to_overwrite_it() {
     let deadline = Instant::now() + Duration::from_secs(20);
     while !common::plain(&dir.join("router.log")).contains("router running") {
         assert!(
-            router.0.try_wait().unwrap().is_none(),
+            router.try_wait().is_none(),
             "the router refused the files: {}",
             common::plain(&dir.join("router.log"))
         );

@@ -51,8 +51,7 @@ fn secured_lan(dir: &Path) -> (Lan, PathBuf, String) {
 fn gets_in(lan: &mut Lan, host: &str, args: &[String], log: &Path, secs: u64) -> bool {
     let p = lan.spawn(host, &strs(args), log);
     std::thread::sleep(Duration::from_secs(secs));
-    let _ = lan.proc(p).0.kill();
-    let _ = lan.proc(p).0.wait();
+    lan.proc(p).kill();
     common::plain(log).contains("connected to the router")
 }
 
@@ -91,7 +90,7 @@ fn only_the_cells_identities_get_in_and_a_foreign_controller_moves_nothing() {
     eprintln!("foreign controller: {n} of {steps} states answered by an applied command, {stale} dropped as late");
     assert!(steps > 1000, "{log}");
     assert_eq!((n, stale), (0, 0), "commands of the foreign identity reached the simulator: {log}");
-    let _ = lan.proc(f).0.kill();
+    lan.proc(f).kill();
     // The controller's own identity: the same run answers its periods.
     lan.spawn(
         "control",
@@ -276,8 +275,7 @@ fn the_recorder_and_the_replay_have_identities_with_their_rights_only() {
     eprintln!("recorded in the secured cell: {obstacles} obstacle sets, {states} states");
     assert!(obstacles > 30 && states > 500, "{obstacles} obstacle sets, {states} states");
     // Perception goes; the replay stands in for it, the whole recording replayed.
-    let _ = lan.proc(p).0.kill();
-    let _ = lan.proc(p).0.wait();
+    lan.proc(p).kill();
     let second = dir.join("replayed.mcap");
     let second_s = second.display().to_string();
     let rec = lan.spawn(

@@ -16,7 +16,7 @@ fn python_zenoh_client_sees_veer_up() {
     let port = common::free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
     let cell = format!("py{port}");
-    let _up = common::Proc(
+    let _up = common::adopt(
         common::veer()
             .args(["up", "--listen", &ep, "--cell", &cell])
             .stdout(Stdio::null())

@@ -326,7 +326,7 @@ fn a_client_started_before_its_router_waits_and_joins_and_status_sees_it() {
     let client = ["--mode", "client", "--connect", ep.as_str()];
     let mut c = spawn(&[&["control", "--scenario", "fig4a-ex"][..], &client[..]].concat(), &dir.join("control.log"));
     std::thread::sleep(Duration::from_millis(1500));
-    assert!(c.0.try_wait().unwrap().is_none(), "the controller gave up: {}", common::plain(&dir.join("control.log")));
+    assert!(c.try_wait().is_none(), "the controller gave up: {}", common::plain(&dir.join("control.log")));
     assert!(common::plain(&dir.join("control.log")).contains("connecting as a client: waiting for the router"));
     let _r = spawn(&["router", "--listen", &ep], &dir.join("router.log"));
     let out = veer()

@@ -174,7 +174,7 @@ fn stdin_lines_too_long_or_broken_are_refused_and_the_service_goes_on() {
         .spawn()
         .unwrap();
     let mut stdin = child.stdin.take().unwrap();
-    let mut p = common::Proc(child);
+    let mut p = common::adopt(child);
     let rt = runtime();
     rt.block_on(async {
         let bus = connect(port, &cellname).await;

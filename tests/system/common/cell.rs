@@ -55,7 +55,7 @@ pub fn strs(args: &[String]) -> Vec<&str> {
 pub fn wait_end(lan: &mut Lan, index: usize, within: Duration) -> std::process::ExitStatus {
     let deadline = Instant::now() + within;
     loop {
-        if let Some(st) = lan.proc(index).0.try_wait().unwrap() {
+        if let Some(st) = lan.proc(index).try_wait() {
             return st;
         }
         assert!(Instant::now() < deadline, "process {index} did not end within {within:?}");

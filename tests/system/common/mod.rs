@@ -11,7 +11,10 @@ pub mod cell;
 pub mod netns;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
+
+pub use ::cell::process::Child as Proc;
+use ::cell::process::Output;
 use std::sync::{PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::{Duration, Instant};
 
@@ -90,20 +93,22 @@ pub fn free_port() -> u16 {
     panic!("no free TCP port on loopback in {FIRST}–{}", FIRST + COUNT - 1);
 }
 
-/// A child process killed (and reaped) when dropped, so a failing test leaves none behind.
-pub struct Proc(pub Child);
+/// A child process of a test (the project's one spawner, `cell::process`), killed at once
+/// (and reaped) when dropped, so a failing test leaves none behind.
+pub fn adopt(child: std::process::Child) -> Proc {
+    Proc::adopt(child).with_grace(Duration::ZERO)
+}
 
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
+/// `cmd` started, stdout and stderr into `log`, killed when dropped.
+pub fn spawn_logged(cmd: Command, log: &Path) -> Proc {
+    Proc::spawn(cmd, Output::Log(log)).unwrap_or_else(|e| panic!("{e}")).with_grace(Duration::ZERO)
 }
 
 /// Start `veer ARGS`, stdout and stderr into `log`.
 pub fn spawn(args: &[&str], log: &Path) -> Proc {
-    let f = std::fs::File::create(log).unwrap();
-    Proc(veer().args(args).stdout(f.try_clone().unwrap()).stderr(f).spawn().unwrap())
+    let mut cmd = veer();
+    cmd.args(args);
+    spawn_logged(cmd, log)
 }
 
 /// Send Ctrl-C (SIGINT) and wait up to `within` for the exit.
@@ -114,15 +119,33 @@ pub fn interrupt(p: &mut Proc, within: Duration) -> std::process::ExitStatus {
 /// Send the signal `name` (`INT`, `TERM`, `HUP`, `KILL`) to `p` and wait up to `within` for
 /// it to end; its exit status.
 pub fn signal(p: &mut Proc, name: &str, within: Duration) -> std::process::ExitStatus {
-    let ok = Command::new("kill").args([format!("-{name}"), p.0.id().to_string()]).status().unwrap();
-    assert!(ok.success(), "kill -{name} failed");
-    let deadline = Instant::now() + within;
-    loop {
-        if let Some(st) = p.0.try_wait().unwrap() {
-            return st;
-        }
-        assert!(Instant::now() < deadline, "did not stop within {within:?} of SIG{name}");
-        std::thread::sleep(Duration::from_millis(50));
+    p.signal(name).unwrap_or_else(|e| panic!("{e}"));
+    p.wait_within(within).unwrap_or_else(|| panic!("did not stop within {within:?} of SIG{name}"))
+}
+
+/// The CPU time the machine's host took from it (steal, `/proc/stat`) over an interval.
+pub struct Steal {
+    at: Instant,
+    jiffies: Option<u64>,
+}
+
+impl Steal {
+    fn now() -> Option<u64> {
+        let stat = std::fs::read_to_string("/proc/stat").ok()?;
+        stat.lines().next()?.split_whitespace().nth(8)?.parse().ok()
+    }
+
+    /// From now on.
+    pub fn start() -> Self {
+        Self { at: Instant::now(), jiffies: Self::now() }
+    }
+
+    /// The share of all cores' time taken since [`Steal::start`] (0 where it cannot be read).
+    pub fn share(&self) -> f64 {
+        let (Some(a), Some(b)) = (self.jiffies, Self::now()) else { return 0.0 };
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        // USER_HZ is 100 on Linux.
+        (b.saturating_sub(a)) as f64 / 100.0 / (self.at.elapsed().as_secs_f64() * cores).max(1e-9)
     }
 }
 

@@ -12,7 +12,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 
-use super::Proc;
+use super::{Proc, spawn_logged};
 
 static LANS: AtomicU32 = AtomicU32::new(0);
 
@@ -126,16 +126,9 @@ impl Lan {
 
     /// `veer ARGS` on host `name`, its output into `log`, killed when the LAN goes.
     pub fn spawn(&mut self, name: &str, args: &[&str], log: &Path) -> usize {
-        let f = std::fs::File::create(log).unwrap();
-        let child = self
-            .command(name, env!("CARGO_BIN_EXE_veer"))
-            .args(args)
-            .env("RUST_LOG", "info,zenoh=warn")
-            .stdout(f.try_clone().unwrap())
-            .stderr(f)
-            .spawn()
-            .unwrap();
-        self.procs.push(Proc(child));
+        let mut cmd = self.command(name, env!("CARGO_BIN_EXE_veer"));
+        cmd.args(args).env("RUST_LOG", "info,zenoh=warn");
+        self.procs.push(spawn_logged(cmd, log));
         self.procs.len() - 1
     }
 
