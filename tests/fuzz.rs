@@ -116,22 +116,19 @@ static ALLOC: Counting = Counting;
 // ---------------------------------------------------------------------------------------
 // Cases: a seeded generator and the mutations.
 
-/// SplitMix64: the same cases for the same seed, on every machine.
-struct Rng(u64);
+/// The cases' stream ([`vision::SplitMix64`], its state the seed): the same cases for the
+/// same seed, on every machine.
+struct Rng(vision::SplitMix64);
 
 impl Rng {
     fn new(seed: u64) -> Self {
-        Self(seed)
+        Self(vision::SplitMix64::from_state(seed))
     }
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
     fn below(&mut self, n: usize) -> usize {
-        if n == 0 { 0 } else { (self.next() % n as u64) as usize }
+        self.0.below(n)
     }
     fn chance(&mut self, per_mille: u64) -> bool {
         self.next() % 1000 < per_mille

@@ -16,6 +16,7 @@ mod camera;
 pub mod foxglove;
 mod messages;
 mod shape;
+mod stamp;
 mod topic;
 mod vocabulary;
 
@@ -27,6 +28,7 @@ pub use camera::{
 };
 pub use messages::*;
 pub use shape::ShapeMsg;
+pub use stamp::{NS_PER_S, ns_of_s, s_of_ns};
 pub use topic::{ArmTopic, CellTopic, Scope, Service, TOPICS, Topic, TopicInfo, arm, cell};
 pub use vocabulary::{Avoided, Method};
 

@@ -23,7 +23,7 @@ mod scene;
 mod series;
 mod status;
 
-use batch::{Batch, Frames, SeriesId};
+use batch::{Frames, ScalarRows, SeriesId};
 pub use config::{ArmView, BridgeParams, CellView, Thresholds};
 use palette::{ORANGE, RED};
 use rate::RateMeter;
@@ -76,7 +76,7 @@ pub struct Bridge {
     contacts: Option<Contacts>,
     /// Rates of the cell-wide topics, by topic.
     rates: BTreeMap<String, (RateMeter, SeriesId)>,
-    batch: Batch,
+    batch: ScalarRows,
     /// The scene frames of the current batch.
     frames: Frames,
     contact_force: SeriesId,
@@ -107,7 +107,7 @@ impl Bridge {
         layout::blueprint(&names, cell.camera.is_some())
             .send(&rec, rerun::blueprint::BlueprintActivation { make_active: true, make_default: true })?;
         rec.log_static(layout::WORLD, &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
-        let mut batch = Batch::new((params.batch_period_s * 1e9).round() as u64);
+        let mut batch = ScalarRows::new(protocol::ns_of_s(params.batch_period_s));
         let arms = cell
             .arms
             .iter()

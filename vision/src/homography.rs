@@ -202,7 +202,7 @@ mod tests {
         #[test]
         fn noisy_overdetermined_fit_stays_close(noise in 0.0f64..0.3, seed in 0u64..1000) {
             let h = truth();
-            let mut r = crate::rng::Rng::new(seed);
+            let mut r = crate::SplitMix64::new(seed);
             let img: Vec<[f64; 2]> = (0..12).map(|i| [40.0 + 50.0 * (i % 4) as f64 * 3.5, 40.0 + 130.0 * (i / 4) as f64]).collect();
             let noisy: Vec<[f64; 2]> = img.iter().map(|p| [p[0] + noise * r.normal(), p[1] + noise * r.normal()]).collect();
             let tab: Vec<[f64; 2]> = img.iter().map(|p| h.map(*p).expect("finite")).collect();

@@ -40,5 +40,6 @@ pub use depth::{CloudLabel, ClusterShape, DepthError, DepthOutput, DepthParams, 
 pub use frame::{DepthFrame, FrameError};
 pub use homography::{Homography, HomographyError};
 pub use render::{DepthScene, Disc, Effects, Solid, TableScene, render_depth, render_table};
+pub use rng::SplitMix64;
 pub use table::{TableError, TableOutput, TableParams, TablePipeline, TableShape};
 pub use track::{TrackParams, Tracker};

@@ -13,9 +13,9 @@
 use image::RgbImage;
 use nalgebra::{Rotation3, Vector3};
 
+use crate::SplitMix64;
 use crate::camera::{Camera, Capsule};
 use crate::frame::DepthFrame;
-use crate::rng::Rng;
 
 /// A coloured disc lying on the table.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -242,7 +242,7 @@ pub fn render_table(camera: &Camera, scene: &TableScene) -> RgbImage {
         hit_plane(&o, &d, z).is_some()
     });
     let table = scene.table_rgb.map(f64::from);
-    let mut rng = Rng::new(e.seed);
+    let mut rng = SplitMix64::new(e.seed);
     let mut img = RgbImage::new(w, h);
     const SUB: [f64; 2] = [0.25, 0.75];
     let out: &mut [u8] = &mut img;
@@ -444,7 +444,7 @@ pub fn render_depth(camera: &Camera, scene: &DepthScene) -> (DepthFrame, Vec<u16
             }
         }
     }
-    let mut rng = Rng::new(scene.seed);
+    let mut rng = SplitMix64::new(scene.seed);
     let mm = (0..n)
         .map(|i| {
             if !t_best[i].is_finite() {

@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use protocol::ShapeMsg;
 use sim::distance::{ArmGeometry, Shape};
 use sim::{ArmData, Pose};
+use vision::SplitMix64;
 
 use super::{CONFLICT_CLEARANCE_M, Case, Class, FEASIBLE_CLEARANCE_M, Family, Runner, START_CLEARANCE_M, no_avoidance};
 use crate::path::{Reference, TaskPath};
@@ -27,30 +28,25 @@ pub struct Trace {
 /// Candidates drawn for one seed before giving up.
 const MAX_TRIES: u32 = 60;
 
-/// SplitMix64.
-struct Rng(u64);
+/// The family's stream of a seed ([`SplitMix64`], seeded per family).
+struct Rng(SplitMix64);
 
 impl Rng {
     fn new(family: Family, seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (family as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03))
-    }
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        Rng(SplitMix64::from_state(
+            seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (family as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03),
+        ))
     }
     /// Uniform in [lo, hi).
     fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * ((self.next() >> 11) as f64 / (1u64 << 53) as f64)
+        self.0.uniform(lo, hi)
     }
     /// Uniform in 0..n.
     fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
+        self.0.below(n)
     }
     fn sign(&mut self) -> f64 {
-        if self.next() & 1 == 0 { 1.0 } else { -1.0 }
+        if self.0.next_u64() & 1 == 0 { 1.0 } else { -1.0 }
     }
     fn unit(&mut self, planar: bool) -> Vector3<f64> {
         loop {
@@ -357,7 +353,7 @@ mod tests {
     fn the_stream_depends_on_seed_and_family_only() {
         let draw = |f, s| {
             let mut r = Rng::new(f, s);
-            (0..4).map(|_| r.next()).collect::<Vec<_>>()
+            (0..4).map(|_| r.0.next_u64()).collect::<Vec<_>>()
         };
         assert_eq!(draw(Family::Planar, 3), draw(Family::Planar, 3));
         assert_ne!(draw(Family::Planar, 3), draw(Family::Planar, 4));

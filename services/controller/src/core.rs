@@ -193,7 +193,7 @@ impl ControlCore {
     /// stale only once that long has passed without it (at start-up the first states come
     /// before perception's first answer; the task waits, but nothing is reported stale).
     pub fn perception_stale(&self, stamp_ns: u64) -> bool {
-        let max_age_ns = (self.controller.params().max_perception_age_s * 1e9).round() as u64;
+        let max_age_ns = protocol::ns_of_s(self.controller.params().max_perception_age_s);
         let first = self.first_state_ns.unwrap_or(stamp_ns);
         let old = |s: Option<u64>| stamp_ns.saturating_sub(s.unwrap_or(first)) > max_age_ns;
         old(self.obstacles_stamp_ns) || old(self.target_stamp_ns)
@@ -219,7 +219,7 @@ impl ControlCore {
             cp[k] = Vector3::from(*p);
         }
         let input = StepInput {
-            t_s: state.stamp_ns as f64 / 1e9,
+            t_s: protocol::s_of_ns(state.stamp_ns),
             q: &state.q_rad,
             qd: &state.qd_rad_s,
             obstacles: &self.obstacles,

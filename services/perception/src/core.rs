@@ -125,7 +125,7 @@ impl PerceptionCore {
     pub fn step(&mut self, clock: &ArmState, min_gap_ns: u64, out: &mut Outputs) {
         out.clear();
         let now_ns = clock.stamp_ns;
-        let t_s = now_ns as f64 / 1e9;
+        let t_s = protocol::s_of_ns(now_ns);
         self.scene.set_state(0, &clock.q_rad);
         let played = self.scene.play(t_s).is_some();
         let mut due = gap_passed(self.last_obstacles_ns, now_ns, min_gap_ns);

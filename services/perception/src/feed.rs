@@ -16,7 +16,7 @@ use human::json::{MAX_LINE_BYTES, parse_line};
 use protocol::Skeleton;
 
 use crate::out::{PerceiveOut, lock};
-use crate::scene::ns;
+use protocol::ns_of_s;
 
 /// Where lines come from.
 #[derive(Debug, Clone)]
@@ -38,7 +38,7 @@ pub(crate) enum Lines {
 const SIDECAR: &str = include_str!("../../../tools/camera/pose_sidecar.py");
 
 /// What feeds the person besides the scenario.
-pub(crate) enum Feed {
+pub(crate) enum PersonFeed {
     /// Nothing (the scenario's or `--bvh`'s capture is played at the states' times).
     None,
     /// A tracker's lines, placed in the cell by the scenario's `[human] placement`.
@@ -169,7 +169,7 @@ impl LineReader {
                 let mut out = lock(&self.out);
                 let t = out.now_s;
                 let source = frame.source.as_deref().unwrap_or("skeleton-json");
-                let sk = Skeleton::new(ns(t), source, frame.person, frame.joints);
+                let sk = Skeleton::new(ns_of_s(t), source, frame.person, frame.joints);
                 out.publish_skeleton(&sk);
                 if let Some(h) = out.core.scene().human() {
                     h.observe(sk, t);

@@ -20,7 +20,7 @@ use vision::DepthFrame;
 
 pub use crate::frame_source::{Frame, FrameKind};
 use crate::frame_source::{FrameSource, Polled, Sight};
-use crate::scene::ns;
+use protocol::ns_of_s;
 
 /// A folder of frames.
 #[derive(Debug, Clone)]
@@ -95,7 +95,7 @@ impl FrameSource for FolderFrames {
         }
         match self.index_at(s.t_s) {
             Some(i) => match self.read(i, s.kind) {
-                Ok(frame) => out.frame = Some((frame, ns(s.t_s))),
+                Ok(frame) => out.frame = Some((frame, ns_of_s(s.t_s))),
                 Err(e) => out.lost.push(e),
             },
             None => out.ended = Some(format!("the last of the folder's {} frames was shown", self.len())),
@@ -232,7 +232,7 @@ impl FrameSource for RecordedFrames {
         let frames = self.len();
         match self.take(s.t_s) {
             Due::Frame(at_s, img) => match of_image(&format!("frame of {at_s:.3} s"), img, s.kind) {
-                Ok(frame) => out.frame = Some((frame, ns(at_s))),
+                Ok(frame) => out.frame = Some((frame, ns_of_s(at_s))),
                 Err(e) => out.lost.push(e),
             },
             Due::Nothing => {}

@@ -8,7 +8,7 @@ use human::limbs::{LimbParams, limb_obstacles};
 use human::{BvhPlayer, ImitationParams, Imitator};
 use protocol::{ObstacleMsg, Skeleton, TargetKind, TaskTargetMsg};
 
-use crate::scene::ns;
+use protocol::ns_of_s;
 
 /// The person, the imitating arms and the limbs.
 #[derive(Debug, Clone)]
@@ -82,7 +82,7 @@ impl HumanCell {
     /// Play the capture at cell time `t_s` and observe its skeleton; the skeleton, if the
     /// capture has one then.
     pub fn play(&mut self, t_s: f64) -> Option<&Skeleton> {
-        let sk = self.player.as_mut()?.skeleton(t_s, ns(t_s))?;
+        let sk = self.player.as_mut()?.skeleton(t_s, ns_of_s(t_s))?;
         self.observe(sk, t_s);
         self.newest.as_ref().map(|(s, _)| s)
     }
@@ -127,7 +127,7 @@ impl HumanCell {
             Some((q, qd)) => TargetKind::Joint { q_rad: q.to_vec(), qd_rad_s: qd.to_vec() },
             None => TargetKind::None,
         };
-        Some(TaskTargetMsg::new(ns(t_s), kind))
+        Some(TaskTargetMsg::new(ns_of_s(t_s), kind))
     }
 
     /// The limbs of the newest skeleton as obstacles (when the scenario asks for them).
@@ -150,7 +150,7 @@ mod tests {
         cell.set_player(None);
         let mut player = setup.human.as_ref().unwrap().player.clone();
         let person = |id: u32, t: f64, player: &mut BvhPlayer| {
-            let mut sk = player.skeleton(t, ns(t)).unwrap();
+            let mut sk = player.skeleton(t, ns_of_s(t)).unwrap();
             sk.person_id = id;
             sk
         };

@@ -32,4 +32,4 @@ pub use human_cell::HumanCell;
 pub use params::{FramesFrom, PerceiveConfig, PerceiveParams, PersonSource};
 pub use render::Renderer;
 pub use run::run;
-pub use scene::{NS_PER_S, Scene, ns, quaternion_xyzw};
+pub use scene::{Scene, quaternion_xyzw};

@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use crate::frame_source::{FrameSource, Polled, Sight};
 use crate::frames::Frame;
-use crate::scene::ns;
+use protocol::ns_of_s;
 
 /// Lost frames in a row after which a device counts as gone.
 pub const MAX_LOST_IN_A_ROW: u32 = 30;
@@ -125,7 +125,7 @@ impl FrameSource for LiveFrames {
         }
         loop {
             match self.rx.try_recv() {
-                Ok(Event::Frame(f)) => out.frame = Some((f, ns(sight.t_s))),
+                Ok(Event::Frame(f)) => out.frame = Some((f, ns_of_s(sight.t_s))),
                 Ok(Event::Lost(why)) => out.lost.push(why),
                 Ok(Event::Gone(why)) => {
                     out.ended = Some(why);

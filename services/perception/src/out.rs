@@ -35,7 +35,7 @@ impl PerceiveOut {
     /// skeleton and obstacles when `min_gap_ns` passed since the last (or a frame came),
     /// what the camera found, targets always.
     pub(crate) fn answer(&mut self, state: &ArmState, min_gap_ns: u64) {
-        self.now_s = state.stamp_ns as f64 / 1e9;
+        self.now_s = protocol::s_of_ns(state.stamp_ns);
         self.core.step(state, min_gap_ns, &mut self.outputs);
         let o = &self.outputs;
         let mut result = Ok(());

@@ -12,7 +12,7 @@ use vision::render::{DepthScene, Disc, Solid, TableScene, render_depth, render_t
 
 use crate::frame_source::{FrameSource, Polled, Sight};
 use crate::frames::Frame;
-use crate::scene::ns;
+use protocol::ns_of_s;
 
 /// The RGB of a class's hue range, fully saturated and fairly bright.
 fn class_rgb(c: &vision::ColorClass) -> [u8; 3] {
@@ -95,7 +95,7 @@ impl Renderer {
 /// A frame when one is due, of the scene at that time.
 impl FrameSource for Renderer {
     fn poll(&mut self, s: &Sight<'_>) -> Polled {
-        let frame = s.due.then(|| (self.render(s.truth, s.robot, s.index), ns(s.t_s)));
+        let frame = s.due.then(|| (self.render(s.truth, s.robot, s.index), ns_of_s(s.t_s)));
         Polled { frame, ..Polled::default() }
     }
 }

@@ -15,7 +15,7 @@ use bus::{Bus, BusError, Drops, Pub, ServiceArgs, Stop, Throttled, latest, wait_
 use protocol::{ArmState, Topic, arm, cell};
 
 use crate::core::{Outputs, PerceptionCore};
-use crate::feed::{self, Feed};
+use crate::feed::{self, PersonFeed};
 use crate::out::{PerceiveOut, lock};
 use crate::{PerceiveConfig, PerceiveParams, Scene};
 
@@ -62,8 +62,8 @@ pub async fn run(common: ServiceArgs, config: PerceiveConfig, bus: Bus, stop: St
         frame_drops: Throttled::new(),
     }));
     let _feed_task = match feed {
-        Feed::Lines(lines, placement) => Some(feed::spawn(lines, placement, out.clone(), stop.clone())),
-        Feed::None => None,
+        PersonFeed::Lines(lines, placement) => Some(feed::spawn(lines, placement, out.clone(), stop.clone())),
+        PersonFeed::None => None,
     };
     // The clock is the simulator's: perception answers the states of the first arm. The
     // token says "alive" once subscribed: whoever waits for it may publish the first state.

@@ -6,20 +6,12 @@
 //! [`crate::PerceptionCore`]'s, the one both the service and the in-process cell run.
 
 use nalgebra::{Matrix3, UnitQuaternion};
-use protocol::{ObstacleMsg, ObstacleSet, ShapeMsg, Skeleton, TargetKind, TaskTargetMsg};
+use protocol::{ObstacleMsg, ObstacleSet, ShapeMsg, Skeleton, TargetKind, TaskTargetMsg, ns_of_s};
 use sim::world::WorldObstacle;
 
 use scenario::{Reference, TaskPath};
 
 use crate::{CameraCell, HumanCell};
-
-/// Nanoseconds in a second.
-pub const NS_PER_S: f64 = 1e9;
-
-/// Time in nanoseconds for `t_s` seconds (rounded).
-pub fn ns(t_s: f64) -> u64 {
-    (t_s * NS_PER_S).round().max(0.0) as u64
-}
 
 /// The obstacles, task paths, person and camera perception reports from.
 #[derive(Debug)]
@@ -109,7 +101,7 @@ impl Scene {
         if let Some(c) = &mut self.camera {
             return c.observe(t_s, &list).clone();
         }
-        ObstacleSet::new(ns(t_s), "scenario", list)
+        ObstacleSet::new(ns_of_s(t_s), "scenario", list)
     }
 
     /// The task target of arm `arm` at `t_s` (an imitating arm's from the person).
@@ -126,7 +118,7 @@ impl Scene {
             }
             Some(Reference::None) | None => TargetKind::None,
         };
-        TaskTargetMsg::new(ns(t_s), target)
+        TaskTargetMsg::new(ns_of_s(t_s), target)
     }
 
     /// The scene of a scenario's set-up (its `[camera]`, if any, watching its arms).

@@ -8,7 +8,7 @@ use human::{BvhPlayer, Playback};
 use scenario::camera::CameraKind;
 
 use crate::Scene;
-use crate::feed::{Feed, Lines};
+use crate::feed::{Lines, PersonFeed};
 use crate::frames::{FolderFrames, RecordedFrames};
 use crate::live::LiveFrames;
 use crate::params::{FramesFrom, PerceiveConfig, PersonSource};
@@ -84,13 +84,13 @@ fn open_kinect(n: u32) -> anyhow::Result<LiveFrames> {
 
 /// The person of `config` set up: another capture read and played, or a live feed chosen
 /// (its thread starts with the loop).
-pub(crate) fn person(config: &PerceiveConfig, s: &scenario::Scenario, scene: &mut Scene) -> anyhow::Result<Feed> {
+pub(crate) fn person(config: &PerceiveConfig, s: &scenario::Scenario, scene: &mut Scene) -> anyhow::Result<PersonFeed> {
     let (playback, placement) = s.human.as_ref().map_or_else(Default::default, |h| (h.playback, h.placement));
     if config.person != PersonSource::Scenario {
         scene.go_live(s.human.as_ref().and_then(|h| h.limbs));
     }
     let lines = match &config.person {
-        PersonSource::Scenario => return Ok(Feed::None),
+        PersonSource::Scenario => return Ok(PersonFeed::None),
         PersonSource::Bvh { path, speed, start_s, once } => {
             let playback = Playback {
                 speed: speed.unwrap_or(playback.speed),
@@ -100,7 +100,7 @@ pub(crate) fn person(config: &PerceiveConfig, s: &scenario::Scenario, scene: &mu
             let player = BvhPlayer::new(read_bvh(path)?, playback, placement)
                 .map_err(|e| anyhow!("--bvh {}: {e}", path.display()))?;
             scene.human_or_insert().set_player(Some(player));
-            return Ok(Feed::None);
+            return Ok(PersonFeed::None);
         }
         PersonSource::Udp(a) => Lines::Udp(*a),
         PersonSource::Stdin => Lines::Stdin,
@@ -112,7 +112,7 @@ pub(crate) fn person(config: &PerceiveConfig, s: &scenario::Scenario, scene: &mu
         }
     };
     scene.human_or_insert().set_player(None);
-    Ok(Feed::Lines(lines, placement))
+    Ok(PersonFeed::Lines(lines, placement))
 }
 
 /// The capture of `--source bvh`, read with context.

@@ -126,7 +126,7 @@ fn a_live_camera_that_vanishes_mid_run_stops_and_its_obstacles_age() {
     assert_eq!(cam.obstacles().obstacles.len(), 3, "the last frame's obstacles stay");
     // Frames at steps 0, 1, 3 (stamped at their arrival), none after.
     let stamps: Vec<u64> = seen.iter().map(|s| s.0).collect();
-    assert_eq!(stamps[3], perception::ns(3.0 / 30.0));
+    assert_eq!(stamps[3], protocol::ns_of_s(3.0 / 30.0));
     assert_eq!(stamps[4], stamps[3], "no frame after the device is gone: the obstacles age");
     assert_eq!(stamps[5], stamps[3]);
     assert_eq!(cam.counts().0, 3);

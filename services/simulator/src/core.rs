@@ -100,10 +100,6 @@ pub struct SimCore {
     pub max_command_age_periods: u32,
 }
 
-fn ns(t_s: f64) -> u64 {
-    (t_s * 1e9).round().max(0.0) as u64
-}
-
 impl SimCore {
     /// Control periods without a command after which the watchdog holds an arm (the safety
     /// rule of ARCHITECTURE.md).
@@ -173,7 +169,7 @@ impl SimCore {
 
     /// Time of the current state (s), from its stamp.
     pub fn t_s(&self) -> f64 {
-        self.stamp_ns() as f64 / 1e9
+        protocol::s_of_ns(self.stamp_ns())
     }
 
     /// Whether arm `arm` is held by the watchdog.
@@ -291,7 +287,7 @@ impl SimCore {
             self.world.step(sub)?;
         }
         self.seq += 1;
-        self.stamp_ns += ns(self.dt_s);
+        self.stamp_ns += protocol::ns_of_s(self.dt_s);
         Ok(())
     }
 }

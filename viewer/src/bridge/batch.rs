@@ -4,7 +4,7 @@
 //! encode and write on a 2-core machine), so the number of chunks is what the bridge keeps
 //! small.
 //!
-//! - [`Batch`]: the scalar series. A series is registered once (its entity path built then);
+//! - [`ScalarRows`]: the scalar series. A series is registered once (its entity path built then);
 //!   pushing a row copies the values into buffers that keep their capacity from one batch to
 //!   the next, so a message allocates nothing once the first batch has been sent.
 //! - [`Frames`]: the scene's archetypes, serialized when a frame is drawn (at the scene
@@ -40,7 +40,7 @@ struct Series {
 
 /// The buffered scalars of a bridge.
 #[derive(Debug)]
-pub(super) struct Batch {
+pub(super) struct ScalarRows {
     series: Vec<Series>,
     by_path: HashMap<String, SeriesId>,
     period_ns: u64,
@@ -52,7 +52,7 @@ pub(super) struct Batch {
     sent: u64,
 }
 
-impl Batch {
+impl ScalarRows {
     /// Buffers that are sent every `period_ns` of stamp time.
     pub(super) fn new(period_ns: u64) -> Self {
         Self { series: Vec::new(), by_path: HashMap::new(), period_ns, first: None, rows: 0, sent: 0 }
@@ -333,7 +333,7 @@ mod tests {
 
     #[test]
     fn rows_of_the_wrong_width_are_refused_and_the_period_closes_a_batch() {
-        let mut b = Batch::new(50);
+        let mut b = ScalarRows::new(50);
         let q = b.series("plots/a/q", 3);
         assert_eq!(b.series("plots/a/q", 3), q, "registered once");
         let e = b.push(q, 0, [1.0, 2.0].into_iter()).unwrap_err().to_string();
@@ -348,7 +348,7 @@ mod tests {
 
     #[test]
     fn a_batch_waits_for_a_period_of_wall_clock_time_too() {
-        let mut b = Batch::new(200_000_000);
+        let mut b = ScalarRows::new(200_000_000);
         let id = b.series("x", 1);
         b.push1(id, 0, 1.0).unwrap();
         assert!(!b.due(10_000_000_000), "10 s of stamps at once, faster than real time: not yet");

@@ -1,7 +1,7 @@
 //! The batched series of one arm: registered once, at the bridge's start (see
 //! [`super::batch`]).
 
-use super::batch::{Batch, SeriesId};
+use super::batch::{ScalarRows, SeriesId};
 use crate::layout::{self, ArmPaths};
 
 /// The batched series of one arm.
@@ -29,7 +29,7 @@ pub(super) struct ArmSeries {
 pub(super) const GAINS: [&str; 5] = ["alpha_v", "alpha_h", "lambda", "alpha_f", "alpha_t"];
 
 impl ArmSeries {
-    pub(super) fn new(batch: &mut Batch, p: &ArmPaths, n: usize) -> Self {
+    pub(super) fn new(batch: &mut ScalarRows, p: &ArmPaths, n: usize) -> Self {
         Self {
             q_fraction: batch.series(&p.q_fraction, n),
             qd_fraction: batch.series(&p.qd_fraction, n),
@@ -48,7 +48,7 @@ impl ArmSeries {
         }
     }
 
-    pub(super) fn link(&mut self, batch: &mut Batch, p: &ArmPaths, link: usize) -> SeriesId {
+    pub(super) fn link(&mut self, batch: &mut ScalarRows, p: &ArmPaths, link: usize) -> SeriesId {
         if self.link_distance.len() <= link {
             self.link_distance.resize(link + 1, None);
         }
