@@ -102,7 +102,7 @@ pub fn limb_obstacles(sk: &Skeleton, p: &LimbParams, previous: Option<(&Skeleton
             id: l.id,
             shape: ShapeMsg::Capsule { half_length_m: l.half_length_m, radius_m: l.radius_m },
             position_m: l.center_m.into(),
-            orientation_xyzw: [q.i, q.j, q.k, q.w],
+            orientation_xyzw: protocol::orientation::xyzw(&q),
             velocity_m_s: velocity.into(),
         });
     }
@@ -128,12 +128,7 @@ mod tests {
         let o = &out[0];
         assert_eq!(o.id, 1000 + 8 + 2);
         assert_eq!(o.shape, ShapeMsg::Capsule { half_length_m: 0.15, radius_m: 0.04 });
-        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            o.orientation_xyzw[3],
-            o.orientation_xyzw[0],
-            o.orientation_xyzw[1],
-            o.orientation_xyzw[2],
-        ));
+        let q = protocol::orientation::unit_quaternion(&o.orientation_xyzw);
         assert!((q * Vector3::z() - Vector3::x()).norm() < 1e-12, "the capsule's z is the forearm");
         let mut moved = sk.clone();
         moved.joints[1].position_m = [0.3, 0.2, 1.0];

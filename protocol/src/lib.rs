@@ -15,6 +15,8 @@ mod body;
 mod camera;
 pub mod foxglove;
 mod messages;
+#[cfg(feature = "nalgebra")]
+pub mod orientation;
 mod shape;
 mod stamp;
 mod topic;

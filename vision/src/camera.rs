@@ -90,12 +90,12 @@ impl TryFrom<PoseSpec> for CameraPose {
         match (s.look_at_m, s.orientation_xyzw) {
             (Some(t), None) => CameraPose::look_at(p, t.into(), s.up.unwrap_or([0.0, 0.0, 1.0]).into()),
             (None, Some([x, y, z, w])) => {
-                let q = nalgebra::Quaternion::new(w, x, y, z);
-                let n = q.norm();
+                let n = nalgebra::Quaternion::new(w, x, y, z).norm();
                 if !(n.is_finite() && n > 1e-9) {
                     return Err(format!("camera orientation_xyzw {:?} is not a rotation", [x, y, z, w]));
                 }
-                Ok(CameraPose { position_m: p, rotation: UnitQuaternion::from_quaternion(q).to_rotation_matrix() })
+                let rotation = protocol::orientation::unit_quaternion(&[x, y, z, w]).to_rotation_matrix();
+                Ok(CameraPose { position_m: p, rotation })
             }
             _ => Err("a camera pose needs exactly one of look_at_m and orientation_xyzw".into()),
         }
@@ -109,7 +109,7 @@ impl From<CameraPose> for PoseSpec {
             position_m: c.position_m.into(),
             look_at_m: None,
             up: None,
-            orientation_xyzw: Some([q.i, q.j, q.k, q.w]),
+            orientation_xyzw: Some(protocol::orientation::xyzw(&q)),
         }
     }
 }

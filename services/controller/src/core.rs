@@ -6,7 +6,7 @@
 //! 100 ms, measured in message time) stops the task; avoidance goes on with the last obstacles, and
 //! the status says so.
 
-use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use protocol::{
     ArmCommand, ArmState, ControllerStatus, CriticalPointMsg, DropCount, ObstacleSet as ObstacleMsgSet, ShapeMsg,
     TargetKind, TaskTargetMsg,
@@ -65,7 +65,7 @@ pub struct ControlCore {
 }
 
 fn rotation(q: &[f64; 4]) -> Matrix3<f64> {
-    *UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2])).to_rotation_matrix().matrix()
+    *protocol::orientation::unit_quaternion(q).to_rotation_matrix().matrix()
 }
 
 impl ControlCore {

@@ -4,7 +4,7 @@
 //! scenario's noise, blur and lighting, seeded per frame (the render seed plus the frame's
 //! index), so a run is repeatable.
 
-use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, Vector3};
 use protocol::{ObstacleMsg, ShapeMsg};
 use scenario::camera::{CameraKind, CameraSpec};
 use vision::Capsule;
@@ -34,7 +34,7 @@ fn class_rgb(c: &vision::ColorClass) -> [u8; 3] {
 }
 
 fn rotation(q: &[f64; 4]) -> Rotation3<f64> {
-    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])).to_rotation_matrix()
+    protocol::orientation::unit_quaternion(q).to_rotation_matrix()
 }
 
 /// A scenario's simulated camera.

@@ -24,8 +24,7 @@ pub struct Scene {
 
 /// Quaternion (x, y, z, w) of a rotation matrix.
 pub fn quaternion_xyzw(r: &Matrix3<f64>) -> [f64; 4] {
-    let q = UnitQuaternion::from_matrix(r);
-    [q.i, q.j, q.k, q.w]
+    protocol::orientation::xyzw(&UnitQuaternion::from_matrix(r))
 }
 
 impl Scene {

@@ -5,7 +5,7 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use protocol::{Avoided, BodyJoint, Contacts, ControllerStatus, Method, ShapeMsg, SkeletonJoint};
 use rerun::{Arrows3D, Boxes3D, Capsules3D, Color, Ellipsoids3D, LineStrips3D, Points3D};
 
@@ -228,8 +228,7 @@ impl Bridge {
         for o in &set.obstacles {
             let color = self.obstacle_color(o.id);
             let p = Vector3::from(o.position_m);
-            let [x, y, z, w] = o.orientation_xyzw;
-            let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+            let q = protocol::orientation::unit_quaternion(&o.orientation_xyzw);
             let r: Matrix3<f64> = *Rotation3::from(q).matrix();
             match &o.shape {
                 ShapeMsg::Sphere { radius_m } => {
