@@ -3,7 +3,7 @@
 //! wall-clock times).
 
 use std::path::Path;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use super::netns::Lan;
 
@@ -53,14 +53,7 @@ pub fn strs(args: &[String]) -> Vec<&str> {
 
 /// Wait (`within` at most) for process `index` of the LAN to end; its status.
 pub fn wait_end(lan: &mut Lan, index: usize, within: Duration) -> std::process::ExitStatus {
-    let deadline = Instant::now() + within;
-    loop {
-        if let Some(st) = lan.proc(index).try_wait() {
-            return st;
-        }
-        assert!(Instant::now() < deadline, "process {index} did not end within {within:?}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    lan.proc(index).wait_within(within).unwrap_or_else(|| panic!("process {index} did not end within {within:?}"))
 }
 
 /// Lines of `log` containing `what`.
