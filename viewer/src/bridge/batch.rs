@@ -341,7 +341,9 @@ mod tests {
         assert!(!b.due(10), "nothing buffered");
         b.push(q, 10, [1.0, 2.0, 3.0].into_iter()).unwrap();
         assert!(!b.due(59));
-        // 50 ns of wall-clock time have passed by now.
+        // 50 ns of wall-clock time have passed by now (made sure: a fast machine runs the
+        // lines above in less).
+        std::thread::sleep(std::time::Duration::from_micros(1));
         assert!(b.due(60), "a period after the first row");
         assert!(b.due(5), "time went back");
     }
