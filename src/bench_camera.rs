@@ -108,7 +108,7 @@ fn measure(
         }
         let (cmd_tx, cmd_rx) = mpsc::channel();
         let _cmd_sub = hub
-            .on_message(&arm::COMMAND.topic(&cell, &names[0]), move |c: protocol::ArmCommand, _: &bus::Drops| {
+            .on_control(&arm::COMMAND.topic(&cell, &names[0]), move |c: protocol::ArmCommand, _: &bus::Drops| {
                 let _ = cmd_tx.send(c);
             })
             .await?;

@@ -12,6 +12,8 @@ mod bench_bridge;
 pub mod bench_camera;
 mod bench_clock;
 pub mod bench_cmd;
+mod bench_floor;
+mod bench_loop;
 mod bench_plot;
 mod bench_proc;
 mod bench_ros2;

@@ -31,7 +31,7 @@ pub use camera::{
 pub use messages::*;
 pub use shape::ShapeMsg;
 pub use stamp::{NS_PER_S, ns_of_s, s_of_ns};
-pub use topic::{ArmTopic, CellTopic, Scope, Service, TOPICS, Topic, TopicInfo, arm, cell};
+pub use topic::{ArmTopic, CellTopic, Scope, Service, TOPICS, Topic, TopicInfo, arm, cell, of_key};
 pub use vocabulary::{Avoided, Method};
 
 use serde::Serialize;

@@ -167,6 +167,9 @@ pub struct TopicInfo {
     pub readers: &'static [Service],
     /// Whether `veer record` keeps it (batches for watchers are not: the messages are).
     pub recorded: bool,
+    /// Whether services of one host also exchange it over the bus's local path (Unix
+    /// sockets beside Zenoh, for the lowest latency): the control loop's state and command.
+    pub local: bool,
 }
 
 impl TopicInfo {
@@ -202,7 +205,7 @@ macro_rules! topics {
         cell { $( $(#[doc = $cdoc:literal])+ $cname:ident: $cty:ty = $csuffix:literal,
                   [$($cw:ident),*] -> [$($cr:ident),*], recorded: $crec:literal; )* }
         arm { $( $(#[doc = $adoc:literal])+ $aname:ident: $aty:ty = $asuffix:literal,
-                 [$($aw:ident),*] -> [$($ar:ident),*], recorded: $arec:literal; )* }
+                 [$($aw:ident),*] -> [$($ar:ident),*], recorded: $arec:literal $(, local: $aloc:literal)?; )* }
         raw { $( $(#[doc = $rdoc:literal])+ $rname:ident = $rsuffix:literal,
                  [$($rw:ident),*] -> [$($rr:ident),*]; )* }
     ) => {
@@ -240,11 +243,12 @@ macro_rules! topics {
         /// Every topic of a cell.
         pub const TOPICS: &[TopicInfo] = &[
             $( TopicInfo { scope: Scope::Cell, suffix: $csuffix, type_name: <$cty as Message>::TYPE_NAME,
-                writers: &[$(Service::$cw),*], readers: &[$(Service::$cr),*], recorded: $crec }, )*
+                writers: &[$(Service::$cw),*], readers: &[$(Service::$cr),*], recorded: $crec, local: false }, )*
             $( TopicInfo { scope: Scope::Arm, suffix: $asuffix, type_name: <$aty as Message>::TYPE_NAME,
-                writers: &[$(Service::$aw),*], readers: &[$(Service::$ar),*], recorded: $arec }, )*
+                writers: &[$(Service::$aw),*], readers: &[$(Service::$ar),*], recorded: $arec,
+                local: false $(|| $aloc)? }, )*
             $( TopicInfo { scope: Scope::Cell, suffix: $rsuffix, type_name: "bytes",
-                writers: &[$(Service::$rw),*], readers: &[$(Service::$rr),*], recorded: false }, )*
+                writers: &[$(Service::$rw),*], readers: &[$(Service::$rr),*], recorded: false, local: false }, )*
         ];
     };
 }
@@ -269,9 +273,9 @@ topics! {
         /// Task reference for the arm.
         TARGET: TaskTargetMsg = "target", [Perceive, Replay] -> [Control, View, Record], recorded: true;
         /// Measured state, simulator → controller.
-        STATE: ArmState = "state", [Sim] -> [Control, Perceive, View, Record], recorded: true;
+        STATE: ArmState = "state", [Sim] -> [Control, Perceive, View, Record], recorded: true, local: true;
         /// Command, controller → simulator.
-        COMMAND: ArmCommand = "command", [Control] -> [Sim, View, Record], recorded: true;
+        COMMAND: ArmCommand = "command", [Control] -> [Sim, View, Record], recorded: true, local: true;
         /// Controller status.
         STATUS: ControllerStatus = "status", [Control] -> [Sim, View, Record], recorded: true;
         /// The states of the last ~0.1 s, simulator → watchers (the viewer bridge): off the
@@ -309,6 +313,8 @@ mod tests {
         assert_eq!(of_key("veer/lab/arm/left/state/x"), None);
         assert_eq!(of_key("veer/lab/perception/obstacles").map(|t| t.suffix), Some("perception/obstacles"));
         assert_eq!(of_key("other/lab/perception/obstacles"), None);
+        let local: Vec<&str> = TOPICS.iter().filter(|t| t.local).map(|t| t.suffix).collect();
+        assert_eq!(local, ["state", "command"]);
     }
 
     #[test]

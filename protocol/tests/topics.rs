@@ -12,8 +12,9 @@ fn the_architecture_table_has_every_topic_and_no_other() {
     for row in text[start..].lines().skip(2).take_while(|l| l.starts_with('|')) {
         let first = row.split('|').nth(1).unwrap_or_default();
         for key in first.split(',').map(|k| k.trim().trim_matches('`')) {
-            // Liveliness and parameters are per service, not topics of the table.
-            if key.contains("<service>") {
+            // Liveliness and parameters are per service, the local path's tokens per socket:
+            // not topics of the table.
+            if key.contains("<service>") || key.contains("<socket>") || key.starts_with('…') {
                 continue;
             }
             documented.push(key.replace("arm/<arm>/", "arm/*/"));

@@ -19,6 +19,7 @@ fn bad_flags_exit_2_naming_the_value() {
             &["bench", "loop", "--connect", "tcp/10.0.0.1:7447", "--view", "x.rrd"][..],
             "with --connect the cell's services run elsewhere",
         ),
+        (&["bench", "loop", "--zenoh-cfg", "lowlatency"][..], "--zenoh-cfg \"lowlatency\" is not KEY:VALUE"),
         (&["bench", "bridge", "--repeat", "0"][..], "--repeat 0 is invalid"),
         (&["bench", "bridge", "--batch-period-s=-1"][..], "`batch_period_s` = -1"),
         (&["bench", "bridge", "--scene-rate-hz", "nan"][..], "`scene_rate_hz` = NaN"),
@@ -45,6 +46,30 @@ fn the_clock_probe_reports_lateness_and_counts() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("wake-up lateness at 200 Hz: p50"), "{text}");
     assert!(text.contains(" of 50;"), "50 deadlines counted: {text}");
+}
+
+#[test]
+fn the_loop_bench_measures_the_floor_zenoh_and_the_loop_in_one_run() {
+    let _machine = shared();
+    for extra in [&[][..], &["--local-path", "off"][..]] {
+        let out = veer(&[&["bench", "loop", "--rate-hz", "500", "--duration-s", "1"][..], extra].concat());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{extra:?}: {err}");
+        let text = String::from_utf8_lossy(&out.stdout);
+        // Each row: the label, p50, p99, max (µs), samples, p50 and p99 over the floor's.
+        for label in ["floor: Unix socket ping-pong", "raw Zenoh round trip", "loop: state published"] {
+            let line = text.lines().find(|l| l.starts_with(label)).unwrap_or_else(|| panic!("no {label:?}: {text}"));
+            let f: Vec<f64> = line.split_whitespace().rev().take(6).filter_map(|x| x.parse().ok()).collect();
+            assert_eq!(f.len(), 6, "{line}");
+            let (r99, r50, samples, p99, p50) = (f[0], f[1], f[2], f[4], f[5]);
+            assert!(samples >= 450.0, "{extra:?} {label}: {samples} of 500 answered: {text}");
+            assert!(p50 > 0.0 && p99 >= p50 && r50 > 0.0 && r99 > 0.0, "{line}");
+            if label.starts_with("floor") {
+                assert_eq!((r50, r99), (1.0, 1.0), "{line}");
+            }
+        }
+        assert!(text.contains("targets: loop p50 ≤ 3× the floor's"), "{text}");
+    }
 }
 
 #[test]

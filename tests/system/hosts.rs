@@ -10,8 +10,8 @@
 use crate::common;
 use crate::common::alone;
 use crate::common::cell::{
-    answered, bench_loop, client_of, first_after, hold_times, now_day_s, resume_times, start_services, strs, wait_end,
-    watched,
+    answered, bench_loop, client_of, first_after, hold_times, now_day_s, resume_times, run_ok, start_services, strs,
+    wait_end, watched,
 };
 use crate::common::netns::{Lan, ready};
 
@@ -116,6 +116,30 @@ fn real_time_across_hosts_answers_the_periods_and_reports_the_loop() {
     for (what, (_, _, samples)) in [("across hosts", across), ("on loopback", local)] {
         assert!(samples >= 1425, "{what}: {samples} of 1500 periods answered within 50 ms");
     }
+    // Across hosts the local path never applies (other network namespaces): the loop is
+    // Zenoh's as before it. Beside it, alternately, a second cell on the same hosts whose
+    // every process has it off (`--local-path off`, the loop as it was): the ratio is
+    // BENCHMARKS.md's "not worse across hosts".
+    let off = |args: &[&str]| client(&[args, &["--cell", "zen", "--local-path", "off"][..]].concat());
+    lan.spawn("control", &strs(&off(&["bench", "echo"])), &dir.join("echo-zen.log"));
+    lan.spawn("control", &strs(&off(&["control", "--scenario", name])), &dir.join("control-zen.log"));
+    lan.spawn("percept", &strs(&off(&["perceive", "--scenario", name])), &dir.join("perceive-zen.log"));
+    run_ok(&lan, "robot", &off(&["status", "--wait", "control,perceive"]), &dir.join("status-zen.log"));
+    let mut pairs = Vec::new();
+    for _ in 0..2 {
+        let on = bench_loop(&lan, "robot", &strs(&client(&["--rate-hz", "500", "--duration-s", "3"])));
+        let zen = bench_loop(&lan, "robot", &strs(&off(&["--rate-hz", "500", "--duration-s", "3"])));
+        assert!(on.2 >= 1425 && zen.2 >= 1425, "{on:?} {zen:?}: of 1500 periods");
+        pairs.push(format!(
+            "p50 {:.0} / {:.0} µs = {:.2}, p99 {:.0} / {:.0} µs",
+            on.0,
+            zen.0,
+            on.0 / zen.0,
+            on.1,
+            zen.1
+        ));
+    }
+    eprintln!("across hosts, the local path on / off (every process): {pairs:?}");
 }
 
 #[test]

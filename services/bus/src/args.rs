@@ -55,6 +55,40 @@ pub struct BusArgs {
     /// laptop's loopback; give --connect/--listen instead).
     #[arg(long)]
     pub scouting: bool,
+    /// Set one Zenoh configuration key, after the file and the flags above, as zenohd's
+    /// `--cfg` does: `KEY:VALUE`, VALUE in JSON5, e.g.
+    /// `transport/unicast/lowlatency:true` (repeatable).
+    #[arg(long = "zenoh-cfg", value_name = "KEY:VALUE")]
+    pub zenoh_cfg: Vec<String>,
+    /// The local path: the control loop's states and commands also over Unix sockets
+    /// between services of this host (one boot, network namespace and user;
+    /// ARCHITECTURE.md, "The local path"). `auto`: on, unless a --zenoh-config file is given
+    /// (a secured cell's router then sees every message).
+    #[arg(long, value_enum, default_value_t = LocalPath::Auto)]
+    pub local_path: LocalPath,
+}
+
+/// Whether a session uses the local path (`--local-path`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum LocalPath {
+    /// On, unless a Zenoh configuration file is given.
+    #[default]
+    Auto,
+    /// On.
+    On,
+    /// Off: Zenoh only.
+    Off,
+}
+
+impl LocalPath {
+    /// The flag's value, as `--local-path` takes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LocalPath::Auto => "auto",
+            LocalPath::On => "on",
+            LocalPath::Off => "off",
+        }
+    }
 }
 
 impl Default for BusArgs {
@@ -67,6 +101,8 @@ impl Default for BusArgs {
             listen: Vec::new(),
             cell: DEFAULT_CELL.to_string(),
             scouting: false,
+            zenoh_cfg: Vec::new(),
+            local_path: LocalPath::Auto,
         }
     }
 }
@@ -75,6 +111,15 @@ impl BusArgs {
     /// Loopback peer defaults for in-process services: no scouting, no listeners.
     pub fn loopback(cell: &str) -> Self {
         Self { cell: cell.into(), ..Self::default() }
+    }
+
+    /// Whether these flags give the session the local path.
+    pub fn uses_local_path(&self) -> bool {
+        match self.local_path {
+            LocalPath::Auto => self.zenoh_config.is_none(),
+            LocalPath::On => true,
+            LocalPath::Off => false,
+        }
     }
 
     /// The Zenoh configuration these flags describe.
@@ -129,6 +174,15 @@ impl BusArgs {
             set(&mut c, "transport/link/tx/lease", LEASE_MS.to_string())?;
             set(&mut c, "transport/link/tx/keep_alive", "4".into())?;
         }
+        for kv in &self.zenoh_cfg {
+            let Some((key, value)) = kv.split_once(':').filter(|(k, v)| !k.trim().is_empty() && !v.trim().is_empty())
+            else {
+                return Err(BusError::Config(format!(
+                    "--zenoh-cfg {kv:?} is not KEY:VALUE (e.g. transport/unicast/lowlatency:true)"
+                )));
+            };
+            set(&mut c, key.trim(), value.trim().to_string())?;
+        }
         Ok(c)
     }
 }
@@ -161,6 +215,24 @@ mod tests {
         assert!(e.contains("is a Rerun viewer URL") && e.contains("--viewer"), "{e}");
         let a = BusArgs { connect: vec!["tcp/10.0.0.2:7447".into()], ..BusArgs::default() };
         assert!(a.config().is_ok());
+    }
+
+    #[test]
+    fn zenoh_cfg_sets_a_key_last_and_a_bad_one_is_named() {
+        let a = BusArgs {
+            connect: vec!["tcp/10.0.0.2:7447".into()],
+            zenoh_cfg: vec!["transport/link/tx/lease: 3000".into(), "connect/endpoints:[\"tcp/10.0.0.3:7447\"]".into()],
+            ..BusArgs::default()
+        };
+        let c = a.config().unwrap();
+        assert_eq!(c.get_json("transport/link/tx/lease").unwrap(), "3000");
+        assert_eq!(c.get_json("connect/endpoints").unwrap(), r#"["tcp/10.0.0.3:7447"]"#);
+        for bad in
+            ["lowlatency", ":true", "transport/unicast/lowlatency:", "no/such/key:1", "transport/link/tx/lease:\"x\""]
+        {
+            let e = BusArgs { zenoh_cfg: vec![bad.into()], ..BusArgs::default() }.config().err().map(|e| e.to_string());
+            assert!(e.as_deref().is_some_and(|e| e.contains(bad.split(':').next().unwrap_or(bad))), "{bad}: {e:?}");
+        }
     }
 
     #[test]

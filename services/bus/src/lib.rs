@@ -16,6 +16,7 @@
 mod args;
 mod batch;
 mod foreign;
+mod local;
 mod params;
 mod pubsub;
 mod raw;
@@ -23,7 +24,9 @@ mod session;
 pub mod stop;
 mod throttle;
 
-pub use args::{BusArgs, DEFAULT_CELL, DEFAULT_SCENARIO, LEASE_MS, Mode, ServiceArgs, zenoh_config_from_json5};
+pub use args::{
+    BusArgs, DEFAULT_CELL, DEFAULT_SCENARIO, LEASE_MS, LocalPath, Mode, ServiceArgs, zenoh_config_from_json5,
+};
 pub use batch::{Batcher, WATCH_PERIOD};
 pub use foreign::{ForeignPub, ForeignSample, ForeignSub, ForeignToken};
 pub use params::{apply_change, latest, serve_params};

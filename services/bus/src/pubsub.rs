@@ -9,27 +9,38 @@ use tokio::sync::Notify;
 use zenoh::Wait;
 use zenoh::pubsub::{Publisher, Subscriber};
 
+use crate::local::{Fanout, Inbox};
 use crate::{BusError, zerr};
 
 /// A typed publisher.
 pub struct Pub<M> {
     publisher: Publisher<'static>,
+    local: Option<Fanout>,
     _m: std::marker::PhantomData<fn(M)>,
 }
 
 impl<M: Message> Pub<M> {
-    pub(crate) fn new(publisher: Publisher<'static>) -> Self {
-        Self { publisher, _m: std::marker::PhantomData }
+    pub(crate) fn new(publisher: Publisher<'static>, local: Option<Fanout>) -> Self {
+        Self { publisher, local, _m: std::marker::PhantomData }
+    }
+
+    /// Encode; to the local subscribers first (when on the local path), then on Zenoh.
+    fn encode(&self, msg: &M) -> Vec<u8> {
+        let bytes = protocol::encode(msg);
+        if let Some(f) = &self.local {
+            f.send(&bytes);
+        }
+        bytes
     }
 
     /// Encode and publish.
     pub async fn put(&self, msg: &M) -> Result<(), BusError> {
-        self.publisher.put(protocol::encode(msg)).await.map_err(zerr)
+        self.publisher.put(self.encode(msg)).await.map_err(zerr)
     }
 
     /// Encode and publish, blocking the calling thread (no async runtime needed).
     pub fn put_blocking(&self, msg: &M) -> Result<(), BusError> {
-        self.publisher.put(protocol::encode(msg)).wait().map_err(zerr)
+        self.publisher.put(self.encode(msg)).wait().map_err(zerr)
     }
 
     /// Publish raw bytes (tests of bad-message handling).
@@ -48,12 +59,19 @@ pub(crate) struct Shared<M> {
 /// A typed subscriber that drops and counts messages that fail to decode or validate.
 pub struct Sub<M> {
     _sub: Subscriber<()>,
+    local: Option<Inbox>,
     shared: Arc<Shared<M>>,
 }
 
 impl<M: Message> Sub<M> {
-    pub(crate) fn new(sub: Subscriber<()>, shared: Arc<Shared<M>>) -> Self {
-        Self { _sub: sub, shared }
+    pub(crate) fn new(sub: Subscriber<()>, local: Option<Inbox>, shared: Arc<Shared<M>>) -> Self {
+        Self { _sub: sub, local, shared }
+    }
+
+    /// Publishers of this host sending to it by the local path now ([`crate::local`]; 0
+    /// unless it is a [`crate::Bus::control_subscriber`]).
+    pub fn local_links(&self) -> usize {
+        self.local.as_ref().map_or(0, Inbox::links)
     }
 
     /// The next valid message waiting (the newest, for a latest-value subscriber), if any.
@@ -93,12 +111,19 @@ impl<M: Message> Sub<M> {
 /// A callback subscription made by [`Bus::on_message`]; dropping it unsubscribes.
 pub struct Handler {
     _sub: Subscriber<()>,
+    local: Option<Inbox>,
     drops: Arc<Mutex<Drops>>,
 }
 
 impl Handler {
-    pub(crate) fn new(sub: Subscriber<()>, drops: Arc<Mutex<Drops>>) -> Self {
-        Self { _sub: sub, drops }
+    pub(crate) fn new(sub: Subscriber<()>, local: Option<Inbox>, drops: Arc<Mutex<Drops>>) -> Self {
+        Self { _sub: sub, local, drops }
+    }
+
+    /// Publishers of this host sending to it by the local path now ([`crate::local`]; 0
+    /// for a watcher's subscription, or with `--local-path off`).
+    pub fn local_links(&self) -> usize {
+        self.local.as_ref().map_or(0, Inbox::links)
     }
 
     /// Bad messages dropped so far.

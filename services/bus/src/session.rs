@@ -19,6 +19,8 @@ use crate::{BusArgs, BusError, zerr};
 pub struct Bus {
     session: Session,
     cell: String,
+    /// This host's name on the local path ([`crate::local`]), `None` without one.
+    local: Option<Arc<str>>,
 }
 
 impl std::fmt::Debug for Bus {
@@ -44,7 +46,8 @@ pub async fn open(args: &BusArgs) -> Result<Bus, BusError> {
     if client {
         tracing::info!(%router, "connected to the router");
     }
-    Ok(Bus { session, cell })
+    let local = if args.uses_local_path() { crate::local::host_id().map(Arc::from) } else { None };
+    Ok(Bus { session, cell, local })
 }
 
 /// How many free ports [`open_on_free_port`] tries before it gives up.
@@ -118,14 +121,35 @@ impl Bus {
             .express(true)
             .await
             .map_err(zerr)?;
-        Ok(Pub::new(publisher))
+        // The real-time control path (drop on congestion) also goes by the local path.
+        let local = match &self.local {
+            Some(host) if cc == CongestionControl::Drop && crate::local::is_local(topic.key()) => {
+                match crate::local::Fanout::open(&self.session, &self.cell, topic.key(), host).await {
+                    Ok(f) => Some(f),
+                    Err(e) => {
+                        tracing::debug!(topic = %topic.key(), "no local path: {e}");
+                        None
+                    }
+                }
+            }
+            _ => None,
+        };
+        Ok(Pub::new(publisher, local))
     }
 
     /// A latest-value subscriber: a slow reader only ever sees the newest message, and never
     /// holds the bus back. Every message is decoded and validated as it arrives, so bad
     /// messages are counted even when a newer one replaces them before anyone reads.
     pub async fn subscriber<M: Message + Send + 'static>(&self, topic: &Topic<M>) -> Result<Sub<M>, BusError> {
-        self.subscribe(topic, 1).await
+        self.subscribe(topic, 1, false).await
+    }
+
+    /// A latest-value subscriber on the control loop itself (the simulator's commands, the
+    /// controller's states of the other arms): as [`Bus::subscriber`], and for a local topic
+    /// also by the local path from publishers of this host ([`crate::local`]). Watchers of the
+    /// loop use [`Bus::subscriber`], so as not to compete with it for the CPU.
+    pub async fn control_subscriber<M: Message + Send + 'static>(&self, topic: &Topic<M>) -> Result<Sub<M>, BusError> {
+        self.subscribe(topic, 1, true).await
     }
 
     /// A FIFO subscriber keeping up to `capacity` messages (for streams where every message
@@ -135,13 +159,14 @@ impl Bus {
         topic: &Topic<M>,
         capacity: usize,
     ) -> Result<Sub<M>, BusError> {
-        self.subscribe(topic, capacity.max(1)).await
+        self.subscribe(topic, capacity.max(1), false).await
     }
 
     async fn subscribe<M: Message + Send + 'static>(
         &self,
         topic: &Topic<M>,
         capacity: usize,
+        control: bool,
     ) -> Result<Sub<M>, BusError> {
         let shared = Arc::new(Shared {
             queue: Mutex::new(VecDeque::with_capacity(capacity)),
@@ -150,31 +175,24 @@ impl Bus {
             notify: Notify::new(),
         });
         let inbox = shared.clone();
-        let sub = self
-            .session
-            .declare_subscriber(topic.key().to_string())
-            .callback(move |sample: Sample| {
-                let bytes = sample.payload().to_bytes();
-                match protocol::decode::<M>(&bytes) {
-                    Ok(m) => {
-                        if let Ok(mut q) = inbox.queue.lock() {
-                            if q.len() >= inbox.capacity {
-                                q.pop_front();
-                            }
-                            q.push_back(m);
-                        }
-                        inbox.notify.notify_one();
+        let deliver = move |bytes: &[u8]| match protocol::decode::<M>(bytes) {
+            Ok(m) => {
+                if let Ok(mut q) = inbox.queue.lock() {
+                    if q.len() >= inbox.capacity {
+                        q.pop_front();
                     }
-                    Err(e) => {
-                        if let Ok(mut d) = inbox.drops.lock() {
-                            d.record(&e.to_string());
-                        }
-                    }
+                    q.push_back(m);
                 }
-            })
-            .await
-            .map_err(zerr)?;
-        Ok(Sub::new(sub, shared))
+                inbox.notify.notify_one();
+            }
+            Err(e) => {
+                if let Ok(mut d) = inbox.drops.lock() {
+                    d.record(&e.to_string());
+                }
+            }
+        };
+        let (sub, local) = self.declare(topic.key(), control, deliver).await?;
+        Ok(Sub::new(sub, local, shared))
     }
 
     /// Hand every valid message to `handler` on the session's receiving thread, together with
@@ -188,28 +206,85 @@ impl Bus {
         M: Message + Send + 'static,
         F: FnMut(M, &Drops) + Send + 'static,
     {
+        self.handle(topic, handler, false).await
+    }
+
+    /// [`Bus::on_message`] for the control loop itself (the controller answering states, a
+    /// simulator or gateway taking commands): for a local topic also by the local path from
+    /// publishers of this host ([`crate::local`]), the handler then running on that path's
+    /// thread as well. Watchers of the loop (perception's clock, the soak's) use
+    /// [`Bus::on_message`]: woken with the controller, they would compete with it for the CPU.
+    pub async fn on_control<M, F>(&self, topic: &Topic<M>, handler: F) -> Result<Handler, BusError>
+    where
+        M: Message + Send + 'static,
+        F: FnMut(M, &Drops) + Send + 'static,
+    {
+        self.handle(topic, handler, true).await
+    }
+
+    async fn handle<M, F>(&self, topic: &Topic<M>, handler: F, control: bool) -> Result<Handler, BusError>
+    where
+        M: Message + Send + 'static,
+        F: FnMut(M, &Drops) + Send + 'static,
+    {
         let drops = Arc::new(Mutex::new(Drops::new(topic.key())));
         let counts = drops.clone();
         let handler = Mutex::new(handler);
+        let deliver = move |bytes: &[u8]| {
+            let decoded = protocol::decode::<M>(bytes);
+            let Ok(mut d) = counts.lock() else { return };
+            match decoded {
+                Ok(m) => {
+                    if let Ok(mut h) = handler.lock() {
+                        (*h)(m, &d);
+                    }
+                }
+                Err(e) => d.record(&e.to_string()),
+            }
+        };
+        let (sub, local) = self.declare(topic.key(), control, deliver).await?;
+        Ok(Handler::new(sub, local, drops))
+    }
+
+    /// Subscribe `deliver` to `key`'s payloads by Zenoh and, when `control`, the key is a
+    /// local one and this bus has a local path, by the local path too: each message once,
+    /// whichever copy comes first ([`crate::local::Dedup`]). A local path that cannot be
+    /// opened (a socket refused, a token the cell's access control denies) leaves Zenoh alone.
+    async fn declare(
+        &self,
+        key: &str,
+        control: bool,
+        deliver: impl Fn(&[u8]) + Send + Sync + 'static,
+    ) -> Result<(zenoh::pubsub::Subscriber<()>, Option<crate::local::Inbox>), BusError> {
+        use crate::local::{Dedup, Inbox, Via};
+        let deliver = Arc::new(deliver);
+        let mut local = None;
+        if let Some(host) = self.local.as_deref().filter(|_| control && crate::local::is_local(key)) {
+            let (dedup, d, to) = (Arc::new(Dedup::new()), deliver.clone(), key.to_string());
+            let first = dedup.clone();
+            let inbox = move |b: &[u8]| {
+                if first.admit(b, Via::Local) {
+                    d(b);
+                }
+            };
+            match Inbox::open(&self.session, &self.cell, key, host, dedup.clone(), inbox).await {
+                Ok(i) => local = Some((i, dedup)),
+                Err(e) => tracing::debug!(topic = %to, "no local path: {e}"),
+            }
+        }
+        let dedup = local.as_ref().map(|(_, d)| d.clone());
         let sub = self
             .session
-            .declare_subscriber(topic.key().to_string())
+            .declare_subscriber(key.to_string())
             .callback(move |sample: Sample| {
                 let bytes = sample.payload().to_bytes();
-                let decoded = protocol::decode::<M>(&bytes);
-                let Ok(mut d) = counts.lock() else { return };
-                match decoded {
-                    Ok(m) => {
-                        if let Ok(mut h) = handler.lock() {
-                            (*h)(m, &d);
-                        }
-                    }
-                    Err(e) => d.record(&e.to_string()),
+                if dedup.as_ref().is_none_or(|d| d.admit(&bytes, Via::Zenoh)) {
+                    deliver(&bytes);
                 }
             })
             .await
             .map_err(zerr)?;
-        Ok(Handler::new(sub, drops))
+        Ok((sub, local.map(|(i, _)| i)))
     }
 
     /// Declare this service alive at `veer/<cell>/health/<service>` until the token drops.

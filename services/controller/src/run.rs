@@ -87,9 +87,10 @@ pub async fn run(
             let sub = bus.queue_subscriber(&topic, 256).await?;
             tasks.push(tokio::spawn(control_lockstep(lp, sub, stop.clone())));
         } else {
-            // Real time: each state is answered inside its subscription callback.
+            // Real time: each state is answered inside its subscription callback (the local
+            // path's thread when the simulator runs on this host).
             handlers
-                .push(bus.on_message(&topic, move |state: ArmState, drops: &Drops| lp.answer(&state, drops)).await?);
+                .push(bus.on_control(&topic, move |state: ArmState, drops: &Drops| lp.answer(&state, drops)).await?);
         }
     }
     // Alive once every subscription is declared: whoever waits for the token (`veer up`)

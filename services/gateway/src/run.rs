@@ -253,7 +253,7 @@ pub async fn run(args: Ros2Args, plan: Plan, bus: Bus, stop: Stop) -> anyhow::Re
         let mut buf = Vec::with_capacity(256);
         let mut refused = Throttled::new();
         handlers.push(
-            bus.on_message(&arm::COMMAND.topic(&c, &r.arm), move |cmd, _drops| {
+            bus.on_control(&arm::COMMAND.topic(&c, &r.arm), move |cmd, _drops| {
                 let received = Instant::now();
                 // Sent with the core held, so that a hold of the watchdog and a command never
                 // pass each other.

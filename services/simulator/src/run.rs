@@ -203,7 +203,7 @@ pub async fn run(
     if !common.lockstep {
         let mut cmd_subs = Vec::new();
         for n in &io.names {
-            cmd_subs.push(bus.subscriber(&arm::COMMAND.topic(&c, n)).await?);
+            cmd_subs.push(bus.control_subscriber(&arm::COMMAND.topic(&c, n)).await?);
         }
         tokio::task::spawn_blocking(move || realtime(core, &io, cmd_subs, &stop, steps, &params, &board))
             .await

@@ -153,8 +153,9 @@ pub fn field(log: &str, key: &str) -> u64 {
 pub fn loop_line(report: &str) -> (f64, f64, usize) {
     let line = report.lines().find(|l| l.starts_with("loop: state published")).unwrap_or_else(|| panic!("{report}"));
     let f: Vec<&str> = line.split_whitespace().collect();
+    // … p50 p99 max samples p50/floor p99/floor
     let n = f.len();
-    (f[n - 4].parse().unwrap(), f[n - 3].parse().unwrap(), f[n - 1].parse().unwrap())
+    (f[n - 6].parse().unwrap(), f[n - 5].parse().unwrap(), f[n - 3].parse().unwrap())
 }
 
 /// `veer bench loop ARGS` on host `host`: `(p50 µs, p99 µs, samples)`.

@@ -1,0 +1,331 @@
+//! The local path: the control loop's topics (the rows of protocol's topic table marked
+//! `local`: an arm's state and command) between services of one host over Unix sockets,
+//! beside Zenoh.
+//!
+//! Zenoh's own round trip between two processes of one machine stays 4–6× the kernel's
+//! floor (a Unix-socket ping-pong, `veer bench loop`) whatever its options — low-latency
+//! transport, fewer runtime threads, Unix-socket links (BENCHMARKS.md, "The loop at the
+//! machine's floor"): each sample crosses its runtime's threads. So a real-time subscriber of
+//! a local topic also listens on a SEQPACKET socket with an abstract name (no file; bound to
+//! its network namespace) and announces it with a liveliness token
+//! `veer/<cell>/local/<host>/<name>/<rest of the key>`, where `<host>` names the kernel's
+//! boot, the network namespace and the user. A drop-on-congestion publisher of that topic
+//! with the same `<host>` connects to every such socket it sees and writes each message there
+//! first, then puts it on Zenoh as always: for the subscribers elsewhere, and as the
+//! fallback — a full or broken socket loses only the local copy. The subscriber takes
+//! whichever copy comes first and drops the other by its bytes ([`Dedup`]). A peer of
+//! another user is refused on either side (`SO_PEERCRED`). `--local-path off` turns it off; it
+//! is off by default when a Zenoh configuration file is given (a secured cell: its router's
+//! access control then sees every message).
+
+use std::io::Read;
+use std::os::fd::{AsFd, AsRawFd, OwnedFd};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+use nix::errno::Errno;
+use nix::sys::socket::{self, AddressFamily, Backlog, MsgFlags, SockFlag, SockType, UnixAddr, sockopt};
+use zenoh::Session;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::sample::{Sample, SampleKind};
+
+use crate::{BusError, zerr};
+
+/// The largest message the local path carries; larger ones go by Zenoh only.
+pub const MAX_LOCAL_BYTES: usize = 64 * 1024;
+
+/// How many recent messages a subscriber remembers to drop their second copy.
+const RECENT: usize = 32;
+
+/// This process's `<host>`: `<boot id>-<network namespace>-<uid>`, or `None` when /proc does
+/// not tell (then there is no local path).
+pub(crate) fn host_id() -> Option<String> {
+    let boot = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").ok()?;
+    let boot: String = boot.chars().filter(char::is_ascii_hexdigit).take(12).collect();
+    let ns = std::fs::read_link("/proc/self/ns/net").ok()?;
+    let ns: String = ns.to_string_lossy().chars().filter(char::is_ascii_digit).collect();
+    (!boot.is_empty() && !ns.is_empty()).then(|| format!("{boot}-{ns}-{}", nix::unistd::getuid()))
+}
+
+/// Whether topic key `key` goes by the local path too (its row in protocol's table says so).
+pub(crate) fn is_local(key: &str) -> bool {
+    protocol::of_key(key).is_some_and(|t| t.local)
+}
+
+/// The key after `veer/<cell>/`, if `key` is in the cell.
+fn rest<'a>(cell: &str, key: &'a str) -> Option<&'a str> {
+    key.strip_prefix("veer/")?.strip_prefix(cell)?.strip_prefix('/')
+}
+
+/// Whether the other end of a connected Unix socket runs as this process's user.
+fn same_user(fd: &impl AsFd) -> bool {
+    socket::getsockopt(fd, sockopt::PeerCredentials).is_ok_and(|c| c.uid() == nix::unistd::getuid().as_raw())
+}
+
+fn seqpacket() -> nix::Result<OwnedFd> {
+    socket::socket(AddressFamily::Unix, SockType::SeqPacket, SockFlag::SOCK_CLOEXEC, None)
+}
+
+/// Which way a copy came.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Via {
+    Local,
+    Zenoh,
+}
+
+/// A subscriber's record of the copies it took, to drop each message's second copy.
+pub(crate) struct Dedup {
+    /// Local publishers connected now; with none, Zenoh's copies pass without a look.
+    links: AtomicUsize,
+    recent: Mutex<Recent>,
+}
+
+struct Recent {
+    slots: Vec<(Vec<u8>, Via, bool)>,
+    next: usize,
+}
+
+impl Dedup {
+    pub(crate) fn new() -> Self {
+        let slots = (0..RECENT).map(|_| (Vec::new(), Via::Zenoh, false)).collect();
+        Dedup { links: AtomicUsize::new(0), recent: Mutex::new(Recent { slots, next: 0 }) }
+    }
+
+    /// Whether this copy is the first of its message: a copy that came the other way with
+    /// the same bytes was taken already, it is not (and that record is used up). The slots
+    /// keep their buffers: no allocation once each has held a message.
+    pub(crate) fn admit(&self, bytes: &[u8], via: Via) -> bool {
+        if via == Via::Zenoh && self.links.load(Ordering::Acquire) == 0 {
+            return true;
+        }
+        let Ok(mut r) = self.recent.lock() else { return true };
+        if let Some(slot) = r.slots.iter_mut().find(|(b, v, live)| *live && *v != via && b.as_slice() == bytes) {
+            slot.2 = false;
+            return false;
+        }
+        let i = r.next;
+        r.next = (i + 1) % r.slots.len();
+        let slot = &mut r.slots[i];
+        slot.0.clear();
+        slot.0.extend_from_slice(bytes);
+        slot.1 = via;
+        slot.2 = true;
+        true
+    }
+}
+
+/// A subscriber's end of the local path: its socket, its token, a thread per connected
+/// publisher calling `deliver`; dropping it closes them.
+pub(crate) struct Inbox {
+    _token: LivelinessToken,
+    dedup: Arc<Dedup>,
+    listener: UnixListener,
+    conns: Arc<Mutex<Vec<(u64, UnixStream)>>>,
+    closed: Arc<AtomicBool>,
+}
+
+impl Inbox {
+    /// Listen for the local publishers of `key` and announce it; `deliver` gets every message
+    /// they send (on this inbox's threads), `dedup` counts the links.
+    pub(crate) async fn open(
+        session: &Session,
+        cell: &str,
+        key: &str,
+        host: &str,
+        dedup: Arc<Dedup>,
+        deliver: impl Fn(&[u8]) + Send + Sync + 'static,
+    ) -> Result<Inbox, BusError> {
+        let rest = rest(cell, key).ok_or_else(|| BusError::Zenoh(format!("{key} is not in cell {cell}")))?;
+        let name = unique_name();
+        let fail = |what: &str, e: nix::Error| BusError::Zenoh(format!("local path of {key}: {what}: {e}"));
+        let fd = seqpacket().map_err(|e| fail("socket", e))?;
+        let addr = UnixAddr::new_abstract(name.as_bytes()).map_err(|e| fail("address", e))?;
+        socket::bind(fd.as_raw_fd(), &addr).map_err(|e| fail("bind", e))?;
+        socket::listen(&fd, Backlog::new(16).map_err(|e| fail("listen", e))?).map_err(|e| fail("listen", e))?;
+        let listener = UnixListener::from(fd);
+        let accepting = listener.try_clone().map_err(|e| BusError::Zenoh(format!("local path of {key}: {e}")))?;
+        let token = session
+            .liveliness()
+            .declare_token(format!("veer/{cell}/local/{host}/{name}/{rest}"))
+            .await
+            .map_err(zerr)?;
+        let (conns, closed) = (Arc::new(Mutex::new(Vec::new())), Arc::new(AtomicBool::new(false)));
+        let (kept, stop, deliver, links) = (conns.clone(), closed.clone(), Arc::new(deliver), dedup.clone());
+        let topic = key.to_string();
+        std::thread::Builder::new()
+            .name("veer-local-accept".into())
+            .spawn(move || accept(accepting, &topic, &kept, &stop, &links, &deliver))
+            .map_err(|e| BusError::Zenoh(format!("local path of {key}: {e}")))?;
+        Ok(Inbox { _token: token, dedup, listener, conns, closed })
+    }
+
+    /// Local publishers connected now.
+    pub(crate) fn links(&self) -> usize {
+        self.dedup.links.load(Ordering::Acquire)
+    }
+}
+
+/// Accept local publishers until the inbox closes: same-user ones get a reading thread.
+fn accept(
+    listener: UnixListener,
+    topic: &str,
+    conns: &Arc<Mutex<Vec<(u64, UnixStream)>>>,
+    closed: &AtomicBool,
+    dedup: &Arc<Dedup>,
+    deliver: &Arc<impl Fn(&[u8]) + Send + Sync + 'static>,
+) {
+    for (id, conn) in (0u64..).zip(listener.incoming()) {
+        if closed.load(Ordering::Acquire) {
+            return;
+        }
+        let Ok(stream) = conn else { continue };
+        if !same_user(&stream) {
+            tracing::warn!(%topic, "refused a local publisher of another user");
+            continue;
+        }
+        let (Ok(kept), Ok(mut c)) = (stream.try_clone(), conns.lock()) else { continue };
+        c.push((id, kept));
+        drop(c);
+        dedup.links.fetch_add(1, Ordering::AcqRel);
+        let (dedup, deliver, conns) = (dedup.clone(), deliver.clone(), conns.clone());
+        let spawned = std::thread::Builder::new().name("veer-local-rx".into()).spawn(move || {
+            read_messages(stream, &*deliver);
+            dedup.links.fetch_sub(1, Ordering::AcqRel);
+            if let Ok(mut c) = conns.lock() {
+                c.retain(|(i, _)| *i != id);
+            }
+        });
+        if spawned.is_err() {
+            tracing::warn!(%topic, "no thread for a local publisher: it goes by Zenoh only");
+        }
+    }
+}
+
+/// Hand every message of one connection to `deliver` until it closes.
+fn read_messages(mut stream: UnixStream, deliver: &impl Fn(&[u8])) {
+    let mut buf = vec![0u8; MAX_LOCAL_BYTES];
+    loop {
+        match stream.read(&mut buf) {
+            Ok(0) => return,
+            Ok(n) => deliver(&buf[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(_) => return,
+        }
+    }
+}
+
+impl Drop for Inbox {
+    fn drop(&mut self) {
+        self.closed.store(true, Ordering::Release);
+        // Shutting the listening socket down wakes the accepting thread; the connections'
+        // shutdown ends their readers.
+        let _ = socket::shutdown(self.listener.as_raw_fd(), socket::Shutdown::Both);
+        if let Ok(c) = self.conns.lock() {
+            for (_, s) in c.iter() {
+                let _ = s.shutdown(std::net::Shutdown::Both);
+            }
+        }
+    }
+}
+
+/// A socket name no other live process uses: pid, a counter and the time.
+fn unique_name() -> String {
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+    format!("veer-{}-{}-{nanos}", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed))
+}
+
+/// A publisher's end of the local path: a socket per local subscriber of its key, found by
+/// their tokens.
+pub(crate) struct Fanout {
+    _watch: zenoh::pubsub::Subscriber<()>,
+    peers: Arc<Mutex<Vec<(String, OwnedFd)>>>,
+}
+
+impl Fanout {
+    /// Watch for the local subscribers of `key` and connect to each.
+    pub(crate) async fn open(session: &Session, cell: &str, key: &str, host: &str) -> Result<Fanout, BusError> {
+        let rest = rest(cell, key).ok_or_else(|| BusError::Zenoh(format!("{key} is not in cell {cell}")))?;
+        let prefix = format!("veer/{cell}/local/{host}/");
+        let peers: Arc<Mutex<Vec<(String, OwnedFd)>>> = Arc::default();
+        let found = peers.clone();
+        let watch = session
+            .liveliness()
+            .declare_subscriber(format!("{prefix}*/{rest}"))
+            .history(true)
+            .callback(move |s: Sample| {
+                let Some(name) = s.key_expr().as_str().strip_prefix(&prefix).and_then(|r| r.split('/').next()) else {
+                    return;
+                };
+                let Ok(mut p) = found.lock() else { return };
+                p.retain(|(n, _)| n != name);
+                if s.kind() == SampleKind::Put
+                    && let Some(fd) = connect(name)
+                {
+                    p.push((name.to_string(), fd));
+                }
+            })
+            .await
+            .map_err(zerr)?;
+        Ok(Fanout { _watch: watch, peers })
+    }
+
+    /// Send `bytes` to every local subscriber now, never waiting: a full socket drops this
+    /// copy (Zenoh's comes), a broken one is forgotten.
+    pub(crate) fn send(&self, bytes: &[u8]) {
+        if bytes.len() > MAX_LOCAL_BYTES {
+            return;
+        }
+        let Ok(mut peers) = self.peers.lock() else { return };
+        peers.retain(|(_, fd)| {
+            match socket::send(fd.as_raw_fd(), bytes, MsgFlags::MSG_DONTWAIT | MsgFlags::MSG_NOSIGNAL) {
+                Ok(_) | Err(Errno::EAGAIN) | Err(Errno::EINTR) => true,
+                Err(_) => false,
+            }
+        });
+    }
+}
+
+/// Connect to the local subscriber socket `name`, if it is there and of this user.
+fn connect(name: &str) -> Option<OwnedFd> {
+    let fd = seqpacket().ok()?;
+    let addr = UnixAddr::new_abstract(name.as_bytes()).ok()?;
+    socket::connect(fd.as_raw_fd(), &addr).ok()?;
+    same_user(&fd).then_some(fd)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_second_copy_of_a_message_is_dropped_whichever_way_came_first() {
+        let d = Dedup::new();
+        // Without a local link, Zenoh's copies pass untouched.
+        assert!(d.admit(b"a", Via::Zenoh) && d.admit(b"a", Via::Zenoh));
+        d.links.store(1, Ordering::Release);
+        assert!(d.admit(b"s1", Via::Local));
+        assert!(!d.admit(b"s1", Via::Zenoh), "the Zenoh copy of a message taken locally");
+        assert!(d.admit(b"s2", Via::Zenoh));
+        assert!(!d.admit(b"s2", Via::Local), "the local copy of a message taken from Zenoh");
+        // The same bytes sent twice are two messages: each way delivers both once.
+        assert!(d.admit(b"r", Via::Local) && d.admit(b"r", Via::Local));
+        assert!(!d.admit(b"r", Via::Zenoh) && !d.admit(b"r", Via::Zenoh));
+        assert!(d.admit(b"r", Via::Zenoh), "a third copy is a new message");
+        // A message only Zenoh carried (the local copy was lost) is delivered.
+        assert!(d.admit(b"lost", Via::Zenoh));
+    }
+
+    #[test]
+    fn the_host_names_boot_namespace_and_user() {
+        let h = host_id().unwrap();
+        let f: Vec<&str> = h.split('-').collect();
+        assert_eq!(f.len(), 3, "{h}");
+        assert!(f.iter().all(|x| !x.is_empty() && x.chars().all(|c| c.is_ascii_alphanumeric())), "{h}");
+        assert!(is_local("veer/lab/arm/left/state") && is_local("veer/lab/arm/a0/command"));
+        assert!(!is_local("veer/lab/perception/obstacles") && !is_local("veer/lab/arm/left/batch/state"));
+        assert_eq!(rest("lab", "veer/lab/arm/left/state"), Some("arm/left/state"));
+        assert_eq!(rest("la", "veer/lab/arm/left/state"), None);
+    }
+}
