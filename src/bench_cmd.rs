@@ -81,6 +81,30 @@ enum BenchCommand {
         #[arg(long, default_value = "fig15-camera")]
         scenario: String,
     },
+    /// How many cells one host and one router carry: for each count, a router on loopback
+    /// and that many cells (`--cell` each: simulator, controller and perception as separate
+    /// processes, clients of the router) in real time; per count the periods answered (the
+    /// worst arm's and the mean), the loop's p50 / p99 (from each simulator's realtime.json)
+    /// and the CPU time per cell; a table and three PNGs (missed periods, the loop, CPU
+    /// time). Stops after the first count whose worst arm answers fewer than 99 % of its
+    /// periods.
+    Cells {
+        /// Counts of cells to try, increasing.
+        #[arg(long, default_value = "1,2,4,6,8,10,12")]
+        cells: String,
+        /// Real-time run of each count (s).
+        #[arg(long, default_value_t = 10.0)]
+        duration_s: f64,
+        /// The cells' scenario (the dual-LWR demo: two 7-DOF arms at 500 Hz).
+        #[arg(long, default_value = "demo-dual-lwr")]
+        scenario: String,
+        /// Where the logs, the simulators' reports and the PNGs go.
+        #[arg(long, value_name = "DIR", default_value = crate::bench_cells::DEFAULT_OUT)]
+        out: std::path::PathBuf,
+        /// Try every count, also after one missed the target.
+        #[arg(long)]
+        keep_going: bool,
+    },
     /// What the Rerun bridge costs: the scenario in this process without and with the
     /// bridge (recording to an .rrd file), alternately, then the bridge alone fed the
     /// messages of one run: wall and CPU time, their ratio, CPU per arm and step.
@@ -152,6 +176,11 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             bridge_params(*batch_period_s, *scene_rate_hz).map_err(crate::CliError::input)?;
             scenario::catalog::load(scenario).map_err(crate::CliError::input)?;
         }
+        BenchCommand::Cells { cells, duration_s, scenario, .. } => {
+            check_run(500.0, *duration_s).map_err(crate::CliError::input)?;
+            crate::bench_cells::parse_counts(cells).map_err(|e| crate::CliError::input(anyhow!(e)))?;
+            scenario::catalog::load(scenario).map_err(crate::CliError::input)?;
+        }
         BenchCommand::Scenarios { names, repeat } => {
             check_repeat(*repeat).map_err(crate::CliError::input)?;
             for n in names {
@@ -172,6 +201,10 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             crate::bench_loop::bench_loop(rate_hz, duration_s, &scenario, view.as_deref(), record.as_deref(), &bus)
         }
         BenchCommand::Clock { rate_hz, duration_s } => crate::bench_clock::bench_clock(rate_hz, duration_s),
+        BenchCommand::Cells { cells, duration_s, scenario, out, keep_going } => {
+            let counts = crate::bench_cells::parse_counts(&cells).map_err(|e| crate::CliError::input(anyhow!(e)))?;
+            crate::bench_cells::bench_cells(&counts, duration_s, &scenario, &out, keep_going)
+        }
         BenchCommand::Scenarios { names, repeat } => crate::bench_throughput::bench_scenarios(&names, repeat),
         BenchCommand::PlotScaling { criterion, out } => {
             return crate::bench_plot::plot_scaling(&criterion, &out).map_err(crate::CliError::input);

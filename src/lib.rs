@@ -10,6 +10,7 @@
 
 mod bench_bridge;
 pub mod bench_camera;
+mod bench_cells;
 mod bench_clock;
 pub mod bench_cmd;
 mod bench_floor;

@@ -271,7 +271,7 @@ topics! {
     }
     arm {
         /// Task reference for the arm.
-        TARGET: TaskTargetMsg = "target", [Perceive, Replay] -> [Control, View, Record], recorded: true;
+        TARGET: TaskTargetMsg = "target", [Perceive, Replay] -> [Control, View, Record], recorded: true, local: true;
         /// Measured state, simulator → controller.
         STATE: ArmState = "state", [Sim] -> [Control, Perceive, View, Record], recorded: true, local: true;
         /// Command, controller → simulator.
@@ -314,7 +314,7 @@ mod tests {
         assert_eq!(of_key("veer/lab/perception/obstacles").map(|t| t.suffix), Some("perception/obstacles"));
         assert_eq!(of_key("other/lab/perception/obstacles"), None);
         let local: Vec<&str> = TOPICS.iter().filter(|t| t.local).map(|t| t.suffix).collect();
-        assert_eq!(local, ["state", "command"]);
+        assert_eq!(local, ["target", "state", "command"]);
     }
 
     #[test]

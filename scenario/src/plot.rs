@@ -398,3 +398,60 @@ pub fn cdf(
     root.present().map_err(err)?;
     Ok(())
 }
+
+/// Lines of `series` (name, points (x, y)) on linear axes from 0 into `path` (PNG), with
+/// horizontal `levels` (name, y) drawn dashed grey (targets). Used by `veer bench cells` for
+/// answered periods, latency and CPU time against the number of cells.
+pub fn lines(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+    levels: &[(String, f64)],
+) -> PlotResult {
+    register_font();
+    let finite = || series.iter().flat_map(|(_, v)| v.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
+    let x1 = finite().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+    let y1 = finite().map(|p| p.1).chain(levels.iter().map(|l| l.1)).fold(f64::NEG_INFINITY, f64::max);
+    if !(x1.is_finite() && y1.is_finite() && x1 > 0.0 && y1 > 0.0) {
+        return Err(format!("{title}: no positive points to plot"));
+    }
+    let root = BitMapBackend::new(path, (1000, 640)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..x1 * 1.05, 0.0..y1 * 1.1)
+        .map_err(err)?;
+    chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).draw().map_err(err)?;
+    for (k, (name, v)) in series.iter().enumerate() {
+        let c = CURVES[k % CURVES.len()];
+        let v: Vec<(f64, f64)> = v.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite()).collect();
+        chart
+            .draw_series(LineSeries::new(v.clone(), c.stroke_width(2)))
+            .map_err(err)?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+        chart.draw_series(v.into_iter().map(|p| Circle::new(p, 3, c.filled()))).map_err(err)?;
+    }
+    for (name, level) in levels {
+        let c = RGBColor(120, 120, 120);
+        chart
+            .draw_series(DashedLineSeries::new(vec![(0.0, *level), (x1 * 1.05, *level)], 6, 4, c.into()))
+            .map_err(err)?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}

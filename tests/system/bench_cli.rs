@@ -20,6 +20,8 @@ fn bad_flags_exit_2_naming_the_value() {
             "with --connect the cell's services run elsewhere",
         ),
         (&["bench", "loop", "--zenoh-cfg", "lowlatency"][..], "--zenoh-cfg \"lowlatency\" is not KEY:VALUE"),
+        (&["bench", "cells", "--cells", "4,2"][..], "counts from 1 to 64, increasing"),
+        (&["bench", "cells", "--cells", "x"][..], "\"x\" is not a count"),
         (&["bench", "bridge", "--repeat", "0"][..], "--repeat 0 is invalid"),
         (&["bench", "bridge", "--batch-period-s=-1"][..], "`batch_period_s` = -1"),
         (&["bench", "bridge", "--scene-rate-hz", "nan"][..], "`scene_rate_hz` = NaN"),
@@ -69,6 +71,47 @@ fn the_loop_bench_measures_the_floor_zenoh_and_the_loop_in_one_run() {
             }
         }
         assert!(text.contains("targets: loop p50 ≤ 3× the floor's"), "{text}");
+    }
+}
+
+#[test]
+fn the_cells_bench_runs_cells_on_one_router_and_reads_each_simulators_report() {
+    let _machine = shared();
+    let out = common::tmp("bench", "cells");
+    let o = out.to_string_lossy().to_string();
+    let run = veer(&["bench", "cells", "--cells", "1,2", "--duration-s", "2", "--out", &o, "--keep-going"]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{err}");
+    let text = String::from_utf8_lossy(&run.stdout);
+    // A row per count: cells, worst and mean answered, p50, p99, CPU per cell …
+    for n in ["1", "2"] {
+        let row = text.lines().find(|l| l.starts_with(&format!("| {n} |"))).unwrap_or_else(|| panic!("{text}"));
+        let f: Vec<&str> = row.split('|').map(str::trim).collect();
+        let pct = |s: &str| s.trim_end_matches(" %").parse::<f64>().unwrap();
+        assert!(pct(f[2]) > 50.0 && pct(f[2]) <= 100.0 && pct(f[3]) >= pct(f[2]), "{row}");
+        let us = |s: &str| s.trim_end_matches(" µs").parse::<f64>().unwrap();
+        assert!(us(f[4]) > 0.0 && us(f[5]) >= us(f[4]), "{row}");
+    }
+    assert!(text.contains("target: ≥ 8 cells"), "{text}");
+    // Each simulator's own report: both arms of the dual cell, their loop timed.
+    let dirs: Vec<_> = std::fs::read_dir(out.join("n2")).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).collect();
+    let reports: Vec<serde_json::Value> = dirs
+        .iter()
+        .filter(|d| d.is_dir())
+        .map(|d| serde_json::from_str(&std::fs::read_to_string(d.join("realtime.json")).unwrap()).unwrap())
+        .collect();
+    assert_eq!(reports.len(), 2, "{dirs:?}");
+    for r in &reports {
+        let arms = r["arms"].as_array().unwrap();
+        assert_eq!(arms.len(), 2, "{r}");
+        for a in arms {
+            assert!(a["timed"].as_u64().unwrap() > 500, "{a}");
+            assert!(a["loop_p50_us"].as_f64().unwrap() > 0.0, "{a}");
+        }
+        assert!(r["cpu_s"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    for png in ["cells-missed.png", "cells-loop.png", "cells-cpu.png"] {
+        assert!(std::fs::metadata(out.join(png)).unwrap().len() > 1000, "{png}");
     }
 }
 

@@ -361,7 +361,13 @@ fn fig4a_ex_runs_through_the_gateway_as_in_process_and_survives_the_arm_restarti
     let last = log.lines().rev().find(|l| l.contains("ROS 2 gateway stopped")).unwrap_or_else(|| panic!("{log}"));
     assert!(last.contains("bad_cdr=3"), "the 3 garbage joint states dropped and counted: {last}");
     assert!(last.contains("no_attachment=2"), "the 2 without rmw_zenoh's attachment dropped and counted: {last}");
-    assert!(last.contains("stops=2"), "the kill and the second arm's end each stopped the task: {last}");
+    // The kill and the second arm's end each stop the task; a stall of this machine longer
+    // than the state age (50 ms, parallel tests on 2 cores) stops it once more, as it should,
+    // and says so in the log.
+    let stops: usize =
+        last.split("stops=").nth(1).and_then(|r| r.split(' ').next()).and_then(|n| n.parse().ok()).unwrap();
+    let stalls = log.matches("no joint state: the task stops").count();
+    assert!(stops >= 2 && stops == stalls, "the kill and the second arm's end each stopped the task: {last}\n{log}");
     assert_eq!(log.matches("JointState type hash differs").count(), 1, "the other hash logged once:\n{log}");
 }
 

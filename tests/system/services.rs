@@ -69,6 +69,15 @@ fn liveliness_params_bad_messages_and_the_watchdog() {
         let raw_obst = bus.publisher(&cell::OBSTACLES.topic(&cellname)).await.unwrap();
         let raw_target = bus.publisher(&arm::TARGET.topic(&cellname, "lab-arm")).await.unwrap();
         let raw_cmd = bus.publisher(&arm::COMMAND.topic(&cellname, "lab-arm")).await.unwrap();
+        // On this host the services take these topics by the local path only (their Zenoh
+        // subscriptions go while the controller and the simulator are linked): the garbage
+        // goes once the test's publishers are linked too — the state's to the controller
+        // (its own and the other arms' subscriptions: one arm here) and perception.
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while raw_state.local_links() < 2 || raw_target.local_links() < 1 || raw_cmd.local_links() < 1 {
+            assert!(Instant::now() < deadline, "the test's publishers are not linked to the services");
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
         for bytes in [vec![0xff, 0x00, 0x13], vec![], vec![0x02, 0x01, 0x02]] {
             raw_state.put_raw(bytes.clone()).await.unwrap();
             raw_obst.put_raw(bytes.clone()).await.unwrap();

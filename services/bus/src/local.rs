@@ -1,22 +1,25 @@
-//! The local path: the control loop's topics (the rows of protocol's topic table marked
-//! `local`: an arm's state and command) between services of one host over Unix sockets,
-//! beside Zenoh.
+//! The local path: the topics sent every period (the rows of protocol's topic table marked
+//! `local`: an arm's state, command and target) between services of one host over Unix
+//! sockets, beside Zenoh.
 //!
-//! Zenoh's own round trip between two processes of one machine stays 4–6× the kernel's
+//! Zenoh's own round trip between two processes of one machine stays 5–6× the kernel's
 //! floor (a Unix-socket ping-pong, `veer bench loop`) whatever its options — low-latency
-//! transport, fewer runtime threads, Unix-socket links (BENCHMARKS.md, "The loop at the
-//! machine's floor"): each sample crosses its runtime's threads. So a real-time subscriber of
-//! a local topic also listens on a SEQPACKET socket with an abstract name (no file; bound to
-//! its network namespace) and announces it with a liveliness token
-//! `veer/<cell>/local/<host>/<name>/<rest of the key>`, where `<host>` names the kernel's
-//! boot, the network namespace and the user. A drop-on-congestion publisher of that topic
-//! with the same `<host>` connects to every such socket it sees and writes each message there
-//! first, then puts it on Zenoh as always: for the subscribers elsewhere, and as the
-//! fallback — a full or broken socket loses only the local copy. The subscriber takes
-//! whichever copy comes first and drops the other by its bytes ([`Dedup`]). A peer of
-//! another user is refused on either side (`SO_PEERCRED`). `--local-path off` turns it off; it
-//! is off by default when a Zenoh configuration file is given (a secured cell: its router's
-//! access control then sees every message).
+//! transport, fewer runtime threads, Unix-socket links (BENCHMARKS.md, "At the machine's
+//! floor"): each sample crosses its runtime's threads, and through a router three processes
+//! spend CPU time on it. So a subscriber of a local topic — of the loop itself
+//! ([`Role::Control`]) or a watcher of it ([`Role::Watch`]) — also listens on a SEQPACKET
+//! socket with an abstract name (no file; bound to its network namespace) and announces it
+//! with a liveliness token `veer/<cell>/local/<host>/<name>/<rest of the key>`, where
+//! `<host>` names the kernel's boot, the network namespace and the user. A drop-on-congestion
+//! publisher of that topic with the same `<host>` connects to every such socket it sees and
+//! writes each message to the loop's subscribers, then to the watchers, then puts it on
+//! Zenoh as always (for the subscribers elsewhere); a full or broken socket loses only that
+//! copy. While a local publisher is connected the subscriber drops its Zenoh subscription,
+//! and declares it again when the last one goes ([`Dedup::set_hook`]); around those moments
+//! it takes whichever copy comes first and drops the other by its bytes ([`Dedup`]). A peer
+//! of another user is refused on either side (`SO_PEERCRED`). `--local-path off` turns it
+//! off; it is off by default when a Zenoh configuration file is given (a secured cell: its
+//! router's access control then sees every message).
 
 use std::io::Read;
 use std::os::fd::{AsFd, AsRawFd, OwnedFd};
@@ -67,6 +70,30 @@ fn seqpacket() -> nix::Result<OwnedFd> {
     socket::socket(AddressFamily::Unix, SockType::SeqPacket, SockFlag::SOCK_CLOEXEC, None)
 }
 
+/// What a local subscriber is to the loop: its socket name starts with the letter, and a
+/// publisher writes to the loop's own subscribers before the watchers, so that a watcher
+/// woken by a state does not take the CPU from the controller answering it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Role {
+    /// The control loop itself (`c`).
+    Control,
+    /// A watcher of it (`w`): perception's clock, the soak.
+    Watch,
+}
+
+impl Role {
+    fn letter(self) -> char {
+        match self {
+            Role::Control => 'c',
+            Role::Watch => 'w',
+        }
+    }
+
+    fn of_name(name: &str) -> Role {
+        if name.starts_with('w') { Role::Watch } else { Role::Control }
+    }
+}
+
 /// Which way a copy came.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Via {
@@ -79,7 +106,13 @@ pub(crate) struct Dedup {
     /// Local publishers connected now; with none, Zenoh's copies pass without a look.
     links: AtomicUsize,
     recent: Mutex<Recent>,
+    /// Called with `true` when the first local publisher connects, `false` when the last
+    /// one goes (not when the inbox closes): the subscriber drops its Zenoh subscription
+    /// while the local path carries the messages, and declares it again after.
+    hook: Mutex<Option<LinkHook>>,
 }
+
+type LinkHook = Box<dyn Fn(bool) + Send + Sync>;
 
 struct Recent {
     slots: Vec<(Vec<u8>, Via, bool)>,
@@ -89,7 +122,37 @@ struct Recent {
 impl Dedup {
     pub(crate) fn new() -> Self {
         let slots = (0..RECENT).map(|_| (Vec::new(), Via::Zenoh, false)).collect();
-        Dedup { links: AtomicUsize::new(0), recent: Mutex::new(Recent { slots, next: 0 }) }
+        Dedup { links: AtomicUsize::new(0), recent: Mutex::new(Recent { slots, next: 0 }), hook: Mutex::new(None) }
+    }
+
+    /// Set the hook of the link transitions; called at once with `true` when a local
+    /// publisher is connected already.
+    pub(crate) fn set_hook(&self, hook: impl Fn(bool) + Send + Sync + 'static) {
+        if let Ok(mut h) = self.hook.lock() {
+            if self.links.load(Ordering::Acquire) > 0 {
+                hook(true);
+            }
+            *h = Some(Box::new(hook));
+        }
+    }
+
+    fn link_up(&self) {
+        if self.links.fetch_add(1, Ordering::AcqRel) == 0
+            && let Ok(h) = self.hook.lock()
+            && let Some(h) = h.as_ref()
+        {
+            h(true);
+        }
+    }
+
+    fn link_down(&self, closed: &AtomicBool) {
+        if self.links.fetch_sub(1, Ordering::AcqRel) == 1
+            && !closed.load(Ordering::Acquire)
+            && let Ok(h) = self.hook.lock()
+            && let Some(h) = h.as_ref()
+        {
+            h(false);
+        }
     }
 
     /// Whether this copy is the first of its message: a copy that came the other way with
@@ -128,16 +191,18 @@ pub(crate) struct Inbox {
 impl Inbox {
     /// Listen for the local publishers of `key` and announce it; `deliver` gets every message
     /// they send (on this inbox's threads), `dedup` counts the links.
+    #[allow(clippy::too_many_arguments)] // the subscription's parts, each used once
     pub(crate) async fn open(
         session: &Session,
         cell: &str,
         key: &str,
         host: &str,
+        role: Role,
         dedup: Arc<Dedup>,
         deliver: impl Fn(&[u8]) + Send + Sync + 'static,
     ) -> Result<Inbox, BusError> {
         let rest = rest(cell, key).ok_or_else(|| BusError::Zenoh(format!("{key} is not in cell {cell}")))?;
-        let name = unique_name();
+        let name = unique_name(role);
         let fail = |what: &str, e: nix::Error| BusError::Zenoh(format!("local path of {key}: {what}: {e}"));
         let fd = seqpacket().map_err(|e| fail("socket", e))?;
         let addr = UnixAddr::new_abstract(name.as_bytes()).map_err(|e| fail("address", e))?;
@@ -171,7 +236,7 @@ fn accept(
     listener: UnixListener,
     topic: &str,
     conns: &Arc<Mutex<Vec<(u64, UnixStream)>>>,
-    closed: &AtomicBool,
+    closed: &Arc<AtomicBool>,
     dedup: &Arc<Dedup>,
     deliver: &Arc<impl Fn(&[u8]) + Send + Sync + 'static>,
 ) {
@@ -187,17 +252,17 @@ fn accept(
         let (Ok(kept), Ok(mut c)) = (stream.try_clone(), conns.lock()) else { continue };
         c.push((id, kept));
         drop(c);
-        dedup.links.fetch_add(1, Ordering::AcqRel);
-        let (dedup, deliver, conns) = (dedup.clone(), deliver.clone(), conns.clone());
+        dedup.link_up();
+        let (dedup, deliver, conns, closed) = (dedup.clone(), deliver.clone(), conns.clone(), closed.clone());
         let spawned = std::thread::Builder::new().name("veer-local-rx".into()).spawn(move || {
             read_messages(stream, &*deliver);
-            dedup.links.fetch_sub(1, Ordering::AcqRel);
+            dedup.link_down(&closed);
             if let Ok(mut c) = conns.lock() {
                 c.retain(|(i, _)| *i != id);
             }
         });
         if spawned.is_err() {
-            tracing::warn!(%topic, "no thread for a local publisher: it goes by Zenoh only");
+            tracing::warn!(%topic, "no thread for a local publisher: its messages are lost until it reconnects");
         }
     }
 }
@@ -230,17 +295,17 @@ impl Drop for Inbox {
 }
 
 /// A socket name no other live process uses: pid, a counter and the time.
-fn unique_name() -> String {
+fn unique_name(role: Role) -> String {
     static NEXT: AtomicUsize = AtomicUsize::new(0);
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
-    format!("veer-{}-{}-{nanos}", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed))
+    format!("{}veer-{}-{}-{nanos}", role.letter(), std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed))
 }
 
 /// A publisher's end of the local path: a socket per local subscriber of its key, found by
 /// their tokens.
 pub(crate) struct Fanout {
     _watch: zenoh::pubsub::Subscriber<()>,
-    peers: Arc<Mutex<Vec<(String, OwnedFd)>>>,
+    peers: Arc<Mutex<Vec<(String, Role, OwnedFd)>>>,
 }
 
 impl Fanout {
@@ -248,7 +313,7 @@ impl Fanout {
     pub(crate) async fn open(session: &Session, cell: &str, key: &str, host: &str) -> Result<Fanout, BusError> {
         let rest = rest(cell, key).ok_or_else(|| BusError::Zenoh(format!("{key} is not in cell {cell}")))?;
         let prefix = format!("veer/{cell}/local/{host}/");
-        let peers: Arc<Mutex<Vec<(String, OwnedFd)>>> = Arc::default();
+        let peers: Arc<Mutex<Vec<(String, Role, OwnedFd)>>> = Arc::default();
         let found = peers.clone();
         let watch = session
             .liveliness()
@@ -259,11 +324,11 @@ impl Fanout {
                     return;
                 };
                 let Ok(mut p) = found.lock() else { return };
-                p.retain(|(n, _)| n != name);
+                p.retain(|(n, _, _)| n != name);
                 if s.kind() == SampleKind::Put
                     && let Some(fd) = connect(name)
                 {
-                    p.push((name.to_string(), fd));
+                    p.push((name.to_string(), Role::of_name(name), fd));
                 }
             })
             .await
@@ -271,14 +336,22 @@ impl Fanout {
         Ok(Fanout { _watch: watch, peers })
     }
 
-    /// Send `bytes` to every local subscriber now, never waiting: a full socket drops this
-    /// copy (Zenoh's comes), a broken one is forgotten.
-    pub(crate) fn send(&self, bytes: &[u8]) {
+    /// Local subscribers connected now.
+    pub(crate) fn peers(&self) -> usize {
+        self.peers.lock().map_or(0, |p| p.len())
+    }
+
+    /// Send `bytes` to every local subscriber of `role` now, never waiting: a full socket
+    /// drops this copy, a broken one is forgotten.
+    pub(crate) fn send(&self, bytes: &[u8], role: Role) {
         if bytes.len() > MAX_LOCAL_BYTES {
             return;
         }
         let Ok(mut peers) = self.peers.lock() else { return };
-        peers.retain(|(_, fd)| {
+        peers.retain(|(_, r, fd)| {
+            if *r != role {
+                return true;
+            }
             match socket::send(fd.as_raw_fd(), bytes, MsgFlags::MSG_DONTWAIT | MsgFlags::MSG_NOSIGNAL) {
                 Ok(_) | Err(Errno::EAGAIN) | Err(Errno::EINTR) => true,
                 Err(_) => false,

@@ -7,9 +7,9 @@ use std::time::{Duration, Instant};
 use protocol::Message;
 use tokio::sync::Notify;
 use zenoh::Wait;
-use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::pubsub::Publisher;
 
-use crate::local::{Fanout, Inbox};
+use crate::local::{Fanout, Inbox, Role};
 use crate::{BusError, zerr};
 
 /// A typed publisher.
@@ -24,11 +24,13 @@ impl<M: Message> Pub<M> {
         Self { publisher, local, _m: std::marker::PhantomData }
     }
 
-    /// Encode; to the local subscribers first (when on the local path), then on Zenoh.
+    /// Encode; to the loop's local subscribers, then to the watchers of this host (when on
+    /// the local path); the bytes for Zenoh.
     fn encode(&self, msg: &M) -> Vec<u8> {
         let bytes = protocol::encode(msg);
         if let Some(f) = &self.local {
-            f.send(&bytes);
+            f.send(&bytes, Role::Control);
+            f.send(&bytes, Role::Watch);
         }
         bytes
     }
@@ -43,14 +45,24 @@ impl<M: Message> Pub<M> {
         self.publisher.put(self.encode(msg)).wait().map_err(zerr)
     }
 
-    /// Publish raw bytes (tests of bad-message handling).
+    /// Publish raw bytes (tests of bad-message handling), by the local path too.
     pub async fn put_raw(&self, bytes: Vec<u8>) -> Result<(), BusError> {
+        if let Some(f) = &self.local {
+            f.send(&bytes, Role::Control);
+            f.send(&bytes, Role::Watch);
+        }
         self.publisher.put(bytes).await.map_err(zerr)
+    }
+
+    /// Subscribers of this host it writes to by the local path now ([`crate::local`]).
+    pub fn local_links(&self) -> usize {
+        self.local.as_ref().map_or(0, Fanout::peers)
     }
 }
 
 pub(crate) struct Shared<M> {
-    pub(crate) queue: Mutex<VecDeque<M>>,
+    /// Each message with the time it arrived.
+    pub(crate) queue: Mutex<VecDeque<(M, Instant)>>,
     pub(crate) capacity: usize,
     pub(crate) drops: Mutex<Drops>,
     pub(crate) notify: Notify,
@@ -58,13 +70,13 @@ pub(crate) struct Shared<M> {
 
 /// A typed subscriber that drops and counts messages that fail to decode or validate.
 pub struct Sub<M> {
-    _sub: Subscriber<()>,
+    _sub: ZenohSub,
     local: Option<Inbox>,
     shared: Arc<Shared<M>>,
 }
 
 impl<M: Message> Sub<M> {
-    pub(crate) fn new(sub: Subscriber<()>, local: Option<Inbox>, shared: Arc<Shared<M>>) -> Self {
+    pub(crate) fn new(sub: ZenohSub, local: Option<Inbox>, shared: Arc<Shared<M>>) -> Self {
         Self { _sub: sub, local, shared }
     }
 
@@ -76,6 +88,12 @@ impl<M: Message> Sub<M> {
 
     /// The next valid message waiting (the newest, for a latest-value subscriber), if any.
     pub fn try_next(&mut self) -> Option<M> {
+        self.try_next_at().map(|(m, _)| m)
+    }
+
+    /// [`Sub::try_next`], with the time the message arrived (decoded, in the subscription's
+    /// callback): the simulator times its loop from it.
+    pub fn try_next_at(&mut self) -> Option<(M, Instant)> {
         self.shared.queue.lock().ok()?.pop_front()
     }
 
@@ -84,7 +102,7 @@ impl<M: Message> Sub<M> {
         let shared = self.shared.clone();
         loop {
             let notified = shared.notify.notified();
-            if let Some(m) = shared.queue.lock().ok()?.pop_front() {
+            if let Some((m, _)) = shared.queue.lock().ok()?.pop_front() {
                 return Some(m);
             }
             notified.await;
@@ -110,13 +128,13 @@ impl<M: Message> Sub<M> {
 
 /// A callback subscription made by [`Bus::on_message`]; dropping it unsubscribes.
 pub struct Handler {
-    _sub: Subscriber<()>,
+    _sub: ZenohSub,
     local: Option<Inbox>,
     drops: Arc<Mutex<Drops>>,
 }
 
 impl Handler {
-    pub(crate) fn new(sub: Subscriber<()>, local: Option<Inbox>, drops: Arc<Mutex<Drops>>) -> Self {
+    pub(crate) fn new(sub: ZenohSub, local: Option<Inbox>, drops: Arc<Mutex<Drops>>) -> Self {
         Self { _sub: sub, local, drops }
     }
 
@@ -124,6 +142,12 @@ impl Handler {
     /// for a watcher's subscription, or with `--local-path off`).
     pub fn local_links(&self) -> usize {
         self.local.as_ref().map_or(0, Inbox::links)
+    }
+
+    /// Whether its Zenoh subscription is declared now (not while the local path carries
+    /// its messages).
+    pub fn on_zenoh(&self) -> bool {
+        self._sub.declared()
     }
 
     /// Bad messages dropped so far.
@@ -161,5 +185,19 @@ impl Drops {
         } else {
             self.unlogged += 1;
         }
+    }
+}
+
+/// A subscription's Zenoh side: its subscriber (`None` while the local path carries its
+/// messages) and the callback it is declared with again.
+pub(crate) struct ZenohSub {
+    pub(crate) slot: Arc<Mutex<Option<zenoh::pubsub::Subscriber<()>>>>,
+    pub(crate) callback: Arc<dyn Fn(zenoh::sample::Sample) + Send + Sync>,
+}
+
+impl ZenohSub {
+    /// Whether Zenoh's subscription is declared now.
+    pub(crate) fn declared(&self) -> bool {
+        self.slot.lock().is_ok_and(|s| s.is_some())
     }
 }

@@ -11,7 +11,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
-use crate::pubsub::{Drops, Handler, Pub, Shared, Sub};
+use crate::pubsub::{Drops, Handler, Pub, Shared, Sub, ZenohSub};
 use crate::{BusArgs, BusError, zerr};
 
 /// An open session in a cell.
@@ -141,15 +141,15 @@ impl Bus {
     /// holds the bus back. Every message is decoded and validated as it arrives, so bad
     /// messages are counted even when a newer one replaces them before anyone reads.
     pub async fn subscriber<M: Message + Send + 'static>(&self, topic: &Topic<M>) -> Result<Sub<M>, BusError> {
-        self.subscribe(topic, 1, false).await
+        self.subscribe(topic, 1, None).await
     }
 
     /// A latest-value subscriber on the control loop itself (the simulator's commands, the
-    /// controller's states of the other arms): as [`Bus::subscriber`], and for a local topic
-    /// also by the local path from publishers of this host ([`crate::local`]). Watchers of the
-    /// loop use [`Bus::subscriber`], so as not to compete with it for the CPU.
+    /// controller's targets and states of the other arms): as [`Bus::subscriber`], and for a
+    /// local topic also by the local path from publishers of this host ([`crate::local`]),
+    /// then without Zenoh's subscription while that path carries the messages.
     pub async fn control_subscriber<M: Message + Send + 'static>(&self, topic: &Topic<M>) -> Result<Sub<M>, BusError> {
-        self.subscribe(topic, 1, true).await
+        self.subscribe(topic, 1, Some(crate::local::Role::Control)).await
     }
 
     /// A FIFO subscriber keeping up to `capacity` messages (for streams where every message
@@ -159,14 +159,14 @@ impl Bus {
         topic: &Topic<M>,
         capacity: usize,
     ) -> Result<Sub<M>, BusError> {
-        self.subscribe(topic, capacity.max(1), false).await
+        self.subscribe(topic, capacity.max(1), None).await
     }
 
     async fn subscribe<M: Message + Send + 'static>(
         &self,
         topic: &Topic<M>,
         capacity: usize,
-        control: bool,
+        local: Option<crate::local::Role>,
     ) -> Result<Sub<M>, BusError> {
         let shared = Arc::new(Shared {
             queue: Mutex::new(VecDeque::with_capacity(capacity)),
@@ -177,11 +177,12 @@ impl Bus {
         let inbox = shared.clone();
         let deliver = move |bytes: &[u8]| match protocol::decode::<M>(bytes) {
             Ok(m) => {
+                let at = std::time::Instant::now();
                 if let Ok(mut q) = inbox.queue.lock() {
                     if q.len() >= inbox.capacity {
                         q.pop_front();
                     }
-                    q.push_back(m);
+                    q.push_back((m, at));
                 }
                 inbox.notify.notify_one();
             }
@@ -191,7 +192,7 @@ impl Bus {
                 }
             }
         };
-        let (sub, local) = self.declare(topic.key(), control, deliver).await?;
+        let (sub, local) = self.declare(topic.key(), local, deliver).await?;
         Ok(Sub::new(sub, local, shared))
     }
 
@@ -200,29 +201,36 @@ impl Bus {
     /// handler: the lowest-latency path, for real-time control loops. The handler runs on a
     /// Zenoh thread, so it must not block (publishing with [`Pub::put_blocking`] does not
     /// block: control-path publishers drop on congestion). Bad messages are dropped and
-    /// counted as for [`Bus::subscriber`].
+    /// counted as for [`Bus::subscriber`]. For a local topic it takes the local path from
+    /// publishers of this host as a watcher ([`crate::local`]: written to after the loop's own
+    /// subscribers, so that it does not wake before them).
     pub async fn on_message<M, F>(&self, topic: &Topic<M>, handler: F) -> Result<Handler, BusError>
     where
         M: Message + Send + 'static,
         F: FnMut(M, &Drops) + Send + 'static,
     {
-        self.handle(topic, handler, false).await
+        self.handle(topic, handler, Some(crate::local::Role::Watch)).await
     }
 
     /// [`Bus::on_message`] for the control loop itself (the controller answering states, a
     /// simulator or gateway taking commands): for a local topic also by the local path from
     /// publishers of this host ([`crate::local`]), the handler then running on that path's
-    /// thread as well. Watchers of the loop (perception's clock, the soak's) use
-    /// [`Bus::on_message`]: woken with the controller, they would compete with it for the CPU.
+    /// thread as well, written to before the watchers ([`Bus::on_message`]: perception's
+    /// clock, the soak's).
     pub async fn on_control<M, F>(&self, topic: &Topic<M>, handler: F) -> Result<Handler, BusError>
     where
         M: Message + Send + 'static,
         F: FnMut(M, &Drops) + Send + 'static,
     {
-        self.handle(topic, handler, true).await
+        self.handle(topic, handler, Some(crate::local::Role::Control)).await
     }
 
-    async fn handle<M, F>(&self, topic: &Topic<M>, handler: F, control: bool) -> Result<Handler, BusError>
+    async fn handle<M, F>(
+        &self,
+        topic: &Topic<M>,
+        handler: F,
+        local: Option<crate::local::Role>,
+    ) -> Result<Handler, BusError>
     where
         M: Message + Send + 'static,
         F: FnMut(M, &Drops) + Send + 'static,
@@ -242,24 +250,24 @@ impl Bus {
                 Err(e) => d.record(&e.to_string()),
             }
         };
-        let (sub, local) = self.declare(topic.key(), control, deliver).await?;
+        let (sub, local) = self.declare(topic.key(), local, deliver).await?;
         Ok(Handler::new(sub, local, drops))
     }
 
-    /// Subscribe `deliver` to `key`'s payloads by Zenoh and, when `control`, the key is a
+    /// Subscribe `deliver` to `key`'s payloads by Zenoh and, with a `role`, when the key is a
     /// local one and this bus has a local path, by the local path too: each message once,
     /// whichever copy comes first ([`crate::local::Dedup`]). A local path that cannot be
     /// opened (a socket refused, a token the cell's access control denies) leaves Zenoh alone.
     async fn declare(
         &self,
         key: &str,
-        control: bool,
+        role: Option<crate::local::Role>,
         deliver: impl Fn(&[u8]) + Send + Sync + 'static,
-    ) -> Result<(zenoh::pubsub::Subscriber<()>, Option<crate::local::Inbox>), BusError> {
+    ) -> Result<(ZenohSub, Option<crate::local::Inbox>), BusError> {
         use crate::local::{Dedup, Inbox, Via};
         let deliver = Arc::new(deliver);
         let mut local = None;
-        if let Some(host) = self.local.as_deref().filter(|_| control && crate::local::is_local(key)) {
+        if let (Some(host), Some(role)) = (self.local.as_deref(), role.filter(|_| crate::local::is_local(key))) {
             let (dedup, d, to) = (Arc::new(Dedup::new()), deliver.clone(), key.to_string());
             let first = dedup.clone();
             let inbox = move |b: &[u8]| {
@@ -267,24 +275,44 @@ impl Bus {
                     d(b);
                 }
             };
-            match Inbox::open(&self.session, &self.cell, key, host, dedup.clone(), inbox).await {
+            match Inbox::open(&self.session, &self.cell, key, host, role, dedup.clone(), inbox).await {
                 Ok(i) => local = Some((i, dedup)),
                 Err(e) => tracing::debug!(topic = %to, "no local path: {e}"),
             }
         }
         let dedup = local.as_ref().map(|(_, d)| d.clone());
-        let sub = self
-            .session
-            .declare_subscriber(key.to_string())
-            .callback(move |sample: Sample| {
-                let bytes = sample.payload().to_bytes();
-                if dedup.as_ref().is_none_or(|d| d.admit(&bytes, Via::Zenoh)) {
-                    deliver(&bytes);
+        let callback: Arc<dyn Fn(Sample) + Send + Sync> = Arc::new(move |sample: Sample| {
+            let bytes = sample.payload().to_bytes();
+            if dedup.as_ref().is_none_or(|d| d.admit(&bytes, Via::Zenoh)) {
+                deliver(&bytes);
+            }
+        });
+        let cb = callback.clone();
+        let sub = self.session.declare_subscriber(key.to_string()).callback(move |s| cb(s)).await.map_err(zerr)?;
+        let side = ZenohSub { slot: Arc::new(Mutex::new(Some(sub))), callback };
+        if let Some((_, dedup)) = &local {
+            // While a local publisher is connected its messages come by the local path only:
+            // Zenoh's subscription goes (the router stops forwarding them here) and comes back
+            // when the last local publisher goes. Weak references: the subscription's callback
+            // holds the record that holds this hook.
+            let (session, key) = (self.session.clone(), key.to_string());
+            let (slot, callback) = (Arc::downgrade(&side.slot), Arc::downgrade(&side.callback));
+            dedup.set_hook(move |local_up| {
+                let (Some(slot), Some(callback)) = (slot.upgrade(), callback.upgrade()) else { return };
+                let Ok(mut s) = slot.lock() else { return };
+                if local_up {
+                    drop(s.take());
+                } else if s.is_none() {
+                    match session.declare_subscriber(key.clone()).callback(move |x| callback(x)).wait() {
+                        Ok(sub) => *s = Some(sub),
+                        Err(e) => {
+                            tracing::warn!(topic = %key, "the local path ended and Zenoh's subscription failed: {e}")
+                        }
+                    }
                 }
-            })
-            .await
-            .map_err(zerr)?;
-        Ok((sub, local.map(|(i, _)| i)))
+            });
+        }
+        Ok((side, local.map(|(i, _)| i)))
     }
 
     /// Declare this service alive at `veer/<cell>/health/<service>` until the token drops.

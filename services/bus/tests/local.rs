@@ -1,7 +1,8 @@
-//! The local path (issue 28, point 2; `bus::local`): a control subscriber of this host gets
-//! every state once, in order, by the local path and Zenoh together or by Zenoh alone; a
-//! watcher's subscription stays on Zenoh; bad bytes on the socket are counted like bad Zenoh
-//! samples; a peer of another user is refused.
+//! The local path (issue 28, points 2 and 3; `bus::local`): a control subscriber and a
+//! watcher of this host get every state once, in order, by the local path (without Zenoh's
+//! subscription while it carries them) or by Zenoh alone, and by Zenoh again once the local
+//! publisher goes; bad bytes on the socket are counted like bad Zenoh samples; a peer of
+//! another user is refused.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
 
@@ -31,6 +32,10 @@ async fn pair(cell: &str, no_local_path: bool) -> (bus::Bus, bus::Bus) {
     let (hub, ep) = bus::open_on_free_port(&args).await.unwrap();
     let peer = bus::open(&bus::BusArgs { connect: vec![ep], ..args }).await.unwrap();
     (hub, peer)
+}
+
+fn got_len(got: &Mutex<Vec<u64>>) -> usize {
+    got.lock().unwrap().len()
 }
 
 fn wait(what: &str, mut ok: impl FnMut() -> bool) {
@@ -64,7 +69,9 @@ async fn a_control_subscriber_gets_each_state_once_by_either_path() {
                 warm += 1;
                 publisher.put_blocking(&state(warm)).unwrap();
                 std::thread::sleep(Duration::from_millis(5));
-                control.local_links() == links && watcher_got.lock().unwrap().contains(&warm)
+                control.local_links() == links
+                    && watcher.local_links() == links
+                    && watcher_got.lock().unwrap().contains(&warm)
             });
             std::thread::sleep(Duration::from_millis(200));
             got.lock().unwrap().clear();
@@ -74,12 +81,38 @@ async fn a_control_subscriber_gets_each_state_once_by_either_path() {
             }
             std::thread::sleep(Duration::from_millis(300));
         });
-        let got = got.lock().unwrap().clone();
-        assert_eq!(got, (1..=500).collect::<Vec<_>>(), "no_local_path {no_local}: each state once, in order");
+        let seqs = got.lock().unwrap().clone();
+        assert_eq!(seqs, (1..=500).collect::<Vec<_>>(), "no_local_path {no_local}: each state once, in order");
         assert_eq!(control.local_links(), links, "no_local_path {no_local}");
-        assert_eq!(watcher.local_links(), 0, "a watcher's subscription stays on Zenoh");
-        assert!(watcher_got.lock().unwrap().ends_with(&(1..=500).collect::<Vec<_>>()));
-        drop((control, watcher, publisher));
+        assert_eq!(control.on_zenoh(), no_local, "Zenoh's subscription goes while the local path carries the states");
+        assert_eq!(watcher.local_links(), links, "a watcher takes the local path too");
+        assert_eq!(watcher.on_zenoh(), no_local);
+        let w = watcher_got.lock().unwrap().clone();
+        assert!(
+            w.ends_with(&(1..=500).collect::<Vec<_>>()),
+            "the watcher's too: {:?}",
+            &w[w.len().saturating_sub(510)..]
+        );
+        if !no_local {
+            // The publisher gone: the subscription is declared on Zenoh again, and states from
+            // another publisher (here over Zenoh only) arrive.
+            drop(publisher);
+            tokio::task::block_in_place(|| wait("Zenoh's subscription back", || control.on_zenoh()));
+            let other = hub.reliable_publisher(&topic).await.unwrap();
+            let n = got_len(&got);
+            tokio::task::block_in_place(|| {
+                wait("a state by Zenoh after the local path", || {
+                    other.put_blocking(&state(9_999)).unwrap();
+                    std::thread::sleep(Duration::from_millis(5));
+                    got_len(&got) > n
+                })
+            });
+            assert_eq!(control.local_links(), 0);
+            drop(other);
+        } else {
+            drop(publisher);
+        }
+        drop((control, watcher));
         peer.close().await.unwrap();
         hub.close().await.unwrap();
     }

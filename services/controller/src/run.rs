@@ -151,13 +151,15 @@ impl ArmLoop {
         let mut others = Vec::new();
         for (b, n) in names.iter().enumerate() {
             if b != arm {
-                others.push(bus.subscriber(&arm::STATE.topic(c, n)).await?);
+                // On the control path too: with the simulator on this host, the states then
+                // come by the local path only, none through the router.
+                others.push(bus.control_subscriber(&arm::STATE.topic(c, n)).await?);
             }
         }
         Ok(Self {
             arm,
             obstacles: bus.subscriber(&cell::OBSTACLES.topic(c)).await?,
-            target: bus.subscriber(&arm::TARGET.topic(c, &name)).await?,
+            target: bus.control_subscriber(&arm::TARGET.topic(c, &name)).await?,
             others_seq: vec![None; others.len()],
             others,
             obstacles_sent_ns: None,

@@ -31,7 +31,8 @@ pub struct SimConfig {
     /// Stop after this much simulated time (s). Default `None`: the scenario's duration in
     /// lockstep, forever in real time.
     pub duration_s: Option<f64>,
-    /// Write metrics.json here when the run ends (lockstep). Default `None`.
+    /// Write metrics.json here when the run ends (lockstep), or realtime.json (real time:
+    /// answered periods, the loop's times per arm, CPU time; [`crate::loop_times`]). Default `None`.
     pub out: Option<PathBuf>,
     /// Step at this rate (Hz) instead of the scenario's `control_rate_hz`. Default `None`.
     pub rate_hz: Option<f64>,

@@ -33,7 +33,8 @@ pub struct SimArgs {
     /// lockstep, forever in real time.
     #[arg(long)]
     pub duration_s: Option<f64>,
-    /// Write metrics.json here when the run ends (lockstep).
+    /// Write metrics.json here when the run ends (lockstep), or realtime.json in real time
+    /// (answered periods, the loop's times per arm: state published → command received, CPU).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Step at this rate (Hz) instead of the scenario's `control_rate_hz`.
@@ -132,18 +133,26 @@ struct SimIo {
 impl SimIo {
     /// Publish the state of every arm (batched too) and the contacts.
     fn publish(&self, core: &SimCore) -> Result<(), bus::BusError> {
-        self.put(core, true)
+        self.put(core, true, &mut [])
+    }
+
+    /// [`SimIo::publish`], noting in `sent[arm]` each state's seq and the time it went.
+    fn publish_timed(&self, core: &SimCore, sent: &mut [(u64, Instant)]) -> Result<(), bus::BusError> {
+        self.put(core, true, sent)
     }
 
     /// Publish the same state again (lockstep, for a controller started late): watchers
     /// have it already, the batches do not take it twice.
     fn republish(&self, core: &SimCore) -> Result<(), bus::BusError> {
-        self.put(core, false)
+        self.put(core, false, &mut [])
     }
 
-    fn put(&self, core: &SimCore, batch: bool) -> Result<(), bus::BusError> {
+    fn put(&self, core: &SimCore, batch: bool, sent: &mut [(u64, Instant)]) -> Result<(), bus::BusError> {
         for (a, p) in self.state_pubs.iter().enumerate() {
             let s = core.state(a);
+            if let Some(slot) = sent.get_mut(a) {
+                *slot = (s.seq, Instant::now());
+            }
             p.put_blocking(&s)?;
             if batch {
                 self.state_batches[a].push(s);
@@ -205,7 +214,8 @@ pub async fn run(
         for n in &io.names {
             cmd_subs.push(bus.control_subscriber(&arm::COMMAND.topic(&c, n)).await?);
         }
-        tokio::task::spawn_blocking(move || realtime(core, &io, cmd_subs, &stop, steps, &params, &board))
+        let out = config.out.clone();
+        tokio::task::spawn_blocking(move || realtime(core, &io, cmd_subs, &stop, steps, &params, &board, out))
             .await
             .context("simulator thread")??;
         return Ok(());
@@ -244,6 +254,7 @@ pub async fn run(
 /// deadline, apply the newest command of each arm, step. A wake-up more than a period late
 /// slips the schedule (no burst of catch-up steps); such periods and the time slipped are
 /// reported at the end.
+#[allow(clippy::too_many_arguments)] // the run's parts, each used once
 fn realtime(
     mut core: SimCore,
     io: &SimIo,
@@ -252,7 +263,11 @@ fn realtime(
     steps: Option<u64>,
     params: &Mutex<SimParams>,
     board: &panel::Board,
+    out: Option<std::path::PathBuf>,
 ) -> anyhow::Result<()> {
+    let cpu0 = crate::loop_times::cpu_s();
+    let mut sent = vec![(u64::MAX, Instant::now()); io.names.len()];
+    let mut loops = vec![crate::loop_times::LatencyHistogram::default(); io.names.len()];
     let mut holds = HoldLog::new(&io.names, board);
     let mut refused: Vec<Throttled> = io.names.iter().map(|_| Throttled::new()).collect();
     let mut behind = Throttled::new();
@@ -273,7 +288,7 @@ fn realtime(
             }
             rate_hz = wanted;
         }
-        io.publish(&core)?;
+        io.publish_timed(&core, &mut sent)?;
         let dt = Duration::from_secs_f64(core.dt_s());
         let late = pacer.wait(dt);
         if late > dt {
@@ -289,9 +304,11 @@ fn realtime(
             }
         }
         for (a, sub) in cmd_subs.iter_mut().enumerate() {
-            if let Some(cmd) = sub.try_next()
-                && let Err(e) = core.command(a, &cmd)
-            {
+            let Some((cmd, at)) = sub.try_next_at() else { continue };
+            if cmd.seq == sent[a].0 {
+                loops[a].record(at.saturating_duration_since(sent[a].1));
+            }
+            if let Err(e) = core.command(a, &cmd) {
                 refused[a].warn(|n| tracing::warn!(arm = %io.names[a], suppressed = n, "command refused: {e}"));
             }
         }
@@ -300,6 +317,7 @@ fn realtime(
         holds.update(&core);
     }
     io.flush();
+    let q = |a: usize, p: f64| loops[a].quantile_us(p).map_or_else(|| "-".to_string(), |v| format!("{v:.0}"));
     tracing::info!(
         steps = core.seq(),
         wall_s = started.elapsed().as_secs_f64(),
@@ -308,8 +326,36 @@ fn realtime(
         watchdog_holds = holds.total(),
         stale_commands = (0..io.names.len()).map(|a| core.stale_commands(a)).sum::<u64>(),
         answered = %answered(&core, io.names.len()),
+        loop_us = %(0..io.names.len()).map(|a| format!("{}: p50 {} p99 {}", io.names[a], q(a, 0.5), q(a, 0.99))).collect::<Vec<_>>().join(", "),
         "simulator stopped"
     );
+    if let Some(dir) = out {
+        let report = crate::loop_times::RealtimeReport {
+            steps: core.seq(),
+            wall_s: started.elapsed().as_secs_f64(),
+            late_periods: pacer.late_periods(),
+            watchdog_holds: holds.total(),
+            cpu_s: crate::loop_times::cpu_s().zip(cpu0).map(|(b, a)| b - a),
+            arms: (0..io.names.len())
+                .map(|a| {
+                    let (n, of) = core.answered_periods(a);
+                    crate::loop_times::ArmLoop {
+                        arm: io.names[a].clone(),
+                        answered: [n, of],
+                        timed: loops[a].len(),
+                        loop_p50_us: loops[a].quantile_us(0.5),
+                        loop_p99_us: loops[a].quantile_us(0.99),
+                        loop_max_us: loops[a].quantile_us(1.0),
+                    }
+                })
+                .collect(),
+        };
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let path = dir.join("realtime.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+        tracing::info!("wrote {}", path.display());
+    }
     Ok(())
 }
 
