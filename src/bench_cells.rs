@@ -5,9 +5,10 @@
 //! in real time. Each simulator reports its own figures (`--out`: `realtime.json`, from
 //! [`simulator::loop_times`]): periods answered by a fresh command, the loop's times (state
 //! published → command received, per arm), its CPU time; the bench adds the CPU time of the
-//! router and the other services (from /proc). Counts are tried in order until one misses
-//! the target (the worst arm of any cell answers fewer than 99 % of its periods), unless
-//! `--keep-going`; the rows are printed as a markdown table and drawn.
+//! router and the other services (from /proc, over a window while every simulator steps).
+//! Counts are tried in order until one misses the target (the worst arm of any cell answers
+//! fewer than 99 % of its periods), unless `--keep-going`; the rows are printed as a markdown
+//! table and drawn.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -200,8 +201,7 @@ async fn one_count(n: usize, duration_s: f64, scenario_name: &str, dir: &Path) -
     let cpu = |pids: &[u32]| pids.iter().filter_map(|p| cpu_of_pid(*p)).sum::<f64>();
     let roles = |k: usize| services.iter().skip(k).step_by(2).map(Child::id).collect::<Vec<_>>();
     let (controls, perceptions) = (roles(0), roles(1));
-    let (cpu0, router0, control0, perceive0) =
-        (cpu(&watched), cpu_of_pid(router.id()).unwrap_or(0.0), cpu(&controls), cpu(&perceptions));
+    let sample = || (cpu(&watched), cpu_of_pid(router.id()).unwrap_or(0.0), cpu(&controls), cpu(&perceptions));
     let started = Instant::now();
     let secs = duration_s.to_string();
     let mut sims = Vec::new();
@@ -210,6 +210,19 @@ async fn one_count(n: usize, duration_s: f64, scenario_name: &str, dir: &Path) -
         let a = client(&["sim", "--duration-s", &secs, "--out", &d.to_string_lossy()], c);
         sims.push(service(&a, &d.join("sim.log"))?);
     }
+    // The other services' CPU time over a window while every simulator steps: after their
+    // start-up (2 s and 0.2 s a cell), up to half a second before the end; the whole run when
+    // it is too short for that.
+    let startup_s = 2.0 + 0.2 * n as f64;
+    let window_s = duration_s - startup_s - 0.5;
+    let (from, to) = if window_s >= 1.0 { (startup_s, startup_s + window_s) } else { (0.0, duration_s) };
+    tokio::time::sleep(Duration::from_secs_f64(from)).await;
+    let (t0, c0) = (Instant::now(), sample());
+    tokio::time::sleep(Duration::from_secs_f64(to - from)).await;
+    let (window, c1) = (t0.elapsed().as_secs_f64(), sample());
+    let rate = |a: f64, b: f64| 100.0 * (b - a) / window;
+    let (services_pct, router_pct, control_pct, perceive_pct) =
+        (rate(c0.0, c1.0), rate(c0.1, c1.1), rate(c0.2, c1.2), rate(c0.3, c1.3));
     let within = Duration::from_secs_f64(duration_s + 60.0);
     for (c, sim) in cells.iter().zip(&mut sims) {
         let left = within.saturating_sub(started.elapsed());
@@ -224,20 +237,19 @@ async fn one_count(n: usize, duration_s: f64, scenario_name: &str, dir: &Path) -
             None => return Err(anyhow!("the simulator of cell {c} did not end within {within:?}")),
         }
     }
-    let wall_s = started.elapsed().as_secs_f64();
-    let (services_s, router_s) = (cpu(&watched) - cpu0, cpu_of_pid(router.id()).unwrap_or(0.0) - router0);
-    let (control_s, perceive_s) = (cpu(&controls) - control0, cpu(&perceptions) - perceive0);
     drop(services);
     drop(router);
     let mut shares = Vec::new();
-    let (mut p50s, mut p99, mut sims_s, mut late) = (Vec::new(), 0.0f64, 0.0, 0);
+    // Each simulator's CPU time over its own real-time loop.
+    let (mut p50s, mut p99, mut sims_pct, mut late) = (Vec::new(), 0.0f64, 0.0, 0);
     for c in &cells {
         let path = dir.join(c).join("realtime.json");
         let r: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?,
         )
         .with_context(|| format!("{}", path.display()))?;
-        sims_s += r["cpu_s"].as_f64().unwrap_or(0.0);
+        sims_pct +=
+            100.0 * r["cpu_s"].as_f64().unwrap_or(0.0) / r["wall_s"].as_f64().filter(|w| *w > 0.0).unwrap_or(1.0);
         late += r["late_periods"].as_u64().unwrap_or(0);
         for arm in r["arms"].as_array().into_iter().flatten() {
             let (got, of) = (arm["answered"][0].as_f64().unwrap_or(0.0), arm["answered"][1].as_f64().unwrap_or(0.0));
@@ -256,11 +268,11 @@ async fn one_count(n: usize, duration_s: f64, scenario_name: &str, dir: &Path) -
         mean: shares.iter().sum::<f64>() / shares.len() as f64,
         p50_us: p50s.get(p50s.len() / 2).copied().unwrap_or(f64::NAN),
         p99_us: p99,
-        cpu_per_cell_pct: 100.0 * (services_s + sims_s) / wall_s / n as f64,
-        router_pct: 100.0 * router_s / wall_s,
-        sim_pct: 100.0 * sims_s / wall_s / n as f64,
-        control_pct: 100.0 * control_s / wall_s / n as f64,
-        perceive_pct: 100.0 * perceive_s / wall_s / n as f64,
+        cpu_per_cell_pct: (services_pct + sims_pct) / n as f64,
+        router_pct,
+        sim_pct: sims_pct / n as f64,
+        control_pct: control_pct / n as f64,
+        perceive_pct: perceive_pct / n as f64,
         late,
     })
 }

@@ -62,8 +62,8 @@ pub struct BusArgs {
     pub zenoh_cfg: Vec<String>,
     /// The local path: the control loop's states and commands also over Unix sockets
     /// between services of this host (one boot, network namespace and user;
-    /// ARCHITECTURE.md, "The local path"). `auto`: on, unless a --zenoh-config file is given
-    /// (a secured cell's router then sees every message).
+    /// ARCHITECTURE.md, "The local path"). `auto`: on, unless a --zenoh-config file or
+    /// --zenoh-cfg keys are given (a secured cell's router then sees every message).
     #[arg(long, value_enum, default_value_t = LocalPath::Auto)]
     pub local_path: LocalPath,
 }
@@ -71,7 +71,7 @@ pub struct BusArgs {
 /// Whether a session uses the local path (`--local-path`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum LocalPath {
-    /// On, unless a Zenoh configuration file is given.
+    /// On, unless a Zenoh configuration file or `--zenoh-cfg` keys are given.
     #[default]
     Auto,
     /// On.
@@ -116,7 +116,7 @@ impl BusArgs {
     /// Whether these flags give the session the local path.
     pub fn uses_local_path(&self) -> bool {
         match self.local_path {
-            LocalPath::Auto => self.zenoh_config.is_none(),
+            LocalPath::Auto => self.zenoh_config.is_none() && self.zenoh_cfg.is_empty(),
             LocalPath::On => true,
             LocalPath::Off => false,
         }

@@ -13,13 +13,15 @@
 //! `<host>` names the kernel's boot, the network namespace and the user. A drop-on-congestion
 //! publisher of that topic with the same `<host>` connects to every such socket it sees and
 //! writes each message to the loop's subscribers, then to the watchers, then puts it on
-//! Zenoh as always (for the subscribers elsewhere); a full or broken socket loses only that
-//! copy. While a local publisher is connected the subscriber drops its Zenoh subscription,
+//! Zenoh as always (for the subscribers elsewhere), never waiting: a full socket (a
+//! subscriber that stopped reading) loses the message, as a full Zenoh queue drops it on
+//! congestion, and a broken one is forgotten until its token is seen again. While a local
+//! publisher is connected the subscriber drops its Zenoh subscription,
 //! and declares it again when the last one goes ([`Dedup::set_hook`]); around those moments
 //! it takes whichever copy comes first and drops the other by its bytes ([`Dedup`]). A peer
 //! of another user is refused on either side (`SO_PEERCRED`). `--local-path off` turns it
-//! off; it is off by default when a Zenoh configuration file is given (a secured cell: its
-//! router's access control then sees every message).
+//! off; it is off by default when a Zenoh configuration file or `--zenoh-cfg` keys are given
+//! (a secured cell: its router's access control then sees every message).
 
 use std::io::Read;
 use std::os::fd::{AsFd, AsRawFd, OwnedFd};
@@ -66,8 +68,8 @@ fn same_user(fd: &impl AsFd) -> bool {
     socket::getsockopt(fd, sockopt::PeerCredentials).is_ok_and(|c| c.uid() == nix::unistd::getuid().as_raw())
 }
 
-fn seqpacket() -> nix::Result<OwnedFd> {
-    socket::socket(AddressFamily::Unix, SockType::SeqPacket, SockFlag::SOCK_CLOEXEC, None)
+fn seqpacket(flags: SockFlag) -> nix::Result<OwnedFd> {
+    socket::socket(AddressFamily::Unix, SockType::SeqPacket, SockFlag::SOCK_CLOEXEC | flags, None)
 }
 
 /// What a local subscriber is to the loop: its socket name starts with the letter, and a
@@ -103,7 +105,7 @@ pub(crate) enum Via {
 
 /// A subscriber's record of the copies it took, to drop each message's second copy.
 pub(crate) struct Dedup {
-    /// Local publishers connected now; with none, Zenoh's copies pass without a look.
+    /// Local publishers connected now.
     links: AtomicUsize,
     recent: Mutex<Recent>,
     /// Called with `true` when the first local publisher connects, `false` when the last
@@ -158,10 +160,10 @@ impl Dedup {
     /// Whether this copy is the first of its message: a copy that came the other way with
     /// the same bytes was taken already, it is not (and that record is used up). The slots
     /// keep their buffers: no allocation once each has held a message.
+    /// Zenoh's copies are recorded too while no local publisher is connected yet: a
+    /// publisher writes locally as soon as its connect returns, before this side counts the
+    /// link, and those copies must not come twice.
     pub(crate) fn admit(&self, bytes: &[u8], via: Via) -> bool {
-        if via == Via::Zenoh && self.links.load(Ordering::Acquire) == 0 {
-            return true;
-        }
         let Ok(mut r) = self.recent.lock() else { return true };
         if let Some(slot) = r.slots.iter_mut().find(|(b, v, live)| *live && *v != via && b.as_slice() == bytes) {
             slot.2 = false;
@@ -204,7 +206,7 @@ impl Inbox {
         let rest = rest(cell, key).ok_or_else(|| BusError::Zenoh(format!("{key} is not in cell {cell}")))?;
         let name = unique_name(role);
         let fail = |what: &str, e: nix::Error| BusError::Zenoh(format!("local path of {key}: {what}: {e}"));
-        let fd = seqpacket().map_err(|e| fail("socket", e))?;
+        let fd = seqpacket(SockFlag::empty()).map_err(|e| fail("socket", e))?;
         let addr = UnixAddr::new_abstract(name.as_bytes()).map_err(|e| fail("address", e))?;
         socket::bind(fd.as_raw_fd(), &addr).map_err(|e| fail("bind", e))?;
         socket::listen(&fd, Backlog::new(16).map_err(|e| fail("listen", e))?).map_err(|e| fail("listen", e))?;
@@ -240,21 +242,37 @@ fn accept(
     dedup: &Arc<Dedup>,
     deliver: &Arc<impl Fn(&[u8]) + Send + Sync + 'static>,
 ) {
+    let (mut refused, mut failing) = (crate::Throttled::new(), crate::Throttled::new());
     for (id, conn) in (0u64..).zip(listener.incoming()) {
         if closed.load(Ordering::Acquire) {
             return;
         }
-        let Ok(stream) = conn else { continue };
+        let stream = match conn {
+            Ok(s) => s,
+            Err(e) => {
+                // A lasting error (out of file descriptors) must not spin a core.
+                failing.warn(|n| tracing::warn!(%topic, suppressed = n, "local path: accepting failed: {e}"));
+                std::thread::sleep(std::time::Duration::from_millis(10));
+                continue;
+            }
+        };
         if !same_user(&stream) {
-            tracing::warn!(%topic, "refused a local publisher of another user");
+            refused.warn(|n| tracing::warn!(%topic, suppressed = n, "refused a local publisher of another user"));
             continue;
         }
         let (Ok(kept), Ok(mut c)) = (stream.try_clone(), conns.lock()) else { continue };
+        // Closed while this one was accepted: the inbox's shutdown missed it.
+        if closed.load(Ordering::Acquire) {
+            return;
+        }
         c.push((id, kept));
         drop(c);
-        dedup.link_up();
         let (dedup, deliver, conns, closed) = (dedup.clone(), deliver.clone(), conns.clone(), closed.clone());
+        let gone = conns.clone();
+        // The link counts from its thread, so that a thread that cannot start leaves no link
+        // counted (and Zenoh's subscription in place).
         let spawned = std::thread::Builder::new().name("veer-local-rx".into()).spawn(move || {
+            dedup.link_up();
             read_messages(stream, &*deliver);
             dedup.link_down(&closed);
             if let Ok(mut c) = conns.lock() {
@@ -262,7 +280,13 @@ fn accept(
             }
         });
         if spawned.is_err() {
-            tracing::warn!(%topic, "no thread for a local publisher: its messages are lost until it reconnects");
+            tracing::warn!(%topic, "no thread for a local publisher: it is refused, Zenoh carries its messages");
+            if let Ok(mut c) = gone.lock()
+                && let Some(at) = c.iter().position(|(i, _)| *i == id)
+            {
+                let (_, s) = c.remove(at);
+                let _ = s.shutdown(std::net::Shutdown::Both);
+            }
         }
     }
 }
@@ -323,10 +347,21 @@ impl Fanout {
                 let Some(name) = s.key_expr().as_str().strip_prefix(&prefix).and_then(|r| r.split('/').next()) else {
                     return;
                 };
-                let Ok(mut p) = found.lock() else { return };
-                p.retain(|(n, _, _)| n != name);
-                if s.kind() == SampleKind::Put
-                    && let Some(fd) = connect(name)
+                if s.kind() != SampleKind::Put {
+                    if let Ok(mut p) = found.lock() {
+                        p.retain(|(n, _, _)| n != name);
+                    }
+                    return;
+                }
+                // A token seen again (history and live at once) keeps its link. The connect
+                // never waits (a socket whose backlog is full is skipped) and is made without
+                // the lock the control path's sends take.
+                if found.lock().is_ok_and(|p| p.iter().any(|(n, _, _)| n == name)) {
+                    return;
+                }
+                let Some(fd) = connect(name) else { return };
+                if let Ok(mut p) = found.lock()
+                    && !p.iter().any(|(n, _, _)| n == name)
                 {
                     p.push((name.to_string(), Role::of_name(name), fd));
                 }
@@ -342,7 +377,7 @@ impl Fanout {
     }
 
     /// Send `bytes` to every local subscriber of `role` now, never waiting: a full socket
-    /// drops this copy, a broken one is forgotten.
+    /// drops the message for that subscriber, a broken one is forgotten.
     pub(crate) fn send(&self, bytes: &[u8], role: Role) {
         if bytes.len() > MAX_LOCAL_BYTES {
             return;
@@ -360,9 +395,10 @@ impl Fanout {
     }
 }
 
-/// Connect to the local subscriber socket `name`, if it is there and of this user.
+/// Connect to the local subscriber socket `name`, if it is there, takes the connection at
+/// once (non-blocking: a full backlog is a refusal) and is of this user.
 fn connect(name: &str) -> Option<OwnedFd> {
-    let fd = seqpacket().ok()?;
+    let fd = seqpacket(SockFlag::SOCK_NONBLOCK).ok()?;
     let addr = UnixAddr::new_abstract(name.as_bytes()).ok()?;
     socket::connect(fd.as_raw_fd(), &addr).ok()?;
     same_user(&fd).then_some(fd)
@@ -375,9 +411,8 @@ mod tests {
     #[test]
     fn the_second_copy_of_a_message_is_dropped_whichever_way_came_first() {
         let d = Dedup::new();
-        // Without a local link, Zenoh's copies pass untouched.
+        // Zenoh's copies of one message sent twice are two messages.
         assert!(d.admit(b"a", Via::Zenoh) && d.admit(b"a", Via::Zenoh));
-        d.links.store(1, Ordering::Release);
         assert!(d.admit(b"s1", Via::Local));
         assert!(!d.admit(b"s1", Via::Zenoh), "the Zenoh copy of a message taken locally");
         assert!(d.admit(b"s2", Via::Zenoh));

@@ -76,7 +76,7 @@ pub struct ArmLoop {
     pub arm: String,
     /// Periods answered by a fresh command since the arm's first, and periods since.
     pub answered: [u64; 2],
-    /// Commands timed: those answering the state of their period.
+    /// Commands timed: the newest of each period, answering one of the arm's last 8 states.
     pub timed: u64,
     /// State published → command received, p50 / p99 / max (µs).
     pub loop_p50_us: Option<f64>,

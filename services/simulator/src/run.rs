@@ -122,6 +122,13 @@ impl HoldLog {
 }
 
 /// The state and contact publishers, and the states' batches for watchers.
+/// How many of each arm's last states the real-time loop remembers the send time of, to time
+/// the commands answering them.
+const SENT_KEPT: usize = 8;
+
+/// Seq and send time of an arm's last [`SENT_KEPT`] states, at `seq % SENT_KEPT`.
+type Sent = [(u64, Instant); SENT_KEPT];
+
 struct SimIo {
     names: Vec<String>,
     state_pubs: Vec<Pub<ArmState>>,
@@ -136,8 +143,9 @@ impl SimIo {
         self.put(core, true, &mut [])
     }
 
-    /// [`SimIo::publish`], noting in `sent[arm]` each state's seq and the time it went.
-    fn publish_timed(&self, core: &SimCore, sent: &mut [(u64, Instant)]) -> Result<(), bus::BusError> {
+    /// [`SimIo::publish`], noting in `sent[arm]` each state's seq and the time it went (the
+    /// last [`SENT_KEPT`] of them, by seq).
+    fn publish_timed(&self, core: &SimCore, sent: &mut [Sent]) -> Result<(), bus::BusError> {
         self.put(core, true, sent)
     }
 
@@ -147,11 +155,11 @@ impl SimIo {
         self.put(core, false, &mut [])
     }
 
-    fn put(&self, core: &SimCore, batch: bool, sent: &mut [(u64, Instant)]) -> Result<(), bus::BusError> {
+    fn put(&self, core: &SimCore, batch: bool, sent: &mut [Sent]) -> Result<(), bus::BusError> {
         for (a, p) in self.state_pubs.iter().enumerate() {
             let s = core.state(a);
-            if let Some(slot) = sent.get_mut(a) {
-                *slot = (s.seq, Instant::now());
+            if let Some(ring) = sent.get_mut(a) {
+                ring[(s.seq % SENT_KEPT as u64) as usize] = (s.seq, Instant::now());
             }
             p.put_blocking(&s)?;
             if batch {
@@ -266,7 +274,7 @@ fn realtime(
     out: Option<std::path::PathBuf>,
 ) -> anyhow::Result<()> {
     let cpu0 = crate::loop_times::cpu_s();
-    let mut sent = vec![(u64::MAX, Instant::now()); io.names.len()];
+    let mut sent: Vec<Sent> = vec![[(u64::MAX, Instant::now()); SENT_KEPT]; io.names.len()];
     let mut loops = vec![crate::loop_times::LatencyHistogram::default(); io.names.len()];
     let mut holds = HoldLog::new(&io.names, board);
     let mut refused: Vec<Throttled> = io.names.iter().map(|_| Throttled::new()).collect();
@@ -305,8 +313,10 @@ fn realtime(
         }
         for (a, sub) in cmd_subs.iter_mut().enumerate() {
             let Some((cmd, at)) = sub.try_next_at() else { continue };
-            if cmd.seq == sent[a].0 {
-                loops[a].record(at.saturating_duration_since(sent[a].1));
+            // Timed against its own state's send, also when it comes a period or more late.
+            let (seq, sent_at) = sent[a][(cmd.seq % SENT_KEPT as u64) as usize];
+            if seq == cmd.seq {
+                loops[a].record(at.saturating_duration_since(sent_at));
             }
             if let Err(e) = core.command(a, &cmd) {
                 refused[a].warn(|n| tracing::warn!(arm = %io.names[a], suppressed = n, "command refused: {e}"));
