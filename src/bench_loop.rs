@@ -53,10 +53,12 @@ pub(crate) fn zenoh_echo(bus: &bus::BusArgs) -> anyhow::Result<()> {
     })
 }
 
-/// The bus flags a local bench passes on to its children: `--zenoh-cfg` and `--local-path`.
+/// The bus flags a local bench passes on to its children: `--zenoh-cfg`, `--local-path` and
+/// `--control-copies`.
 fn child_bus_flags(bus: &bus::BusArgs) -> Vec<String> {
     let mut v: Vec<String> = bus.zenoh_cfg.iter().flat_map(|kv| ["--zenoh-cfg".to_string(), kv.clone()]).collect();
     v.extend(["--local-path".to_string(), bus.local_path.as_str().to_string()]);
+    v.extend(["--control-copies".to_string(), bus.control_copies.to_string()]);
     v
 }
 
@@ -96,6 +98,7 @@ pub(crate) fn bench_loop(
                 cell: cell.clone(),
                 zenoh_cfg: remote.zenoh_cfg.clone(),
                 local_path: remote.local_path,
+                control_copies: remote.control_copies,
                 ..bus::BusArgs::default()
             };
             // `--listen EP` (one endpoint, e.g. unixsock-stream//tmp/hub.sock): the hub there.
@@ -108,8 +111,8 @@ pub(crate) fn bench_loop(
         } else {
             (bus::open(remote).await?, String::new(), remote.cell.clone())
         };
-        // Every local child gets the same `--zenoh-cfg` keys and `--local-path` as this
-        // process's session.
+        // Every local child gets the same `--zenoh-cfg` keys, `--local-path` and
+        // `--control-copies` as this process's session.
         let cfg = child_bus_flags(remote);
         let cfg: Vec<&str> = cfg.iter().map(String::as_str).collect();
         let svc = |args: &[&str]| child(&[args, &["--connect", &ep, "--cell", &cell], &cfg[..]].concat());

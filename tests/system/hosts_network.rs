@@ -1,9 +1,10 @@
 //! The cell across hosts (`common::netns`, root only, as CI runs) on a network that
-//! misbehaves: 5 % of the controller's packets lost (nftables `numgen random`), its link cut
-//! for longer than the Zenoh lease, and a slow link (5 and 20 ms one-way, `veer relay`).
-//! What each fault must do to the robot is asserted: the arm is held while commands are
-//! missing or late, no late command is applied, liveliness shows a lost service within 2 s,
-//! and the loop comes back by itself.
+//! misbehaves: 5 % of the controller's packets lost (nftables `numgen random`) — over TCP,
+//! then over datagrams with two copies of each message (≥ 95 % of the periods answered) —
+//! its link cut for longer than the Zenoh lease, and a slow link (5 and 20 ms one-way,
+//! `veer relay`). What each fault must do to the robot is asserted: the arm is held while
+//! commands are missing or late, no late command is applied, liveliness shows a lost service
+//! within 2 s, and the loop comes back by itself.
 
 use crate::common;
 use crate::common::alone;
@@ -40,48 +41,154 @@ fn nft(lan: &Lan, host: &str, script: &str) -> String {
     String::from_utf8_lossy(&out.stdout).to_string()
 }
 
+/// The loss rule: `percent` % of the packets in and out of a host dropped, counted.
+fn loss_rule(percent: u32) -> String {
+    format!(
+        "table inet veerloss {{\n chain in {{ type filter hook input priority 0; policy accept; numgen random mod 100 < {percent} counter drop; }}\n \
+         chain out {{ type filter hook output priority 0; policy accept; numgen random mod 100 < {percent} counter drop; }}\n}}\n"
+    )
+}
+
+/// Packets the loss rule on `host` dropped so far.
+fn dropped(lan: &Lan, host: &str) -> u64 {
+    let rules = nft(lan, host, "list table inet veerloss\n");
+    rules
+        .split("packets ")
+        .skip(1)
+        .filter_map(|r| r.split_whitespace().next().and_then(|n| n.parse::<u64>().ok()))
+        .sum()
+}
+
+/// What one run of the cell under 5 % loss on the controller's host gave.
+struct LossRun {
+    lost: u64,
+    answered: (u64, u64),
+    holds: u64,
+    stale: u64,
+    /// Periods the simulator itself stepped late (the machine could not keep its time).
+    late: u64,
+    /// The simulator's loop line (`lab-arm: p50 … p99 …`, µs).
+    looped: String,
+    log: String,
+}
+
+/// Cell `cell`: the controller a client of `control_router`, perception and the simulator of
+/// the router's TCP endpoint `tcp`, every service with `--control-copies copies`; 5 % of the
+/// controller host's packets dropped while the simulator runs 6 s.
+fn loss_run(
+    lan: &mut Lan,
+    cell: &str,
+    control_router: &str,
+    tcp: &str,
+    copies: &str,
+    dir: &std::path::Path,
+) -> LossRun {
+    std::fs::create_dir_all(dir).unwrap();
+    let with = |args: &[&str], router: &str| {
+        let mut v = client_of(router, args);
+        v.extend(["--cell", cell, "--control-copies", copies].map(String::from));
+        v
+    };
+    let c = lan.spawn(
+        "control",
+        &strs(&with(&["control", "--scenario", SCENARIO], control_router)),
+        &dir.join("control.log"),
+    );
+    let p = lan.spawn("percept", &strs(&with(&["perceive", "--scenario", SCENARIO], tcp)), &dir.join("perceive.log"));
+    common::cell::run_ok(lan, "robot", &with(&["status", "--wait", "control,perceive"], tcp), &dir.join("status.log"));
+    nft(lan, "control", &loss_rule(5));
+    let st = lan.run(
+        "robot",
+        &strs(&with(&["sim", "--scenario", SCENARIO, "--duration-s", "6"], tcp)),
+        &dir.join("sim.log"),
+    );
+    let log = common::plain(&dir.join("sim.log"));
+    let lost = dropped(lan, "control");
+    nft(lan, "control", "delete table inet veerloss\n");
+    lan.proc(c).kill();
+    lan.proc(p).kill();
+    assert!(st.success(), "{cell}: the simulator did not survive the loss: {log}");
+    let looped = log.split("loop_us=").nth(1).and_then(|l| l.lines().next()).unwrap_or("?").to_string();
+    LossRun {
+        lost,
+        answered: answered(&log),
+        holds: field(&log, "watchdog_holds"),
+        stale: field(&log, "stale_commands"),
+        late: field(&log, "late_periods"),
+        looped,
+        log,
+    }
+}
+
 #[test]
-fn five_percent_loss_on_the_controllers_link_holds_the_arm_at_times_and_the_loop_goes_on() {
+fn five_percent_loss_on_the_controllers_link_holds_the_arm_over_tcp_and_datagrams_answer_nearly_every_period() {
     let _machine = alone();
     if !ready() {
         return;
     }
     let dir = common::tmp("hosts_network", "loss");
-    let (mut lan, router) = cell_lan(&dir);
-    start_services(&mut lan, &router, &router, SCENARIO, &dir);
-    // 5 % of the packets in and out of the controller's host dropped, counted.
-    nft(
-        &lan,
-        "control",
-        "table inet veerloss {\n chain in { type filter hook input priority 0; policy accept; numgen random mod 100 < 5 counter drop; }\n \
-         chain out { type filter hook output priority 0; policy accept; numgen random mod 100 < 5 counter drop; }\n}\n",
-    );
-    let args = client_of(&router, &["sim", "--scenario", SCENARIO, "--duration-s", "6"]);
-    let st = lan.run("robot", &strs(&args), &dir.join("sim.log"));
-    let log = common::plain(&dir.join("sim.log"));
-    assert!(st.success(), "the simulator did not survive the loss: {log}");
-    let rules = nft(&lan, "control", "list table inet veerloss\n");
-    let dropped: u64 = rules
-        .split("packets ")
-        .skip(1)
-        .filter_map(|r| r.split_whitespace().next().and_then(|n| n.parse::<u64>().ok()))
-        .sum();
-    assert!(dropped > 50, "the loss rule dropped only {dropped} packets: {rules}");
-    let (n, of) = answered(&log);
-    let holds = field(&log, "watchdog_holds");
-    let stale = field(&log, "stale_commands");
-    eprintln!(
-        "5 % loss: {dropped} packets dropped, {n}/{of} periods answered ({:.1} %), {holds} watchdog holds, {stale} late commands dropped",
-        100.0 * n as f64 / of as f64
-    );
-    // The loop goes on (TCP resends what was lost), the arm held while a resend is awaited.
-    // The share answered is random (which packets are lost, TCP's retransmission timers):
-    // 62–65 % alone, 49 % once with the whole test suite loading the machine; a third is the
-    // bar for "goes on".
-    assert!(of > 2000 && n as f64 >= of as f64 / 3.0, "answered {n} of {of}: {log}");
+    // One router for both links: TCP, and QUIC over UDP with datagrams beside its reliable
+    // stream (Zenoh's mixed reliability).
+    let (mut lan, ip) =
+        common::cell::lan(&dir, &["--listen", "tcp/0.0.0.0:7447", "--listen", "udp/0.0.0.0:7447?rel=1;mixed_rel=auto"]);
+    let tcp = format!("tcp/{ip}:7447");
+    let udp = format!("udp/{ip}:7447?rel=1;mixed_rel=1");
+    let print = |what: &str, r: &LossRun| {
+        let (n, of) = r.answered;
+        eprintln!(
+            "5 % loss, {what}: {} packets dropped, {n}/{of} periods answered ({:.1} %), {} watchdog holds, {} late \
+             commands dropped, the simulator {} periods late; loop (µs) {}",
+            r.lost,
+            100.0 * n as f64 / of as f64,
+            r.holds,
+            r.stale,
+            r.late,
+            r.looped
+        );
+    };
+    let share = |r: &LossRun| r.answered.0 as f64 / r.answered.1 as f64;
+
+    // The same cell and loss twice. First the controller over TCP with one copy of each
+    // message (the default).
+    let t = loss_run(&mut lan, "losstcp", &tcp, &tcp, "1", &dir.join("tcp"));
+    print("tcp, 1 copy", &t);
+    assert!(t.lost > 50 && t.answered.1 > 2000, "the loss rule dropped {} packets; {}", t.lost, t.log);
+    // The loop goes on (TCP resends what was lost), the arm held while a resend is awaited
+    // (it outlasts the 3-period watchdog). The share answered is random (which packets are
+    // lost, TCP's retransmission timers): 47–80 % here; a third is the bar for "goes on".
+    assert!(share(&t) >= 1.0 / 3.0, "tcp: answered {:?}: {}", t.answered, t.log);
     // Every hold is in the total; the log reports a storm's holds as one line per second.
-    let lines = times(&log, "holding the arm").len() + times(&log, "watchdog held").len();
-    assert!(holds >= 1 && holds as usize >= times(&log, "holding the arm").len() && lines >= 1, "holds {holds}: {log}");
+    let lines = times(&t.log, "holding the arm").len() + times(&t.log, "watchdog held").len();
+    assert!(t.holds >= 1 && t.holds as usize >= times(&t.log, "holding the arm").len() && lines >= 1, "{}", t.log);
+
+    // Then over datagrams, two copies from the simulator and the controller: nothing waits
+    // for a resend, and a period is missed only when both copies of its state or both of
+    // its command are lost (about 1 in 200 at 5 %), or when a command comes a period late.
+    // A run in which the simulator itself stepped more than 5 periods late measured a stall
+    // of this machine (2 cores shared with the router and every service), not the link: it
+    // is run again, at most 3 times in all, and the last one counts.
+    let mut d = loss_run(&mut lan, "lossudp1", &udp, &tcp, "2", &dir.join("datagrams1"));
+    print("datagrams, 2 copies", &d);
+    for again in 2..=3 {
+        if d.late <= 5 {
+            break;
+        }
+        eprintln!("the simulator was {} periods late: the machine stalled; once more", d.late);
+        d = loss_run(&mut lan, &format!("lossudp{again}"), &udp, &tcp, "2", &dir.join(format!("datagrams{again}")));
+        print("datagrams, 2 copies", &d);
+    }
+    assert!(d.lost > 50 && d.answered.1 > 2000, "the loss rule dropped {} packets; {}", d.lost, d.log);
+    assert!(
+        share(&d) >= 0.95,
+        "datagrams: answered {:?} ({:.1} %, target 95 %), the simulator {} periods late: {}",
+        d.answered,
+        100.0 * share(&d),
+        d.late,
+        d.log
+    );
+    // No command waits for a resend, so (almost) none comes too late to be applied.
+    assert!(d.stale * 100 <= d.answered.1, "{} late commands: {}", d.stale, d.log);
+    eprintln!("5 % loss: datagrams answer {:.2}x the periods TCP does", share(&d) / share(&t));
 }
 
 #[test]

@@ -6,7 +6,7 @@
 //! dropped and counted; killing the arm stops the task, restarting it resumes; ROS tools see
 //! veer's node, endpoints, markers and commanded joint states (tools/clients/ros2_echo.py).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
@@ -97,6 +97,15 @@ fn report_time_s(path: &Path) -> f64 {
     let Ok(text) = std::fs::read_to_string(path) else { return 0.0 };
     let Ok(r) = serde_json::from_str::<Value>(&text) else { return 0.0 };
     r["trace"].as_array().and_then(|t| t.last()).and_then(|row| row[0].as_f64()).unwrap_or(0.0)
+}
+
+/// Wait until the arm's report (written every 0.1 s) reaches `t_s` of its clock, at most 60 s.
+fn wait_arm_time(report: &Path, t_s: f64, log: &Path) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while report_time_s(report) < t_s {
+        assert!(Instant::now() < deadline, "the arm did not reach {t_s} s: {}", plain(log));
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 fn report(path: &Path) -> Value {
@@ -272,9 +281,92 @@ fn statuses_while(cell: &RosCell, arms: &[String], duration_s: f64, run: impl Fn
     n
 }
 
+/// What the cell's logs in `dir` say disturbed its run so far: the task stopped for a stale
+/// joint state (none for 50 ms: the stand-in arm, Python on two cores shared with the
+/// parallel tests, stalled), the controller's perception gone stale, or an arm held longer
+/// than 50 ms (no veer command: the controller stalled). Each is the cell doing its job when
+/// this machine stalls, and the task then runs on another schedule than in process: such a
+/// run is not compared with it. (The gateway's short holds — 3 periods without a command,
+/// several times a second here, each a few ms — move the arm by less than the comparison's
+/// 5 mm and are not counted.)
+fn disturbances(dir: &Path) -> Vec<String> {
+    let marks = ["no joint state: the task stops", "perception is stale"];
+    let mut found = Vec::new();
+    for log in ["gateway.log", "control.log"].map(|f| dir.join(f)).iter().filter(|f| f.exists()) {
+        let text = plain(log);
+        found.extend(text.lines().filter(|l| marks.iter().any(|m| l.contains(m))).map(str::to_string));
+        // Each hold to the next resume of the same arm.
+        let mut held: Vec<(String, f64)> = Vec::new();
+        for l in text.lines() {
+            let (Some(t), Some(arm)) = (
+                l.split_whitespace().next().and_then(common::cell::day_s),
+                l.split("arm=").nth(1).and_then(|a| a.split_whitespace().next()),
+            ) else {
+                continue;
+            };
+            if l.contains("holding the arm") {
+                held.push((arm.to_string(), t));
+            } else if l.contains("veer commands back")
+                && let Some(i) = held.iter().position(|(a, _)| a == arm)
+            {
+                let (_, since) = held.remove(i);
+                if t - since > 0.050 {
+                    found.push(format!("{arm} held {:.0} ms: {l}", (t - since) * 1e3));
+                }
+            }
+        }
+    }
+    found
+}
+
+/// `run` in a fresh folder under `dir` until its logs show no disturbance ([`disturbances`],
+/// as `run` returns them), at most 3 times; the last run's result and folder either way,
+/// with what disturbed it (empty when nothing did). Each disturbed run is printed.
+fn undisturbed<T>(dir: &Path, what: &str, mut run: impl FnMut(&Path) -> (T, Vec<String>)) -> (T, PathBuf, Vec<String>) {
+    let mut attempt = 1;
+    loop {
+        let d = dir.join(format!("run{attempt}"));
+        std::fs::create_dir_all(&d).unwrap();
+        let (got, disturbed) = run(&d);
+        if disturbed.is_empty() || attempt == 3 {
+            return (got, d, disturbed);
+        }
+        eprintln!("{what}: run {attempt} disturbed, as its logs say; once more:\n  {}", disturbed.join("\n  "));
+        attempt += 1;
+    }
+}
+
+/// A stand-in arm run to its end (`extra` gives it 0.5 s more than `duration_s`, the part
+/// compared) against a ROS cell.
+struct StandinRun<'a> {
+    arms: &'a [String],
+    rate_hz: u32,
+    controllers: &'a [(String, Vec<String>, Vec<f64>)],
+    extra: &'a [&'a str],
+    duration_s: f64,
+}
+
+impl StandinRun<'_> {
+    /// The statuses stamped within `duration_s`, the arm's report, and what disturbed the
+    /// compared part (read at `duration_s` + 0.15 s of the arm's clock, well before its end
+    /// stops the task).
+    fn once(&self, cell: &RosCell, dir: &Path) -> ((usize, Value), Vec<String>) {
+        let report_file = dir.join("arm.json");
+        let mut disturbed = Vec::new();
+        let statuses = statuses_while(cell, self.arms, self.duration_s, || {
+            let log = dir.join("arm.log");
+            let mut arm = standin(cell.port, self.rate_hz, self.controllers, self.extra, &report_file, &log);
+            wait_arm_time(&report_file, self.duration_s + 0.15, &log);
+            disturbed = disturbances(dir);
+            assert!(arm.wait_within(Duration::from_secs(60)).is_some_and(|s| s.success()), "{}", plain(&log));
+        });
+        ((statuses, report(&report_file)), disturbed)
+    }
+}
+
 /// The ROS run's true distances against the in-process run's metrics: within 5 mm, no
-/// collision.
-fn assert_as_in_process(what: &str, got: (f64, f64, usize), m: &Value) {
+/// collision (`disturbed`: what the logs say disturbed the run, printed with a failure).
+fn assert_as_in_process(what: &str, got: (f64, f64, usize), m: &Value, disturbed: &[String]) {
     let (obstacle, inter, samples) = got;
     let want = m["min_distance_m"].as_f64().unwrap();
     eprintln!(
@@ -286,7 +378,7 @@ fn assert_as_in_process(what: &str, got: (f64, f64, usize), m: &Value) {
     assert!(obstacle > 0.0, "{what}: collided, {obstacle} m");
     assert!(
         (obstacle - want).abs() <= 0.005,
-        "{what}: through ROS {:.1} mm, in process {:.1} mm",
+        "{what}: through ROS {:.1} mm, in process {:.1} mm; disturbed by: {disturbed:?}",
         obstacle * 1e3,
         want * 1e3
     );
@@ -295,7 +387,7 @@ fn assert_as_in_process(what: &str, got: (f64, f64, usize), m: &Value) {
         assert!(inter > 0.0, "{what}: the arms collided, {inter} m");
         assert!(
             (inter - want).abs() <= 0.005,
-            "{what}: arm to arm through ROS {:.1} mm, in process {:.1} mm",
+            "{what}: arm to arm through ROS {:.1} mm, in process {:.1} mm; disturbed by: {disturbed:?}",
             inter * 1e3,
             want * 1e3
         );
@@ -313,34 +405,37 @@ fn fig4a_ex_runs_through_the_gateway_as_in_process_and_survives_the_arm_restarti
     let metrics = in_process(scenario, &dir);
     let arms = arms_of(scenario);
     let controllers = vec![("/forward_velocity_controller/commands".to_string(), arms[0].1.clone(), arms[0].2.clone())];
-    let mut cell = ros_cell(scenario, &[], &dir);
-    let (r1, r2) = (dir.join("arm1.json"), dir.join("arm2.json"));
-    let mut seen = Value::Null;
-    let statuses = statuses_while(&cell, &[arms[0].0.clone()], 2.0, || {
-        let extra = ["--garbage", "3", "--no-attachment", "2", "--trace-every", "1"];
-        let started = Instant::now();
-        let mut arm = standin(cell.port, 400, &controllers, &extra, &r1, &dir.join("arm1.log"));
-        // Meanwhile, what ROS tools see.
-        seen = ros_tools_see(
-            cell.port,
-            &[
-                "/veer/markers=visualization_msgs/msg/MarkerArray",
-                "/veer/lab_arm/command_joint_states=sensor_msgs/msg/JointState",
-            ],
-        );
-        // The scenario's 2 s of the arm's clock and a little more, then the arm dies.
-        let deadline = started + Duration::from_secs(60);
-        while report_time_s(&r1) < 2.3 {
-            assert!(Instant::now() < deadline, "the arm did not reach 2.3 s: {}", plain(&dir.join("arm1.log")));
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        arm.kill();
+    // The first arm until 2.3 s of its clock, then it is killed; a run the machine disturbed
+    // (its logs say so) is not the in-process run: once more, in a fresh cell.
+    let ((mut cell, seen, statuses), dir, disturbed) = undisturbed(&dir, scenario, |dir| {
+        let cell = ros_cell(scenario, &[], dir);
+        let r1 = dir.join("arm1.json");
+        let mut seen = Value::Null;
+        let mut disturbed = Vec::new();
+        let statuses = statuses_while(&cell, &[arms[0].0.clone()], 2.0, || {
+            let extra = ["--garbage", "3", "--no-attachment", "2", "--trace-every", "1"];
+            let mut arm = standin(cell.port, 400, &controllers, &extra, &r1, &dir.join("arm1.log"));
+            // Meanwhile, what ROS tools see.
+            seen = ros_tools_see(
+                cell.port,
+                &[
+                    "/veer/markers=visualization_msgs/msg/MarkerArray",
+                    "/veer/lab_arm/command_joint_states=sensor_msgs/msg/JointState",
+                ],
+            );
+            // The scenario's 2 s of the arm's clock and a little more, then the arm dies.
+            wait_arm_time(&r1, 2.3, &dir.join("arm1.log"));
+            disturbed = disturbances(dir);
+            arm.kill();
+        });
+        ((cell, seen, statuses), disturbed)
     });
+    let (r1, r2) = (dir.join("arm1.json"), dir.join("arm2.json"));
     assert_ros_tools_see_veer(&seen, &arms[0].1);
     assert!(statuses > 700, "{statuses} statuses in the scenario's 2 s at 400 Hz");
     let first = report(&r1);
     assert_clean(&first, "first run");
-    assert_as_in_process(scenario, true_min(scenario, &[&first["trace"]], 2.0), &metrics);
+    assert_as_in_process(scenario, true_min(scenario, &[&first["trace"]], 2.0), &metrics, &disturbed);
 
     // Killed: the gateway stops the task; a new arm where the old one stopped resumes it.
     let glog = dir.join("gateway.log");
@@ -384,21 +479,14 @@ fn fig4a_ex_runs_through_a_joint_trajectory_controller_as_in_process() {
     let topic = "/joint_trajectory_controller/joint_trajectory";
     let controllers = vec![(topic.to_string(), arms[0].1.clone(), arms[0].2.clone())];
     let args = ["--interface", "trajectory", "--commands", topic].map(str::to_string);
-    let cell = ros_cell(scenario, &args, &dir);
-    let report_file = dir.join("arm.json");
-    let statuses = statuses_while(&cell, &[arms[0].0.clone()], 2.0, || {
-        let extra = ["--interface", "trajectory", "--duration-s", "2.3", "--trace-every", "1"];
-        let mut arm = standin(cell.port, 400, &controllers, &extra, &report_file, &dir.join("arm.log"));
-        assert!(
-            arm.wait_within(Duration::from_secs(60)).is_some_and(|s| s.success()),
-            "{}",
-            plain(&dir.join("arm.log"))
-        );
-    });
+    let arm_names = [arms[0].0.clone()];
+    let extra = ["--interface", "trajectory", "--duration-s", "2.5", "--trace-every", "1"];
+    let run = StandinRun { arms: &arm_names, rate_hz: 400, controllers: &controllers, extra: &extra, duration_s: 2.0 };
+    let ((statuses, r), _, disturbed) =
+        undisturbed(&dir, "fig4a-ex by trajectory", |dir| run.once(&ros_cell(scenario, &args, dir), dir));
     assert!(statuses > 700, "{statuses} statuses in 2 s at 400 Hz");
-    let r = report(&report_file);
     assert_clean(&r, "trajectory");
-    assert_as_in_process("fig4a-ex by trajectory", true_min(scenario, &[&r["trace"]], 2.0), &metrics);
+    assert_as_in_process("fig4a-ex by trajectory", true_min(scenario, &[&r["trace"]], 2.0), &metrics, &disturbed);
 }
 
 #[test]
@@ -422,22 +510,14 @@ fn a_dual_lwr_cell_runs_through_the_gateway_as_in_process() {
         .iter()
         .flat_map(|(a, _, _)| ["--arm".to_string(), format!("{a}=/joint_states,/{a}_velocity_controller/commands")])
         .collect();
-    let cell = ros_cell(scenario, &routes, &dir);
     let names: Vec<String> = arms.iter().map(|a| a.0.clone()).collect();
-    let report_file = dir.join("arm.json");
-    let statuses = statuses_while(&cell, &names, 4.0, || {
-        let extra = ["--duration-s", "4.3", "--trace-every", "2"];
-        let mut arm = standin(cell.port, 500, &controllers, &extra, &report_file, &dir.join("arm.log"));
-        assert!(
-            arm.wait_within(Duration::from_secs(60)).is_some_and(|s| s.success()),
-            "{}",
-            plain(&dir.join("arm.log"))
-        );
-    });
+    let extra = ["--duration-s", "4.5", "--trace-every", "2"];
+    let run = StandinRun { arms: &names, rate_hz: 500, controllers: &controllers, extra: &extra, duration_s: 4.0 };
+    let ((statuses, r), _, disturbed) =
+        undisturbed(&dir, "dual LWR", |dir| run.once(&ros_cell(scenario, &routes, dir), dir));
     assert!(statuses > 2 * 1800, "{statuses} statuses of two arms in 4 s at 500 Hz");
-    let r = report(&report_file);
     assert_clean(&r, "dual LWR");
-    assert_as_in_process("dual LWR", true_min(scenario, &[&r["trace"]], 4.0), &metrics);
+    assert_as_in_process("dual LWR", true_min(scenario, &[&r["trace"]], 4.0), &metrics, &disturbed);
 }
 
 /// One ROS camera run: the scenario's camera renders the obstacles at t = 0 (no robot in

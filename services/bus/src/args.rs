@@ -66,7 +66,17 @@ pub struct BusArgs {
     /// --zenoh-cfg keys are given (a secured cell's router then sees every message).
     #[arg(long, value_enum, default_value_t = LocalPath::Auto)]
     pub local_path: LocalPath,
+    /// Send each state, command and target this many times over Zenoh (1–4), for a lossy
+    /// link: every copy goes best effort (on a link with datagrams, e.g.
+    /// `udp/HOST:7447?rel=1;mixed_rel=1`, each in its own), receivers take the first and
+    /// drop the rest. 2 on every publisher of a cell whose links lose packets
+    /// (docs/deployment.md, "A lossy link"); 1 elsewhere.
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=i64::from(MAX_CONTROL_COPIES)))]
+    pub control_copies: u8,
 }
+
+/// The most copies `--control-copies` sends.
+pub const MAX_CONTROL_COPIES: u8 = 4;
 
 /// Whether a session uses the local path (`--local-path`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
@@ -103,6 +113,7 @@ impl Default for BusArgs {
             scouting: false,
             zenoh_cfg: Vec::new(),
             local_path: LocalPath::Auto,
+            control_copies: 1,
         }
     }
 }
@@ -128,6 +139,20 @@ impl BusArgs {
             return Err(BusError::Config(format!(
                 "{u} is a Rerun viewer URL, not a Zenoh endpoint: give it with --viewer; --connect and --listen \
                  take Zenoh endpoints such as tcp/127.0.0.1:7447"
+            )));
+        }
+        if let Some(u) = self.connect.iter().chain(&self.listen).find(|c| is_bare_udp(c)) {
+            return Err(BusError::Config(format!(
+                "{u} is Zenoh's unreliable UDP link: everything on it (declarations, parameters, obstacles) could \
+                 be lost. For a link that carries the control loop in datagrams and the rest reliably give \
+                 udp/HOST:PORT?rel=1;mixed_rel=1 (a router listens on udp/0.0.0.0:PORT?rel=1;mixed_rel=auto); \
+                 rel=0 if you mean the unreliable one"
+            )));
+        }
+        if !(1..=MAX_CONTROL_COPIES).contains(&self.control_copies) {
+            return Err(BusError::Config(format!(
+                "--control-copies {} is not 1 to {MAX_CONTROL_COPIES}",
+                self.control_copies
             )));
         }
         let mut c = match &self.zenoh_config {
@@ -204,6 +229,13 @@ fn is_viewer_url(s: &str) -> bool {
     s.starts_with("rerun")
 }
 
+/// A `udp/` endpoint that does not say its reliability (`rel=`): Zenoh's unreliable link.
+fn is_bare_udp(endpoint: &str) -> bool {
+    let Some(rest) = endpoint.strip_prefix("udp/") else { return false };
+    let metadata = rest.split_once('?').map_or("", |(_, m)| m.split('#').next().unwrap_or(""));
+    !metadata.split(';').any(|kv| kv.starts_with("rel="))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -215,6 +247,30 @@ mod tests {
         assert!(e.contains("is a Rerun viewer URL") && e.contains("--viewer"), "{e}");
         let a = BusArgs { connect: vec!["tcp/10.0.0.2:7447".into()], ..BusArgs::default() };
         assert!(a.config().is_ok());
+    }
+
+    #[test]
+    fn a_udp_endpoint_says_its_reliability_and_copies_are_bounded() {
+        for (ep, ok) in [
+            ("udp/10.0.0.2:7447", false),
+            ("udp/10.0.0.2:7447#iface=eth0", false),
+            ("udp/10.0.0.2:7447?mixed_rel=1", false),
+            ("udp/10.0.0.2:7447?rel=1;mixed_rel=1", true),
+            ("udp/10.0.0.2:7447?mixed_rel=auto;rel=1", true),
+            ("udp/10.0.0.2:7447?rel=0", true),
+            ("tcp/10.0.0.2:7447", true),
+        ] {
+            let r = BusArgs { connect: vec![ep.into()], ..BusArgs::default() }.config();
+            assert_eq!(r.is_ok(), ok, "{ep}: {:?}", r.err().map(|e| e.to_string()));
+            if !ok {
+                let e = r.err().map(|e| e.to_string()).unwrap_or_default();
+                assert!(e.contains(ep) && e.contains("rel=1;mixed_rel=1"), "{e}");
+            }
+        }
+        for (n, ok) in [(0, false), (1, true), (4, true), (5, false)] {
+            let r = BusArgs { control_copies: n, ..BusArgs::default() }.config();
+            assert_eq!(r.is_ok(), ok, "{n} copies");
+        }
     }
 
     #[test]

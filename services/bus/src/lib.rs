@@ -15,6 +15,7 @@
 
 mod args;
 mod batch;
+mod copies;
 mod foreign;
 mod local;
 mod params;
@@ -25,7 +26,8 @@ pub mod stop;
 mod throttle;
 
 pub use args::{
-    BusArgs, DEFAULT_CELL, DEFAULT_SCENARIO, LEASE_MS, LocalPath, Mode, ServiceArgs, zenoh_config_from_json5,
+    BusArgs, DEFAULT_CELL, DEFAULT_SCENARIO, LEASE_MS, LocalPath, MAX_CONTROL_COPIES, Mode, ServiceArgs,
+    zenoh_config_from_json5,
 };
 pub use batch::{Batcher, WATCH_PERIOD};
 pub use foreign::{ForeignPub, ForeignSample, ForeignSub, ForeignToken};

@@ -7,8 +7,9 @@ use std::time::{Duration, Instant};
 use protocol::Message;
 use tokio::sync::Notify;
 use zenoh::Wait;
-use zenoh::pubsub::Publisher;
+use zenoh::pubsub::{Publisher, PublisherPutBuilder};
 
+use crate::copies;
 use crate::local::{Fanout, Inbox, Role};
 use crate::{BusError, zerr};
 
@@ -16,42 +17,58 @@ use crate::{BusError, zerr};
 pub struct Pub<M> {
     publisher: Publisher<'static>,
     local: Option<Fanout>,
+    /// The later copies of each message, when it sends more than one ([`crate::copies`]).
+    repeater: Option<copies::Repeater>,
     _m: std::marker::PhantomData<fn(M)>,
 }
 
 impl<M: Message> Pub<M> {
-    pub(crate) fn new(publisher: Publisher<'static>, local: Option<Fanout>) -> Self {
-        Self { publisher, local, _m: std::marker::PhantomData }
+    pub(crate) fn new(
+        publisher: Publisher<'static>,
+        local: Option<Fanout>,
+        repeater: Option<copies::Repeater>,
+    ) -> Self {
+        Self { publisher, local, repeater, _m: std::marker::PhantomData }
     }
 
-    /// Encode; to the loop's local subscribers, then to the watchers of this host (when on
-    /// the local path); the bytes for Zenoh.
-    fn encode(&self, msg: &M) -> Vec<u8> {
-        let bytes = protocol::encode(msg);
+    /// To the loop's local subscribers, then to the watchers of this host (when on the local
+    /// path).
+    fn send_local(&self, bytes: &[u8]) {
         if let Some(f) = &self.local {
-            f.send(&bytes, Role::Control);
-            f.send(&bytes, Role::Watch);
+            f.send(bytes, Role::Control);
+            f.send(bytes, Role::Watch);
         }
-        bytes
+    }
+
+    /// Zenoh's put of `bytes`: the only copy, or the first (tagged; the repeater sends the
+    /// others).
+    fn first_put(&self, bytes: Vec<u8>) -> PublisherPutBuilder<'_> {
+        match &self.repeater {
+            Some(r) => {
+                r.send(&bytes);
+                self.publisher.put(bytes).attachment(copies::tag(0))
+            }
+            None => self.publisher.put(bytes),
+        }
     }
 
     /// Encode and publish.
     pub async fn put(&self, msg: &M) -> Result<(), BusError> {
-        self.publisher.put(self.encode(msg)).await.map_err(zerr)
+        self.put_raw(protocol::encode(msg)).await
     }
 
     /// Encode and publish, blocking the calling thread (no async runtime needed).
     pub fn put_blocking(&self, msg: &M) -> Result<(), BusError> {
-        self.publisher.put(self.encode(msg)).wait().map_err(zerr)
+        let bytes = protocol::encode(msg);
+        self.send_local(&bytes);
+        self.first_put(bytes).wait().map_err(zerr)
     }
 
-    /// Publish raw bytes (tests of bad-message handling), by the local path too.
+    /// Publish encoded bytes (and raw bytes: tests of bad-message handling), by the local
+    /// path too.
     pub async fn put_raw(&self, bytes: Vec<u8>) -> Result<(), BusError> {
-        if let Some(f) = &self.local {
-            f.send(&bytes, Role::Control);
-            f.send(&bytes, Role::Watch);
-        }
-        self.publisher.put(bytes).await.map_err(zerr)
+        self.send_local(&bytes);
+        self.first_put(bytes).await.map_err(zerr)
     }
 
     /// Subscribers of this host it writes to by the local path now ([`crate::local`]).

@@ -1,5 +1,6 @@
 //! Untyped bytes on any key, for the recorder and the replay: they carry messages they did
-//! not make (and check them with `protocol::any`). Reliable (block on congestion) rather than
+//! not make (and check them with `protocol::any`); a per-period message's copies
+//! ([`crate::copies`]) come out once. Reliable (block on congestion) rather than
 //! express, because a recording must not lose what it replays; a bounded queue between the
 //! network and the reader counts what a slow reader drops.
 
@@ -70,13 +71,19 @@ impl Bus {
         let mut subs = Vec::new();
         for k in key_exprs {
             let (tx, counter) = (tx.clone(), dropped.clone());
+            let repeats = crate::copies::Repeats::new();
             let sub = self
                 .session()
                 .declare_subscriber(k.clone())
                 .callback(move |sample: Sample| {
+                    let bytes = sample.payload().to_bytes();
+                    // A per-period message's copies (`--control-copies`) are one message.
+                    if crate::copies::is_repeat(&sample, &bytes, &repeats) {
+                        return;
+                    }
                     let s = RawSample {
                         key: sample.key_expr().as_str().to_string(),
-                        bytes: sample.payload().to_bytes().into_owned(),
+                        bytes: bytes.into_owned(),
                         received_ns: now_ns(),
                     };
                     if let Err(TrySendError::Full(_)) = tx.try_send(s) {

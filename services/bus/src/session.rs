@@ -7,7 +7,7 @@ use std::time::Duration;
 use protocol::{Message, Topic};
 use tokio::sync::Notify;
 use zenoh::liveliness::LivelinessToken;
-use zenoh::qos::CongestionControl;
+use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
@@ -21,6 +21,8 @@ pub struct Bus {
     cell: String,
     /// This host's name on the local path ([`crate::local`]), `None` without one.
     local: Option<Arc<str>>,
+    /// Copies of each per-period message over Zenoh (`--control-copies`, [`crate::copies`]).
+    copies: u8,
 }
 
 impl std::fmt::Debug for Bus {
@@ -47,7 +49,7 @@ pub async fn open(args: &BusArgs) -> Result<Bus, BusError> {
         tracing::info!(%router, "connected to the router");
     }
     let local = if args.uses_local_path() { crate::local::host_id().map(Arc::from) } else { None };
-    Ok(Bus { session, cell, local })
+    Ok(Bus { session, cell, local, copies: args.control_copies })
 }
 
 /// How many free ports [`open_on_free_port`] tries before it gives up.
@@ -101,29 +103,43 @@ impl Bus {
 
     /// A typed publisher. Control-path data is never blocked on (congestion drops) and never
     /// waits in a batch: every message is sent at once (Zenoh `express`), the lowest latency
-    /// for veer's small, periodic messages.
+    /// for veer's small, periodic messages. The per-period topics (state, command, target:
+    /// protocol's table rows marked `local`) go best effort — on a link with datagrams each
+    /// message is one, never resent; newest wins — also by the local path on one host, and
+    /// `--control-copies` times over Zenoh ([`crate::copies`]).
     pub async fn publisher<M: Message>(&self, topic: &Topic<M>) -> Result<Pub<M>, BusError> {
         self.publisher_with(topic, CongestionControl::Drop).await
     }
 
-    /// A typed publisher that never drops: on congestion it waits (Zenoh `Block`). For
-    /// lockstep runs, whose every message must reach every subscriber (a recorder among
-    /// them) for the run to be repeatable; real-time control paths use [`Bus::publisher`].
+    /// A typed publisher that never drops: on congestion it waits (Zenoh `Block`), and it
+    /// is reliable on every topic. For lockstep runs, whose every message must reach every
+    /// subscriber (a recorder among them) for the run to be repeatable; real-time control
+    /// paths use [`Bus::publisher`].
     pub async fn reliable_publisher<M: Message>(&self, topic: &Topic<M>) -> Result<Pub<M>, BusError> {
         self.publisher_with(topic, CongestionControl::Block).await
     }
 
     async fn publisher_with<M: Message>(&self, topic: &Topic<M>, cc: CongestionControl) -> Result<Pub<M>, BusError> {
-        let publisher = self
-            .session
-            .declare_publisher(topic.key().to_string())
-            .congestion_control(cc)
-            .express(true)
-            .await
-            .map_err(zerr)?;
-        // The real-time control path (drop on congestion) also goes by the local path.
+        // The real-time control path (drop on congestion, per-period topics).
+        let per_period = cc == CongestionControl::Drop && crate::local::is_local(topic.key());
+        let reliability = if per_period { Reliability::BestEffort } else { Reliability::Reliable };
+        let declare = || {
+            self.session
+                .declare_publisher(topic.key().to_string())
+                .congestion_control(cc)
+                .express(true)
+                .reliability(reliability)
+        };
+        let publisher = declare().await.map_err(zerr)?;
+        let repeater = match self.copies {
+            n if per_period && n > 1 => Some(
+                crate::copies::Repeater::start(declare().await.map_err(zerr)?, n)
+                    .map_err(|e| BusError::Zenoh(format!("{}: the thread of its copies: {e}", topic.key())))?,
+            ),
+            _ => None,
+        };
         let local = match &self.local {
-            Some(host) if cc == CongestionControl::Drop && crate::local::is_local(topic.key()) => {
+            Some(host) if per_period => {
                 match crate::local::Fanout::open(&self.session, &self.cell, topic.key(), host).await {
                     Ok(f) => Some(f),
                     Err(e) => {
@@ -134,7 +150,7 @@ impl Bus {
             }
             _ => None,
         };
-        Ok(Pub::new(publisher, local))
+        Ok(Pub::new(publisher, local, repeater))
     }
 
     /// A latest-value subscriber: a slow reader only ever sees the newest message, and never
@@ -281,8 +297,12 @@ impl Bus {
             }
         }
         let dedup = local.as_ref().map(|(_, d)| d.clone());
+        let repeats = crate::copies::Repeats::new();
         let callback: Arc<dyn Fn(Sample) + Send + Sync> = Arc::new(move |sample: Sample| {
             let bytes = sample.payload().to_bytes();
+            if crate::copies::is_repeat(&sample, &bytes, &repeats) {
+                return;
+            }
             if dedup.as_ref().is_none_or(|d| d.admit(&bytes, Via::Zenoh)) {
                 deliver(&bytes);
             }

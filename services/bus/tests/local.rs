@@ -6,24 +6,13 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a failed test panics by design
 
+mod common;
+
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use protocol::{ArmState, SCHEMA_VERSION, arm};
-
-fn state(seq: u64) -> ArmState {
-    ArmState {
-        version: SCHEMA_VERSION,
-        seq,
-        stamp_ns: seq * 1_000_000,
-        q_rad: vec![0.3, 0.5, 0.6, 0.4],
-        qd_rad_s: vec![0.0; 4],
-        tau_nm: vec![0.0; 4],
-        bumpers: vec![],
-        contact_points_m: vec![],
-        held: false,
-    }
-}
+use common::{state, wait};
+use protocol::{ArmState, arm};
 
 /// Two sessions of this process on loopback, the second connected to the first.
 async fn pair(cell: &str, no_local_path: bool) -> (bus::Bus, bus::Bus) {
@@ -36,14 +25,6 @@ async fn pair(cell: &str, no_local_path: bool) -> (bus::Bus, bus::Bus) {
 
 fn got_len(got: &Mutex<Vec<u64>>) -> usize {
     got.lock().unwrap().len()
-}
-
-fn wait(what: &str, mut ok: impl FnMut() -> bool) {
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while !ok() {
-        assert!(Instant::now() < deadline, "{what} within 10 s");
-        std::thread::sleep(Duration::from_millis(10));
-    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

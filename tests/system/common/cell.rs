@@ -120,7 +120,7 @@ pub fn wall_times(log: &str, what: &str) -> Vec<f64> {
 }
 
 /// `2026-12-16T13:40:00.123456Z` → seconds since that day's midnight.
-fn day_s(stamp: &str) -> Option<f64> {
+pub fn day_s(stamp: &str) -> Option<f64> {
     let t = stamp.split_once('T')?.1.trim_end_matches('Z');
     let mut f = t.split(':');
     let (h, m, s): (f64, f64, f64) = (f.next()?.parse().ok()?, f.next()?.parse().ok()?, f.next()?.parse().ok()?);
