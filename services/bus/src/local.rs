@@ -363,7 +363,7 @@ impl Fanout {
                 if let Ok(mut p) = found.lock()
                     && !p.iter().any(|(n, _, _)| n == name)
                 {
-                    p.push((name.to_string(), Role::of_name(name), fd));
+                    insert_peer(&mut p, name, fd);
                 }
             })
             .await
@@ -376,23 +376,32 @@ impl Fanout {
         self.peers.lock().map_or(0, |p| p.len())
     }
 
-    /// Send `bytes` to every local subscriber of `role` now, never waiting: a full socket
-    /// drops the message for that subscriber, a broken one is forgotten.
-    pub(crate) fn send(&self, bytes: &[u8], role: Role) {
+    /// Send `bytes` to every local subscriber now, the loop's own first (the peers are kept
+    /// in that order), then the watchers, in one pass, never waiting: a full socket drops the
+    /// message for that subscriber, a broken one is forgotten.
+    pub(crate) fn send(&self, bytes: &[u8]) {
         if bytes.len() > MAX_LOCAL_BYTES {
             return;
         }
         let Ok(mut peers) = self.peers.lock() else { return };
-        peers.retain(|(_, r, fd)| {
-            if *r != role {
-                return true;
-            }
+        peers.retain(|(_, _, fd)| {
             match socket::send(fd.as_raw_fd(), bytes, MsgFlags::MSG_DONTWAIT | MsgFlags::MSG_NOSIGNAL) {
                 Ok(_) | Err(Errno::EAGAIN) | Err(Errno::EINTR) => true,
                 Err(_) => false,
             }
         });
     }
+}
+
+/// Add peer `name` after the loop's own subscribers if it is one of them, else at the end:
+/// the order [`Fanout::send`] writes in.
+fn insert_peer(peers: &mut Vec<(String, Role, OwnedFd)>, name: &str, fd: OwnedFd) {
+    let role = Role::of_name(name);
+    let at = match role {
+        Role::Control => peers.partition_point(|(_, r, _)| *r == Role::Control),
+        Role::Watch => peers.len(),
+    };
+    peers.insert(at, (name.to_string(), role, fd));
 }
 
 /// Connect to the local subscriber socket `name`, if it is there, takes the connection at
@@ -407,6 +416,17 @@ fn connect(name: &str) -> Option<OwnedFd> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_loops_own_subscribers_are_written_to_before_the_watchers() {
+        let mut peers = Vec::new();
+        for name in ["w1", "c1", "w2", "c2", "c3", "w3"] {
+            let fd = OwnedFd::from(std::fs::File::open("/dev/null").unwrap());
+            insert_peer(&mut peers, name, fd);
+        }
+        let order: Vec<&str> = peers.iter().map(|(n, _, _)| n.as_str()).collect();
+        assert_eq!(order, ["c1", "c2", "c3", "w1", "w2", "w3"]);
+    }
 
     #[test]
     fn the_second_copy_of_a_message_is_dropped_whichever_way_came_first() {

@@ -10,7 +10,7 @@ use zenoh::Wait;
 use zenoh::pubsub::{Publisher, PublisherPutBuilder};
 
 use crate::copies;
-use crate::local::{Fanout, Inbox, Role};
+use crate::local::{Fanout, Inbox};
 use crate::{BusError, zerr};
 
 /// A typed publisher.
@@ -35,8 +35,7 @@ impl<M: Message> Pub<M> {
     /// path).
     fn send_local(&self, bytes: &[u8]) {
         if let Some(f) = &self.local {
-            f.send(bytes, Role::Control);
-            f.send(bytes, Role::Watch);
+            f.send(bytes);
         }
     }
 
