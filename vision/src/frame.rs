@@ -179,7 +179,8 @@ pub fn decode_color(what: &str, bytes: &[u8]) -> Result<RgbImage, FrameError> {
             return Err(FrameError::Truncated { what: what.into(), len: bytes.len() });
         }
     }
-    Ok(load(what, bytes, None)?.to_rgb8())
+    // `into_rgb8`: no copy when the decoder gave RGB8 already (a JPEG does).
+    Ok(load(what, bytes, None)?.into_rgb8())
 }
 
 /// The longest side of a frame veer decodes (px).

@@ -235,7 +235,7 @@ impl CameraCell {
             self.drop_frame(t_s, why);
         }
         if let Some((frame, stamp_ns)) = polled.frame {
-            self.on_frame(&frame, stamp_ns);
+            self.on_frame(frame, stamp_ns);
         }
         if let Some(why) = polled.ended {
             self.end(why);
@@ -268,12 +268,13 @@ impl CameraCell {
         self.renderer.render(truth, &self.robot.capsules, self.next_frame)
     }
 
-    /// A frame taken at `stamp_ns`: through the pipeline; a frame that cannot be used is
-    /// dropped and counted (the last obstacles stay).
-    pub fn on_frame(&mut self, frame: &Frame, stamp_ns: u64) {
+    /// A frame taken at `stamp_ns`: through the pipeline, then kept as the last frame (moved,
+    /// not copied: 0.9 MB a colour frame); a frame that cannot be used is dropped and counted
+    /// (the last obstacles stay).
+    pub fn on_frame(&mut self, frame: Frame, stamp_ns: u64) {
         self.next_frame = (stamp_ns as f64 * 1e-9 * self.spec.rate_hz + 1e-9).floor() as u64 + 1;
         let v = &mut self.view;
-        let result = match (&mut self.pipeline, frame) {
+        let result = match (&mut self.pipeline, &frame) {
             (Pipeline::Table(p), Frame::Color(img)) => match p.process(img, stamp_ns) {
                 Ok(o) => {
                     let names = &self.class_names;
@@ -297,7 +298,7 @@ impl CameraCell {
                 self.frames += 1;
                 self.last.stamp_ns = stamp_ns;
                 self.last.obstacles = list;
-                self.last_frame = Some(frame.clone());
+                self.last_frame = Some(frame);
                 self.view.stamp_ns = stamp_ns;
             }
             Err(e) => {

@@ -66,18 +66,18 @@ fn a_bad_frame_is_dropped_and_counted_and_the_obstacles_age() {
     let mut cam = CameraCell::of(s.camera.as_ref().unwrap(), &setup.models).unwrap();
     let truth = perception::Scene::of(&s, &setup).unwrap().script(0.0);
     let f0 = cam.render(&truth);
-    cam.on_frame(&f0, 1);
+    cam.on_frame(f0, 1);
     let f1 = cam.render(&truth);
-    cam.on_frame(&f1, 33_000_000);
+    cam.on_frame(f1.clone(), 33_000_000);
     assert_eq!(cam.obstacles().obstacles.len(), 3);
     // Of the wrong size, of the wrong kind, out of order: dropped, counted, named.
-    cam.on_frame(&Frame::Color(image::RgbImage::new(320, 240)), 66_000_000);
+    cam.on_frame(Frame::Color(image::RgbImage::new(320, 240)), 66_000_000);
     assert_eq!(cam.counts().1, 1);
     assert!(cam.counts().2.unwrap().contains("320 × 240"), "{:?}", cam.counts().2);
     let depth = vision::DepthFrame::new(640, 480, vec![1000; 640 * 480]).unwrap();
-    cam.on_frame(&Frame::Depth(depth), 99_000_000);
+    cam.on_frame(Frame::Depth(depth), 99_000_000);
     assert!(cam.counts().2.unwrap().contains("depth frame for the table"), "{:?}", cam.counts().2);
-    cam.on_frame(&f1, 10);
+    cam.on_frame(f1, 10);
     assert!(cam.counts().2.unwrap().contains("not after"), "{:?}", cam.counts().2);
     assert_eq!(cam.counts(), (2, 3, cam.counts().2));
     // The obstacles of the last good frame stay, with its stamp: they age.
