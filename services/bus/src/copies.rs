@@ -21,6 +21,7 @@ use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
 use std::time::Duration;
 
 use zenoh::Wait;
+use zenoh::bytes::ZBytes;
 use zenoh::pubsub::Publisher;
 
 /// How long after the previous copy the next one goes: longer than it takes to send one
@@ -33,22 +34,23 @@ const WAITING: usize = 8;
 
 /// The thread that sends a publisher's later copies (index 1 to N−1), each [`COPY_GAP`]
 /// after the one before, on a publisher of its own (same key and QoS); it ends with the
-/// typed publisher.
+/// typed publisher. Every copy shares the first one's payload (Zenoh's bytes are counted
+/// references: nothing is copied).
 pub(crate) struct Repeater {
-    tx: SyncSender<Vec<u8>>,
+    tx: SyncSender<ZBytes>,
 }
 
 impl Repeater {
     /// Start the thread for `copies` copies in all (at least 2) on `publisher`.
     pub(crate) fn start(publisher: Publisher<'static>, copies: u8) -> std::io::Result<Self> {
-        let (tx, rx) = sync_channel::<Vec<u8>>(WAITING);
+        let (tx, rx) = sync_channel::<ZBytes>(WAITING);
         let key = publisher.key_expr().to_string();
         std::thread::Builder::new().name("veer-copies".into()).spawn(move || {
             let mut failed = crate::Throttled::new();
-            while let Ok(bytes) = rx.recv() {
+            while let Ok(payload) = rx.recv() {
                 for i in 1..copies {
                     std::thread::sleep(COPY_GAP);
-                    if let Err(e) = publisher.put(bytes.clone()).attachment(tag(i)).wait() {
+                    if let Err(e) = publisher.put(payload.clone()).attachment(tag(i)).wait() {
                         failed.warn(|n| tracing::warn!(topic = %key, suppressed = n, "a copy was not sent: {e}"));
                     }
                 }
@@ -57,9 +59,9 @@ impl Repeater {
         Ok(Repeater { tx })
     }
 
-    /// Queue the later copies of `bytes`.
-    pub(crate) fn send(&self, bytes: &[u8]) {
-        if let Err(TrySendError::Full(_)) = self.tx.try_send(bytes.to_vec()) {
+    /// Queue the later copies of `payload`.
+    pub(crate) fn send(&self, payload: ZBytes) {
+        if let Err(TrySendError::Full(_)) = self.tx.try_send(payload) {
             tracing::debug!("copies waiting: this message goes once");
         }
     }

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use protocol::Message;
 use tokio::sync::Notify;
 use zenoh::Wait;
+use zenoh::bytes::ZBytes;
 use zenoh::pubsub::{Publisher, PublisherPutBuilder};
 
 use crate::copies;
@@ -42,12 +43,13 @@ impl<M: Message> Pub<M> {
     /// Zenoh's put of `bytes`: the only copy, or the first (tagged; the repeater sends the
     /// others).
     fn first_put(&self, bytes: Vec<u8>) -> PublisherPutBuilder<'_> {
+        let payload = ZBytes::from(bytes);
         match &self.repeater {
             Some(r) => {
-                r.send(&bytes);
-                self.publisher.put(bytes).attachment(copies::tag(0))
+                r.send(payload.clone());
+                self.publisher.put(payload).attachment(copies::tag(0))
             }
-            None => self.publisher.put(bytes),
+            None => self.publisher.put(payload),
         }
     }
 
