@@ -80,6 +80,17 @@ enum BenchCommand {
         /// dual-lwr-depth (depth).
         #[arg(long, default_value = "fig15-camera")]
         scenario: String,
+        /// How perception sends its frames to this process (a watcher on the same host, as
+        /// the viewer and the recorder are): `compressed` (JPEG, PNG) or `raw` (RGB8, 16-bit
+        /// depth); both through Zenoh's shared memory when the session has it.
+        #[arg(long, value_enum, default_value = "compressed")]
+        image_encoding: perception::params::ImageCoding,
+        /// How the camera hands its frames over: `compressed` (JPEG files, as a webcam's
+        /// MJPEG; 16-bit PNG depth files) or `raw` (RGB8, as a webcam's uncompressed mode
+        /// once converted; 16-bit depth, as a Kinect's: in an MCAP recording). Default: JPEG
+        /// for a colour camera, raw for a depth camera.
+        #[arg(long, value_enum)]
+        frames_encoding: Option<perception::params::ImageCoding>,
     },
     /// How many cells one host and one router carry: for each count, a router on loopback
     /// and that many cells (`--cell` each: simulator, controller and perception as separate
@@ -213,8 +224,8 @@ pub fn run(args: BenchArgs) -> Result<(), crate::CliError> {
             let p = bridge_params(batch_period_s, scene_rate_hz)?;
             crate::bench_bridge::bench_bridge(&scenario, repeat, &out, &p)
         }
-        BenchCommand::Camera { rate_hz, duration_s, scenario } => {
-            crate::bench_camera::bench_camera(rate_hz, duration_s, &scenario)
+        BenchCommand::Camera { rate_hz, duration_s, scenario, image_encoding, frames_encoding } => {
+            crate::bench_camera::bench_camera(rate_hz, duration_s, &scenario, image_encoding, frames_encoding)
         }
         BenchCommand::Ros2 { duration_s, scenario } => crate::bench_ros2::bench_ros2(duration_s, &scenario),
     }?)

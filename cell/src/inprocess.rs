@@ -56,7 +56,7 @@ impl Exchange<SimCore> for InProcess<'_> {
         }
         self.observer.obstacles(&self.obstacles);
         if let Some(d) = &out.detections {
-            let image = out.image.take().and_then(Result::ok);
+            let image = if out.image_due { self.perception.take_image().and_then(Result::ok) } else { None };
             self.observer.camera(d, image.as_ref());
         }
         for a in 0..arms {

@@ -43,7 +43,10 @@ pub struct CameraImage {
     pub width_px: u32,
     /// Height (px).
     pub height_px: u32,
-    /// The image.
+    /// The image. Written as one byte string (`serialize_bytes`): the same bytes on the
+    /// wire as a sequence of `u8` (postcard: the length, then the bytes), copied in one go
+    /// instead of byte by byte (a raw 640 × 480 frame is 0.9 MB).
+    #[serde(with = "crate::bytes")]
     pub data: Vec<u8>,
 }
 

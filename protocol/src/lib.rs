@@ -12,6 +12,7 @@
 pub mod any;
 mod batch;
 mod body;
+mod bytes;
 mod camera;
 pub mod foxglove;
 mod messages;
@@ -122,6 +123,18 @@ impl ValidationError {
 pub fn encode<M: Message>(msg: &M) -> Vec<u8> {
     // Serialising plain data into a growable vector cannot fail.
     postcard::to_allocvec(msg).unwrap_or_default()
+}
+
+/// How many bytes [`encode`] makes of `msg` (counted, nothing written): to encode straight
+/// into a buffer of that size ([`encode_into`]), e.g. a shared-memory one.
+pub fn encoded_len<M: Message>(msg: &M) -> usize {
+    postcard::serialize_with_flavor(msg, postcard::ser_flavors::Size::default()).unwrap_or(0)
+}
+
+/// Encode `msg` into `buf` (the same bytes as [`encode`]); the bytes written, or `None` when
+/// `buf` is too short ([`encoded_len`] says how long it must be).
+pub fn encode_into<M: Message>(msg: &M, buf: &mut [u8]) -> Option<usize> {
+    postcard::to_slice(msg, buf).ok().map(|b| b.len())
 }
 
 /// Decode and validate a message: the one entry point for bytes from the bus.

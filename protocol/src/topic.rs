@@ -170,6 +170,10 @@ pub struct TopicInfo {
     /// Whether services of one host also exchange it over the bus's local path (Unix
     /// sockets beside Zenoh, for the lowest latency): the control loop's state and command.
     pub local: bool,
+    /// Whether its messages are large (a camera frame: 24 kB JPEG, 0.9 MB raw), so that a
+    /// publisher writes them into Zenoh's shared memory, which subscribers of one host map
+    /// instead of receiving a copy through a socket.
+    pub shm: bool,
 }
 
 impl TopicInfo {
@@ -203,7 +207,7 @@ pub fn of_key(key: &str) -> Option<&'static TopicInfo> {
 macro_rules! topics {
     (
         cell { $( $(#[doc = $cdoc:literal])+ $cname:ident: $cty:ty = $csuffix:literal,
-                  [$($cw:ident),*] -> [$($cr:ident),*], recorded: $crec:literal; )* }
+                  [$($cw:ident),*] -> [$($cr:ident),*], recorded: $crec:literal $(, shm: $cshm:literal)?; )* }
         arm { $( $(#[doc = $adoc:literal])+ $aname:ident: $aty:ty = $asuffix:literal,
                  [$($aw:ident),*] -> [$($ar:ident),*], recorded: $arec:literal $(, local: $aloc:literal)?; )* }
         raw { $( $(#[doc = $rdoc:literal])+ $rname:ident = $rsuffix:literal,
@@ -243,12 +247,14 @@ macro_rules! topics {
         /// Every topic of a cell.
         pub const TOPICS: &[TopicInfo] = &[
             $( TopicInfo { scope: Scope::Cell, suffix: $csuffix, type_name: <$cty as Message>::TYPE_NAME,
-                writers: &[$(Service::$cw),*], readers: &[$(Service::$cr),*], recorded: $crec, local: false }, )*
+                writers: &[$(Service::$cw),*], readers: &[$(Service::$cr),*], recorded: $crec, local: false,
+                shm: false $(|| $cshm)? }, )*
             $( TopicInfo { scope: Scope::Arm, suffix: $asuffix, type_name: <$aty as Message>::TYPE_NAME,
                 writers: &[$(Service::$aw),*], readers: &[$(Service::$ar),*], recorded: $arec,
-                local: false $(|| $aloc)? }, )*
+                local: false $(|| $aloc)?, shm: false }, )*
             $( TopicInfo { scope: Scope::Cell, suffix: $rsuffix, type_name: "bytes",
-                writers: &[$(Service::$rw),*], readers: &[$(Service::$rr),*], recorded: false, local: false }, )*
+                writers: &[$(Service::$rw),*], readers: &[$(Service::$rr),*], recorded: false, local: false,
+                shm: false }, )*
         ];
     };
 }
@@ -264,7 +270,8 @@ topics! {
         /// The contacts of the last ~0.1 s, simulator → watchers (the viewer bridge).
         CONTACTS_BATCH: Batch<Contacts> = "sim/batch/contacts", [Sim] -> [View], recorded: false;
         /// Frames of perception's camera (decimated, for viewers and recordings).
-        CAMERA_IMAGE: CameraImage = "perception/camera/image", [Perceive, Replay] -> [View, Record], recorded: true;
+        CAMERA_IMAGE: CameraImage = "perception/camera/image", [Perceive, Replay] -> [View, Record], recorded: true,
+            shm: true;
         /// What perception's camera pipeline found in its frames.
         CAMERA_DETECTIONS: CameraDetections = "perception/camera/detections", [Perceive, Replay] -> [View, Record],
             recorded: true;
@@ -315,6 +322,8 @@ mod tests {
         assert_eq!(of_key("other/lab/perception/obstacles"), None);
         let local: Vec<&str> = TOPICS.iter().filter(|t| t.local).map(|t| t.suffix).collect();
         assert_eq!(local, ["target", "state", "command"]);
+        let shm: Vec<&str> = TOPICS.iter().filter(|t| t.shm).map(|t| t.suffix).collect();
+        assert_eq!(shm, ["perception/camera/image"]);
     }
 
     #[test]

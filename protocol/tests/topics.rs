@@ -18,6 +18,20 @@ fn the_architecture_table_has_every_topic_and_no_other() {
                 continue;
             }
             documented.push(key.replace("arm/<arm>/", "arm/*/"));
+            // How it goes between services of one host, said in the row as in the code.
+            let pattern = key.replace("arm/<arm>/", "arm/*/");
+            if let Some(t) = TOPICS.iter().find(|t| t.pattern() == pattern) {
+                assert_eq!(
+                    row.contains("by the local path"),
+                    t.local,
+                    "{key}: the local path in the table and the code"
+                );
+                assert_eq!(
+                    row.contains("through shared memory"),
+                    t.shm,
+                    "{key}: shared memory in the table and the code"
+                );
+            }
         }
     }
     let mut table: Vec<String> = TOPICS.iter().map(|t| t.pattern()).collect();

@@ -31,14 +31,22 @@ fn colour(c: &mut Criterion) {
     no_blur.effects.blur_sigma_px = 0.0;
     c.bench_function("render_table_640x480_no_blur", |b| b.iter(|| black_box(render_table(&cam, black_box(&no_blur)))));
     let img = render_table(&cam, &scene);
-    let mut pipe = TablePipeline::new(TableParams::default(), cal).expect("pipeline");
-    let mut stamp = 0u64;
-    c.bench_function("colour_640x480_to_obstacles", |b| {
-        b.iter(|| {
-            stamp += 1;
-            black_box(pipe.process(black_box(&img), stamp).expect("frame").obstacles.len())
-        })
+    // What a frame costs before the pipeline: a webcam's MJPEG frame decoded.
+    let jpeg = vision::frame::encode_jpeg(&img, 90).expect("jpeg");
+    c.bench_function("jpeg_decode_640x480", |b| {
+        b.iter(|| black_box(vision::frame::decode_color("bench", black_box(&jpeg)).expect("decode")))
     });
+    // On as many threads as the pipeline takes (two on two cores), and on one.
+    for (name, threads) in [("colour_640x480_to_obstacles", 2), ("colour_640x480_to_obstacles_1_thread", 1)] {
+        let mut pipe = TablePipeline::new(TableParams::default(), cal.clone()).expect("pipeline").with_threads(threads);
+        let mut stamp = 0u64;
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                stamp += 1;
+                black_box(pipe.process(black_box(&img), stamp).expect("frame").obstacles.len())
+            })
+        });
+    }
 }
 
 fn depth(c: &mut Criterion) {
@@ -71,15 +79,29 @@ fn depth(c: &mut Criterion) {
     };
     c.bench_function("render_depth_640x480", |b| b.iter(|| black_box(render_depth(&cam, black_box(&scene)))));
     let (frame, _) = render_depth(&cam, &scene);
-    let mut pipe = DepthPipeline::new(cam, DepthParams::default()).expect("pipeline");
-    let mut stamp = 0u64;
-    c.bench_function("depth_640x480_to_obstacles", |b| {
-        b.iter(|| {
-            stamp += 1;
-            black_box(pipe.process(black_box(&frame), stamp, &arm).expect("frame").obstacles.len())
-        })
+    let png = vision::frame::encode_depth(&frame).expect("png");
+    c.bench_function("png_depth_decode_640x480", |b| {
+        b.iter(|| black_box(vision::frame::decode_depth("bench", black_box(&png)).expect("decode")))
+    });
+    for (name, threads) in [("depth_640x480_to_obstacles", 2), ("depth_640x480_to_obstacles_1_thread", 1)] {
+        let mut pipe = DepthPipeline::new(cam, DepthParams::default()).expect("pipeline").with_threads(threads);
+        let mut stamp = 0u64;
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                stamp += 1;
+                black_box(pipe.process(black_box(&frame), stamp, &arm).expect("frame").obstacles.len())
+            })
+        });
+    }
+}
+
+/// What handing half a frame to a second thread costs by itself: a scoped thread spawned
+/// and joined.
+fn spawn(c: &mut Criterion) {
+    c.bench_function("scoped_thread_spawn_join", |b| {
+        b.iter(|| std::thread::scope(|s| s.spawn(|| black_box(1u64)).join().unwrap_or_default()))
     });
 }
 
-criterion_group!(benches, colour, depth);
+criterion_group!(benches, colour, depth, spawn);
 criterion_main!(benches);

@@ -160,6 +160,10 @@ pub struct BlobDetector {
     params: BlobParams,
     class_of: Vec<u8>,
     tiles: Vec<bool>,
+    /// The tiles the second band of rows marked.
+    tiles_b: Vec<bool>,
+    /// Bands of rows classified at once (2 on a machine of two cores or more).
+    threads: usize,
     group: Vec<u32>,
     regions: Vec<[u32; 4]>,
     acc: Vec<Acc>,
@@ -183,12 +187,21 @@ impl BlobDetector {
             params,
             class_of: Vec::new(),
             tiles: Vec::new(),
+            tiles_b: Vec::new(),
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get().min(2)),
             group: Vec::new(),
             regions: Vec::new(),
             acc: Vec::new(),
             min_s,
             min_v,
         })
+    }
+
+    /// Classify a frame's pixels on `n` threads (1 or 2; by default 2 where the machine has
+    /// two cores), each a band of rows: the same blobs either way.
+    pub fn with_threads(mut self, n: usize) -> Self {
+        self.threads = n.clamp(1, 2);
+        self
     }
 
     /// The classes.
@@ -207,22 +220,25 @@ impl BlobDetector {
         let nt = (tw * th) as usize;
         self.tiles.clear();
         self.tiles.resize(nt * self.classes.len(), false);
-        // Integer pre-test: chroma·255 < min_s·max·255 or max < min_v·255 is no class.
-        let s_num = (self.min_s * 1024.0).floor() as u32;
-        let v_min = (self.min_v * 255.0).floor() as u32;
-        for (i, p) in img.as_raw().chunks_exact(3).enumerate() {
-            let (r, g, b) = (p[0] as u32, p[1] as u32, p[2] as u32);
-            let max = r.max(g).max(b);
-            let min = r.min(g).min(b);
-            if max < v_min || (max - min) * 1024 < s_num * max || max == min {
-                continue;
+        let split = if self.threads > 1 && h >= 64 { h / 2 } else { h };
+        let (raw_a, raw_b) = img.as_raw().split_at((split * w * 3) as usize);
+        let (class_a, class_b) = self.class_of.split_at_mut((split * w) as usize);
+        let pass = Classify { classes: &self.classes, min_s: self.min_s, min_v: self.min_v, w, tw, nt };
+        if split < h {
+            self.tiles_b.clear();
+            self.tiles_b.resize(self.tiles.len(), false);
+            let (tiles_a, tiles_b) = (&mut self.tiles, &mut self.tiles_b);
+            std::thread::scope(|threads| {
+                let other = threads.spawn(|| pass.rows(raw_b, split, class_b, tiles_b));
+                pass.rows(raw_a, 0, class_a, tiles_a);
+                // A panic of the other band is this one's (the pass cannot fail).
+                other.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+            });
+            for (t, b) in self.tiles.iter_mut().zip(&self.tiles_b) {
+                *t |= *b;
             }
-            let (hh, s, vv) = hsv([p[0], p[1], p[2]]);
-            if let Some(c) = self.classes.iter().position(|class| class.contains(hh, s, vv)) {
-                self.class_of[i] = c as u8 + 1;
-                let (u, v) = (i as u32 % w, i as u32 / w);
-                self.tiles[c * nt + ((v / TILE) * tw + u / TILE) as usize] = true;
-            }
+        } else {
+            pass.rows(raw_a, 0, class_a, &mut self.tiles);
         }
         let k = self.params.morphology_px as u32;
         for c in 0..self.classes.len() {
@@ -305,6 +321,40 @@ impl BlobDetector {
                     table_area_m2: table.map(|_| a.sw),
                     at_border: b[0] == 0 || b[1] == 0 || b[2] + 1 >= w || b[3] + 1 >= h,
                 });
+            }
+        }
+    }
+}
+
+/// The class pass over a band of rows: each pixel's class, and the tiles each class is in.
+struct Classify<'a> {
+    classes: &'a [ColorClass],
+    min_s: f64,
+    min_v: f64,
+    w: u32,
+    tw: u32,
+    nt: usize,
+}
+
+impl Classify<'_> {
+    /// The rows from `v0` whose RGB bytes are `raw` into `class_of` (theirs) and `tiles`.
+    fn rows(&self, raw: &[u8], v0: u32, class_of: &mut [u8], tiles: &mut [bool]) {
+        // Integer pre-test: chroma·255 < min_s·max·255 or max < min_v·255 is no class.
+        let s_num = (self.min_s * 1024.0).floor() as u32;
+        let v_min = (self.min_v * 255.0).floor() as u32;
+        let (w, tw, nt) = (self.w, self.tw, self.nt);
+        for (i, p) in raw.chunks_exact(3).enumerate() {
+            let (r, g, b) = (p[0] as u32, p[1] as u32, p[2] as u32);
+            let max = r.max(g).max(b);
+            let min = r.min(g).min(b);
+            if max < v_min || (max - min) * 1024 < s_num * max || max == min {
+                continue;
+            }
+            let (hh, s, vv) = hsv([p[0], p[1], p[2]]);
+            if let Some(c) = self.classes.iter().position(|class| class.contains(hh, s, vv)) {
+                class_of[i] = c as u8 + 1;
+                let (u, v) = (i as u32 % w, v0 + i as u32 / w);
+                tiles[c * nt + ((v / TILE) * tw + u / TILE) as usize] = true;
             }
         }
     }

@@ -25,7 +25,9 @@ use crate::camera::{Camera, Capsule};
 use crate::frame::{DepthFrame, FrameError};
 use crate::track::{Measurement, OutOfOrder, TrackParams, Tracker};
 
+mod scan;
 mod volume;
+use scan::{GROUP, Scan, Voxels, crop_depths};
 use volume::shape_of;
 
 /// The shape reported for a cluster.
@@ -212,7 +214,14 @@ fn key(c: [i64; 3]) -> u64 {
 }
 
 fn cell(p: &Vector3<f64>, size: f64) -> [i64; 3] {
-    [(p.x / size).floor() as i64, (p.y / size).floor() as i64, (p.z / size).floor() as i64]
+    [floor(p.x / size), floor(p.y / size), floor(p.z / size)]
+}
+
+/// `x.floor() as i64` without the call into libm that `floor` is on a baseline x86-64
+/// (it is per point of a depth frame), for the finite values of a scene.
+fn floor(x: f64) -> i64 {
+    let t = x as i64;
+    t - i64::from((t as f64) > x)
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -228,8 +237,14 @@ pub struct DepthPipeline {
     camera: Camera,
     params: DepthParams,
     pixel_class: Vec<PixelClass>,
-    voxels: KeyMap<usize>,
-    voxel_list: Vec<Voxel>,
+    /// The frame's voxels (the first band's, the second merged in).
+    voxels: Voxels,
+    /// The second band's voxels.
+    band: Voxels,
+    /// Bands scanned at once (2 on a machine of two cores or more).
+    threads: usize,
+    /// Per pixel, the readings (mm) whose point may lie in the crop ([`crop_depths`]).
+    crop_mm: Vec<[u16; 2]>,
     grid: KeyMap<Vec<usize>>,
     cluster_of: Vec<u32>,
     tracker: Tracker<3>,
@@ -243,13 +258,16 @@ impl DepthPipeline {
     pub fn new(camera: Camera, params: DepthParams) -> Result<Self, String> {
         camera.intrinsics.validate()?;
         params.validate()?;
+        let crop_mm = crop_depths(&camera, &params);
         let tracker = Tracker::new(params.track.clone());
         Ok(Self {
             camera,
             params,
             pixel_class: Vec::new(),
-            voxels: KeyMap::default(),
-            voxel_list: Vec::new(),
+            voxels: Voxels::default(),
+            band: Voxels::default(),
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get().min(2)),
+            crop_mm,
             grid: KeyMap::default(),
             cluster_of: Vec::new(),
             tracker,
@@ -257,6 +275,13 @@ impl DepthPipeline {
             clusters: Vec::new(),
             out: DepthOutput::default(),
         })
+    }
+
+    /// Scan a frame's pixels on `n` threads (1 or 2; by default 2 where the machine has two
+    /// cores): the same voxels, obstacles and pixel classes either way.
+    pub fn with_threads(mut self, n: usize) -> Self {
+        self.threads = n.clamp(1, 2);
+        self
     }
 
     /// The camera.
@@ -270,6 +295,11 @@ impl DepthPipeline {
     }
 
     /// Process the frame taken at `stamp_ns` with the robot's capsules at that time.
+    ///
+    /// The pixels are scanned in two bands of rows on two threads where the machine has
+    /// two cores; the second band's voxels are then merged into the first's in the order
+    /// they were first seen, so the voxels (and all that follows) are those of one scan in
+    /// row order — the centroids' sums differ only by rounding.
     pub fn process(
         &mut self,
         frame: &DepthFrame,
@@ -279,57 +309,48 @@ impl DepthPipeline {
         let k = self.camera.intrinsics;
         frame.check("depth frame", k.width_px, k.height_px)?;
         let p = &self.params;
-        let (rot, t) = (self.camera.pose.rotation.matrix(), self.camera.pose.position_m);
-        let (lo, hi) = (Vector3::from(p.crop_min_m), Vector3::from(p.crop_max_m));
         let bounds: Vec<(Vector3<f64>, Vector3<f64>)> = robot.iter().map(|c| c.bounds(p.self_margin_m)).collect();
-        let (min_mm, max_mm) = ((p.min_range_m * 1e3).ceil() as u16, (p.max_range_m * 1e3).min(65535.0) as u16);
+        let groups: Vec<(Vector3<f64>, Vector3<f64>)> =
+            bounds.chunks(GROUP).map(|g| g.iter().fold(g[0], |(lo, hi), (l, h)| (lo.inf(l), hi.sup(h)))).collect();
+        let scan = Scan {
+            k,
+            rot: *self.camera.pose.rotation.matrix(),
+            t: self.camera.pose.position_m,
+            lo: Vector3::from(p.crop_min_m),
+            hi: Vector3::from(p.crop_max_m),
+            min_mm: (p.min_range_m * 1e3).ceil() as u16,
+            max_mm: (p.max_range_m * 1e3).min(65535.0) as u16,
+            stride: p.stride_px,
+            voxel_m: p.voxel_m,
+            self_filter: p.self_filter,
+            margin_m: p.self_margin_m,
+            robot,
+            bounds: &bounds,
+            groups: &groups,
+            crop_mm: &self.crop_mm,
+            mm: &frame.mm,
+        };
         self.pixel_class.clear();
         self.pixel_class.resize(frame.mm.len(), PixelClass::None);
-        self.voxels.clear();
-        self.voxel_list.clear();
-        let (mut points, mut in_crop, mut robot_n) = (0, 0, 0);
-        let s = p.stride_px;
-        for v in (0..k.height_px).step_by(s as usize) {
-            let yc = (v as f64 + 0.5 - k.cy_px) / k.fy_px;
-            let row = (v * k.width_px) as usize;
-            for u in (0..k.width_px).step_by(s as usize) {
-                let d = frame.mm[row + u as usize];
-                if d == 0 || d < min_mm || d > max_mm {
-                    continue;
-                }
-                points += 1;
-                let z = d as f64 * 1e-3;
-                let pc = Vector3::new((u as f64 + 0.5 - k.cx_px) / k.fx_px * z, yc * z, z);
-                let pr = rot * pc + t;
-                let idx = row + u as usize;
-                if (0..3).any(|i| pr[i] < lo[i] || pr[i] > hi[i]) {
-                    self.pixel_class[idx] = PixelClass::Cropped;
-                    continue;
-                }
-                in_crop += 1;
-                let is_robot = p.self_filter
-                    && robot.iter().zip(&bounds).any(|(c, (bl, bh))| {
-                        (0..3).all(|i| pr[i] >= bl[i] && pr[i] <= bh[i])
-                            && c.segment_distance(&pr) <= c.radius_m + p.self_margin_m
-                    });
-                self.pixel_class[idx] = if is_robot { PixelClass::Robot } else { PixelClass::Kept };
-                robot_n += usize::from(is_robot);
-                let kv = key(cell(&pr, p.voxel_m));
-                let n = self.voxel_list.len();
-                let vi = *self.voxels.entry(kv ^ u64::from(is_robot) << 63).or_insert(n);
-                if vi == n {
-                    self.voxel_list.push(Voxel { sum: Vector3::zeros(), n: 0, robot: is_robot });
-                }
-                let vx = &mut self.voxel_list[vi];
-                vx.sum += pr;
-                vx.n += 1;
-            }
-        }
+        let rows = k.height_px;
+        let split = if self.threads > 1 && rows >= 64 { scan.halfway() } else { rows };
+        let (classes_a, classes_b) = self.pixel_class.split_at_mut((split * k.width_px) as usize);
+        let (a, b) = (&mut self.voxels, &mut self.band);
+        let counts = if split < rows {
+            std::thread::scope(|threads| {
+                let other = threads.spawn(|| scan.band(split..rows, classes_b, b));
+                let mine = scan.band(0..split, classes_a, a);
+                // A panic of the other band is this one's (the scan cannot fail).
+                let theirs = other.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+                [mine[0] + theirs[0], mine[1] + theirs[1], mine[2] + theirs[2]]
+            })
+        } else {
+            scan.band(0..rows, classes_a, a)
+        };
+        a.merge(b);
         self.cluster(stamp_ns)?;
         let out = &mut self.out;
-        out.points = points;
-        out.in_crop = in_crop;
-        out.robot = robot_n;
+        [out.points, out.in_crop, out.robot] = counts;
         Ok(&self.out)
     }
 
@@ -338,17 +359,17 @@ impl DepthPipeline {
         let tol = p.cluster_tolerance_m;
         self.grid.clear();
         let centroid = |v: &Voxel| v.sum / v.n as f64;
-        for (i, v) in self.voxel_list.iter().enumerate() {
+        for (i, v) in self.voxels.list.iter().enumerate() {
             if !v.robot {
                 self.grid.entry(key(cell(&centroid(v), tol))).or_default().push(i);
             }
         }
         self.cluster_of.clear();
-        self.cluster_of.resize(self.voxel_list.len(), u32::MAX);
+        self.cluster_of.resize(self.voxels.list.len(), u32::MAX);
         self.clusters.clear();
         let mut stack = Vec::new();
-        for seed in 0..self.voxel_list.len() {
-            if self.voxel_list[seed].robot || self.cluster_of[seed] != u32::MAX {
+        for seed in 0..self.voxels.list.len() {
+            if self.voxels.list[seed].robot || self.cluster_of[seed] != u32::MAX {
                 continue;
             }
             let c = self.clusters.len() as u32;
@@ -357,7 +378,7 @@ impl DepthPipeline {
             stack.push(seed);
             while let Some(i) = stack.pop() {
                 members.push(i);
-                let pi = centroid(&self.voxel_list[i]);
+                let pi = centroid(&self.voxels.list[i]);
                 let g = cell(&pi, tol);
                 for dx in -1..=1 {
                     for dy in -1..=1 {
@@ -365,7 +386,7 @@ impl DepthPipeline {
                             let Some(list) = self.grid.get(&key([g[0] + dx, g[1] + dy, g[2] + dz])) else { continue };
                             for &j in list {
                                 if self.cluster_of[j] == u32::MAX
-                                    && (centroid(&self.voxel_list[j]) - pi).norm_squared() <= tol * tol
+                                    && (centroid(&self.voxels.list[j]) - pi).norm_squared() <= tol * tol
                                 {
                                     self.cluster_of[j] = c;
                                     stack.push(j);
@@ -388,7 +409,7 @@ impl DepthPipeline {
         for &c in &order {
             let (sum, n) = self.clusters[c]
                 .iter()
-                .fold((Vector3::zeros(), 0u32), |(s, n), &i| (s + self.voxel_list[i].sum, n + self.voxel_list[i].n));
+                .fold((Vector3::zeros(), 0u32), |(s, n), &i| (s + self.voxels.list[i].sum, n + self.voxels.list[i].n));
             let m = sum / n.max(1) as f64;
             self.meas.push(Measurement {
                 class: 0,
@@ -405,7 +426,7 @@ impl DepthPipeline {
             let Some(mi) = t.measurement else { continue };
             let c = order[mi];
             id_of[c] = Some(t.id);
-            let (shape, position) = shape_of(p, &self.camera, &self.clusters[c], &self.voxel_list);
+            let (shape, position) = shape_of(p, &self.camera, &self.clusters[c], &self.voxels.list);
             out.obstacles.push(ObstacleMsg {
                 id: t.id,
                 shape,
@@ -416,7 +437,7 @@ impl DepthPipeline {
         }
         out.cloud_m.clear();
         out.labels.clear();
-        for (i, v) in self.voxel_list.iter().enumerate() {
+        for (i, v) in self.voxels.list.iter().enumerate() {
             let c = centroid(v);
             out.cloud_m.push([c.x as f32, c.y as f32, c.z as f32]);
             out.labels.push(if v.robot {
@@ -441,4 +462,57 @@ pub enum DepthError {
     /// Frames out of order.
     #[error(transparent)]
     Order(#[from] OutOfOrder),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every reading whose point is in the crop lies in its pixel's interval, and most
+    /// outside are left out by it.
+    #[test]
+    fn the_crop_intervals_hold_every_point_in_the_crop() {
+        let pose = crate::CameraPose::look_at(Vector3::new(2.2, 0.0, 1.1), Vector3::new(0.2, 0.0, 0.5), Vector3::z())
+            .expect("pose");
+        let cam = Camera { intrinsics: crate::Intrinsics::KINECT_V1, pose };
+        let p = DepthParams::default();
+        let table = crop_depths(&cam, &p);
+        let k = cam.intrinsics;
+        let (rot, t) = (cam.pose.rotation.matrix(), cam.pose.position_m);
+        let (lo, hi) = (Vector3::from(p.crop_min_m), Vector3::from(p.crop_max_m));
+        let (mut inside, mut left_out, mut outside) = (0, 0, 0);
+        for idx in (0..table.len()).step_by(37) {
+            let (u, v) = (idx as u32 % k.width_px, idx as u32 / k.width_px);
+            for d in (1..8000u16).step_by(3) {
+                let z = d as f64 * 1e-3;
+                let pc =
+                    Vector3::new((u as f64 + 0.5 - k.cx_px) / k.fx_px * z, (v as f64 + 0.5 - k.cy_px) / k.fy_px * z, z);
+                let pr = rot * pc + t;
+                let in_crop = (0..3).all(|i| pr[i] >= lo[i] && pr[i] <= hi[i]);
+                let [near, far] = table[idx];
+                let in_interval = near <= d && d <= far;
+                if in_crop {
+                    inside += 1;
+                    assert!(in_interval, "pixel ({u}, {v}) at {d} mm: in the crop, outside [{near}, {far}]");
+                } else {
+                    outside += 1;
+                    left_out += usize::from(!in_interval);
+                }
+            }
+        }
+        assert!(inside > 10_000, "{inside} readings in the crop");
+        assert!(left_out as f64 > 0.999 * outside as f64, "{left_out} of {outside} outside readings left out");
+    }
+
+    #[test]
+    fn floor_is_libm_floor_on_scene_values() {
+        for x in [-3.0, -2.5, -1e-12, -0.0, 0.0, 1e-12, 0.999_999, 1.0, 2.5, 1_234.000_001, -1_234.000_001] {
+            assert_eq!(floor(x), x.floor() as i64, "{x}");
+        }
+        let mut x = -40.0;
+        while x < 40.0 {
+            assert_eq!(floor(x), x.floor() as i64, "{x}");
+            x += 0.013_7;
+        }
+    }
 }

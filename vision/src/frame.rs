@@ -154,7 +154,7 @@ impl DepthFrame {
     /// Refuse another size, or a frame with no reading at all.
     pub fn check(&self, what: &str, width_px: u32, height_px: u32) -> Result<(), FrameError> {
         check_size(what, (self.width_px, self.height_px), (width_px, height_px))?;
-        if self.valid() == 0 {
+        if !self.mm.iter().any(|&d| d != 0) {
             return Err(FrameError::NoReading { what: what.into(), pixels: self.mm.len() });
         }
         Ok(())

@@ -146,6 +146,12 @@ impl TablePipeline {
         })
     }
 
+    /// Classify a frame's pixels on `n` threads (1 or 2, [`BlobDetector::with_threads`]).
+    pub fn with_threads(mut self, n: usize) -> Self {
+        self.detector = self.detector.with_threads(n);
+        self
+    }
+
     /// The classes' names, by index.
     pub fn class_name(&self, class: usize) -> &str {
         self.params.classes.get(class).map_or("?", |c| c.name.as_str())

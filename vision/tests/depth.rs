@@ -192,3 +192,30 @@ fn bad_depth_frames_are_refused() {
     let bad = DepthParams { voxel_m: f64::NAN, ..DepthParams::default() };
     assert!(DepthPipeline::new(cam, bad).expect_err("NaN").contains("voxel_m = NaN"));
 }
+
+#[test]
+fn two_bands_of_rows_give_what_one_scan_gives() {
+    let cam = camera();
+    let (frame, _) = render_depth(&cam, &scene(BOX_AT, 1.5, 5));
+    for stride_px in [1, 3] {
+        let params = DepthParams { stride_px, ..DepthParams::default() };
+        let mut one = DepthPipeline::new(cam, params.clone()).expect("pipeline").with_threads(1);
+        let mut two = DepthPipeline::new(cam, params).expect("pipeline").with_threads(2);
+        let a = one.process(&frame, 1, &arm()).expect("frame").clone();
+        let b = two.process(&frame, 1, &arm()).expect("frame").clone();
+        assert_eq!((a.points, a.in_crop, a.robot), (b.points, b.in_crop, b.robot), "stride {stride_px}");
+        assert!(a.points > 100_000 / (stride_px * stride_px) as usize, "{} points", a.points);
+        assert_eq!(one.pixel_classes(), two.pixel_classes(), "stride {stride_px}");
+        assert_eq!(a.labels, b.labels, "stride {stride_px}");
+        assert_eq!(a.cloud_m.len(), b.cloud_m.len());
+        for (p, q) in a.cloud_m.iter().zip(&b.cloud_m) {
+            assert!((0..3).all(|i| (p[i] - q[i]).abs() < 1e-6), "voxel {p:?} against {q:?}");
+        }
+        assert_eq!(a.obstacles.len(), 3);
+        for (o, q) in a.obstacles.iter().zip(&b.obstacles) {
+            assert_eq!(o.id, q.id);
+            let d = (Vector3::from(o.position_m) - Vector3::from(q.position_m)).norm();
+            assert!(d < 1e-9, "obstacle {} moved {d} m", o.id);
+        }
+    }
+}

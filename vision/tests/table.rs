@@ -212,3 +212,27 @@ fn bad_frames_are_refused_with_the_reason() {
     input.points[0].pixel_px = Some([1.0, 2.0]);
     assert!(input.solve(None).expect_err("both").to_string().contains("exactly one"));
 }
+
+#[test]
+fn two_bands_of_rows_find_the_blobs_one_pass_finds() {
+    use vision::color::{BlobDetector, BlobParams, ColorClass};
+    // A rendered table, and a red disc drawn across the middle row, where the bands meet.
+    let cam = camera();
+    let mut img = render_table(&cam, &scene(discs(), 7));
+    for (u, v, p) in img.enumerate_pixels_mut() {
+        if (u as f64 - 320.0).hypot(v as f64 - 240.0) < 40.0 {
+            p.0 = RED;
+        }
+    }
+    let detect = |threads| {
+        let mut d = BlobDetector::new(ColorClass::defaults(), BlobParams::default()).expect("detector");
+        d = d.with_threads(threads);
+        let mut blobs = Vec::new();
+        d.detect(&img, None, &mut blobs);
+        blobs
+    };
+    let (one, two) = (detect(1), detect(2));
+    assert_eq!(one, two);
+    assert!(one.len() >= 5, "{one:?}");
+    assert!(one.iter().any(|b| b.bounds_px[1] < 240 && b.bounds_px[3] >= 240), "no blob spans the bands: {one:?}");
+}

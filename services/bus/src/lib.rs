@@ -32,7 +32,7 @@ pub use args::{
 pub use batch::{Batcher, WATCH_PERIOD};
 pub use foreign::{ForeignPub, ForeignSample, ForeignSub, ForeignToken};
 pub use params::{apply_change, latest, serve_params};
-pub use pubsub::{Drops, Handler, Pub, Sub};
+pub use pubsub::{Drops, Handler, Pub, SHM_MIN_BYTES, Sub};
 pub use raw::{RawPub, RawSample, RawSub};
 pub use session::{
     AliveWatch, Bus, FREE_PORT_TRIES, free_loopback_endpoint, is_address_in_use, open, open_on_free_port,

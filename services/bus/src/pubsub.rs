@@ -1,6 +1,7 @@
 //! Typed publishers and subscribers; bad messages are dropped and counted ([`Drops`]).
 
 use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -9,10 +10,19 @@ use tokio::sync::Notify;
 use zenoh::Wait;
 use zenoh::bytes::ZBytes;
 use zenoh::pubsub::{Publisher, PublisherPutBuilder};
+use zenoh::shm::{GarbageCollect, PosixShmProviderBackend, ShmProvider};
 
 use crate::copies;
 use crate::local::{Fanout, Inbox};
 use crate::{BusError, zerr};
+
+/// Messages of a shared-memory topic this long or longer go through shared memory: a JPEG
+/// frame (~24 kB) and a raw one (0.9 MB) do, a small message would not gain (Zenoh's own
+/// threshold for copying into shared memory is 3 kB).
+pub const SHM_MIN_BYTES: usize = 16 * 1024;
+
+/// Zenoh's shared-memory provider of a session.
+pub(crate) type Shm = Arc<ShmProvider<PosixShmProviderBackend>>;
 
 /// A typed publisher.
 pub struct Pub<M> {
@@ -20,6 +30,9 @@ pub struct Pub<M> {
     local: Option<Fanout>,
     /// The later copies of each message, when it sends more than one ([`crate::copies`]).
     repeater: Option<copies::Repeater>,
+    /// The session's shared memory, on a topic of large messages (`TopicInfo::shm`).
+    shm: Option<Shm>,
+    shm_puts: AtomicU64,
     _m: std::marker::PhantomData<fn(M)>,
 }
 
@@ -28,8 +41,38 @@ impl<M: Message> Pub<M> {
         publisher: Publisher<'static>,
         local: Option<Fanout>,
         repeater: Option<copies::Repeater>,
+        shm: Option<Shm>,
     ) -> Self {
-        Self { publisher, local, repeater, _m: std::marker::PhantomData }
+        Self { publisher, local, repeater, shm, shm_puts: AtomicU64::new(0), _m: std::marker::PhantomData }
+    }
+
+    /// `msg` encoded: straight into a shared-memory buffer when this publisher has one and
+    /// the message is large (subscribers of this host map it, no socket copies it; one on
+    /// another host gets it over the network as any message), on the heap otherwise — also
+    /// when the pool is full, after freeing the buffers every subscriber let go.
+    fn payload(&self, msg: &M) -> ZBytes {
+        if let Some(provider) = &self.shm {
+            let len = protocol::encoded_len(msg);
+            if len >= SHM_MIN_BYTES
+                && let Ok(mut buf) = provider.alloc(len).with_policy::<GarbageCollect>().wait()
+                && protocol::encode_into(msg, &mut buf) == Some(len)
+            {
+                self.shm_puts.fetch_add(1, Ordering::Relaxed);
+                return ZBytes::from(buf);
+            }
+        }
+        ZBytes::from(protocol::encode(msg))
+    }
+
+    /// Messages it wrote through shared memory so far.
+    pub fn shm_puts(&self) -> u64 {
+        self.shm_puts.load(Ordering::Relaxed)
+    }
+
+    /// Whether it writes large messages through shared memory (a topic of camera frames, in
+    /// a session with Zenoh's shared memory on).
+    pub fn has_shm(&self) -> bool {
+        self.shm.is_some()
     }
 
     /// To the loop's local subscribers, then to the watchers of this host (when on the local
@@ -40,10 +83,9 @@ impl<M: Message> Pub<M> {
         }
     }
 
-    /// Zenoh's put of `bytes`: the only copy, or the first (tagged; the repeater sends the
+    /// Zenoh's put of `payload`: the only copy, or the first (tagged; the repeater sends the
     /// others).
-    fn first_put(&self, bytes: Vec<u8>) -> PublisherPutBuilder<'_> {
-        let payload = ZBytes::from(bytes);
+    fn first_put(&self, payload: ZBytes) -> PublisherPutBuilder<'_> {
         match &self.repeater {
             Some(r) => {
                 r.send(payload.clone());
@@ -53,23 +95,34 @@ impl<M: Message> Pub<M> {
         }
     }
 
+    /// `msg` encoded, written by the local path when it has one.
+    fn encoded(&self, msg: &M) -> ZBytes {
+        if self.local.is_some() {
+            let bytes = protocol::encode(msg);
+            self.send_local(&bytes);
+            ZBytes::from(bytes)
+        } else {
+            self.payload(msg)
+        }
+    }
+
     /// Encode and publish.
     pub async fn put(&self, msg: &M) -> Result<(), BusError> {
-        self.put_raw(protocol::encode(msg)).await
+        let payload = self.encoded(msg);
+        self.first_put(payload).await.map_err(zerr)
     }
 
     /// Encode and publish, blocking the calling thread (no async runtime needed).
     pub fn put_blocking(&self, msg: &M) -> Result<(), BusError> {
-        let bytes = protocol::encode(msg);
-        self.send_local(&bytes);
-        self.first_put(bytes).wait().map_err(zerr)
+        let payload = self.encoded(msg);
+        self.first_put(payload).wait().map_err(zerr)
     }
 
     /// Publish encoded bytes (and raw bytes: tests of bad-message handling), by the local
     /// path too.
     pub async fn put_raw(&self, bytes: Vec<u8>) -> Result<(), BusError> {
         self.send_local(&bytes);
-        self.first_put(bytes).await.map_err(zerr)
+        self.first_put(ZBytes::from(bytes)).await.map_err(zerr)
     }
 
     /// Subscribers of this host it writes to by the local path now ([`crate::local`]).

@@ -150,7 +150,13 @@ impl Bus {
             }
             _ => None,
         };
-        Ok(Pub::new(publisher, local, repeater))
+        // A topic of large messages (camera frames) writes them into shared memory when this
+        // session has Zenoh's (`transport/shared_memory`, on unless configured off).
+        let shm = match protocol::of_key(topic.key()) {
+            Some(t) if t.shm => self.session.get_shm_provider().await,
+            _ => None,
+        };
+        Ok(Pub::new(publisher, local, repeater, shm))
     }
 
     /// A latest-value subscriber: a slow reader only ever sees the newest message, and never

@@ -108,6 +108,11 @@ pub struct PerceiveArgs {
     /// often (Hz of cell time; 0: never). What the pipeline found goes with every frame.
     #[arg(long, default_value_t = PerceiveConfig::DEFAULT.image_rate_hz)]
     pub image_rate_hz: f64,
+    /// How those frames are sent: `compressed` (JPEG colour, 16-bit PNG depth) or `raw`
+    /// (RGB8, 16-bit depth: no encoding; for a viewer or recorder on this host, through
+    /// shared memory).
+    #[arg(long, value_enum, default_value = "compressed")]
+    pub image_encoding: crate::params::ImageCoding,
 }
 
 impl PerceiveArgs {
@@ -182,6 +187,7 @@ impl PerceiveArgs {
         Ok(PerceiveConfig {
             obstacle_rate_hz: self.obstacle_rate_hz,
             image_rate_hz: self.image_rate_hz,
+            image_encoding: self.image_encoding,
             person,
             frames,
             calibration: self.calibration.clone(),

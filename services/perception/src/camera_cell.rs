@@ -316,10 +316,12 @@ impl CameraCell {
         &self.view
     }
 
-    /// The last frame used, as an image message (JPEG colour, 16-bit PNG depth).
-    pub fn image(&self) -> Option<Result<CameraImage, String>> {
-        let f = self.last_frame.as_ref()?;
-        Some(camera_view::image(f, self.last.stamp_ns, &self.view.camera))
+    /// The last frame used, as an image message, taken (asked once a frame): raw
+    /// (`raw`: RGB8, its pixels moved in, not copied; 16-bit depth) or compressed (JPEG
+    /// colour, 16-bit PNG depth).
+    pub fn take_image(&mut self, raw: bool) -> Option<Result<CameraImage, String>> {
+        let f = self.last_frame.take()?;
+        Some(camera_view::image(f, self.last.stamp_ns, &self.view.camera, raw))
     }
 
     /// Whether frames still come (a folder that ended or a device gone does not).

@@ -1,5 +1,6 @@
 //! What the obstacle camera shows the viewer and the recorder: its last frame as a
-//! [`CameraImage`] (JPEG for colour, 16-bit PNG for depth), and what the pipeline found in
+//! [`CameraImage`] (JPEG for colour, 16-bit PNG for depth; raw RGB8 and 16-bit depth with
+//! `--image-encoding raw`), and what the pipeline found in
 //! it as [`CameraDetections`] (blobs with their class and id; the voxel cloud labelled
 //! robot, noise or obstacle id), with the frames used and dropped.
 
@@ -56,15 +57,25 @@ pub(crate) fn empty(camera: &str) -> CameraDetections {
     }
 }
 
-/// A frame as an image message (an encoding failure is reported by the caller).
-pub(crate) fn image(frame: &Frame, stamp_ns: u64, camera: &str) -> Result<CameraImage, String> {
+/// A frame as an image message: raw (RGB8, the pixels moved in; 16-bit depth, little
+/// endian) or compressed (JPEG q85 colour, 16-bit PNG depth); an encoding failure is
+/// reported by the caller.
+pub(crate) fn image(frame: Frame, stamp_ns: u64, camera: &str, raw: bool) -> Result<CameraImage, String> {
     match frame {
+        Frame::Color(img) if raw => {
+            let size = [img.width(), img.height()];
+            Ok(CameraImage::new(stamp_ns, camera, ImageEncoding::Rgb8, size, img.into_raw()))
+        }
         Frame::Color(img) => {
-            let data = vision::frame::encode_jpeg(img, JPEG_QUALITY).map_err(|e| e.to_string())?;
+            let data = vision::frame::encode_jpeg(&img, JPEG_QUALITY).map_err(|e| e.to_string())?;
             Ok(CameraImage::new(stamp_ns, camera, ImageEncoding::Jpeg, [img.width(), img.height()], data))
         }
+        Frame::Depth(d) if raw => {
+            let data = d.mm.iter().flat_map(|v| v.to_le_bytes()).collect();
+            Ok(CameraImage::new(stamp_ns, camera, ImageEncoding::Mono16, [d.width_px, d.height_px], data))
+        }
         Frame::Depth(d) => {
-            let data = vision::frame::encode_depth(d).map_err(|e| e.to_string())?;
+            let data = vision::frame::encode_depth(&d).map_err(|e| e.to_string())?;
             Ok(CameraImage::new(stamp_ns, camera, ImageEncoding::Png, [d.width_px, d.height_px], data))
         }
     }

@@ -15,7 +15,10 @@
 //! 4. the obstacles, with the skeleton: at most every `min_gap_ns` of cell time (0: every
 //!    state), and at once after a new frame (waiting for the next slot would add up to a
 //!    period of latency);
-//! 5. every arm's task target, at every state.
+//! 5. every arm's task target, at every state;
+//! 6. the frame as an image, when one is due ([`Outputs::image_due`]): made by the caller
+//!    with [`PerceptionCore::take_image`] after it sent the rest, so that encoding it (a
+//!    JPEG takes milliseconds) never holds the obstacles back.
 
 use protocol::{ArmState, CameraDetections, CameraImage, ObstacleSet, Skeleton, TaskTargetMsg};
 
@@ -52,8 +55,9 @@ pub struct Outputs {
     pub obstacles: Option<ObstacleSet>,
     /// What the camera found in a new frame.
     pub detections: Option<CameraDetections>,
-    /// That frame, at most every `image_gap_ns` (or why it could not be encoded).
-    pub image: Option<Result<CameraImage, String>>,
+    /// Whether that frame is due as an image (at most every `image_gap_ns`):
+    /// [`PerceptionCore::take_image`] makes it.
+    pub image_due: bool,
     /// Every arm's task target.
     pub targets: Vec<TaskTargetMsg>,
     /// Frames dropped since the last report.
@@ -67,7 +71,7 @@ impl Outputs {
         self.skeleton = None;
         self.obstacles = None;
         self.detections = None;
-        self.image = None;
+        self.image_due = false;
         self.targets.clear();
         self.dropped = None;
         self.ended = None;
@@ -86,6 +90,8 @@ pub struct PerceptionCore {
     scene: Scene,
     /// Shortest gap between camera frames sent as images (ns; `None`: never).
     image_gap_ns: Option<u64>,
+    /// Images raw (RGB8, 16-bit depth) rather than compressed (JPEG, PNG).
+    raw_images: bool,
     last_obstacles_ns: Option<u64>,
     last_image_ns: Option<u64>,
     /// Camera frames (used and dropped) reported so far.
@@ -101,12 +107,28 @@ impl PerceptionCore {
         Self {
             scene,
             image_gap_ns,
+            raw_images: false,
             last_obstacles_ns: None,
             last_image_ns: None,
             frames_reported: 0,
             drops_reported: 0,
             ended_reported: false,
         }
+    }
+
+    /// Images raw (`true`: RGB8 with the frame's pixels moved in, 16-bit depth; for viewers
+    /// and recorders of this host, through shared memory) or compressed (JPEG, 16-bit PNG:
+    /// the default, 24 kB a colour frame for thin links and small recordings).
+    pub fn with_raw_images(mut self, raw: bool) -> Self {
+        self.raw_images = raw;
+        self
+    }
+
+    /// The frame due as an image ([`Outputs::image_due`]), made now (taken: once a frame);
+    /// `Err` says why it could not be encoded.
+    pub fn take_image(&mut self) -> Option<Result<CameraImage, String>> {
+        let raw = self.raw_images;
+        self.scene.camera()?.take_image(raw)
     }
 
     /// The scene (to set a live person or a camera's frames up, to read its counts).
@@ -160,15 +182,12 @@ impl PerceptionCore {
         if frames + dropped > self.frames_reported {
             self.frames_reported = frames + dropped;
             let stamp_ns = cam.detections().stamp_ns;
-            let image = match self.image_gap_ns {
-                Some(gap_ns) if gap_passed(self.last_image_ns, stamp_ns, gap_ns) => cam.image(),
-                _ => None,
-            };
-            if image.is_some() {
+            let due = self.image_gap_ns.is_some_and(|gap_ns| gap_passed(self.last_image_ns, stamp_ns, gap_ns));
+            if due {
                 self.last_image_ns = Some(stamp_ns);
             }
             out.detections = Some(cam.detections().clone());
-            out.image = image;
+            out.image_due = due;
         }
         if dropped > self.drops_reported {
             self.drops_reported = dropped;

@@ -48,11 +48,6 @@ impl PerceiveOut {
         if let Some(d) = &o.detections {
             result = result.and(self.detections_pub.put_blocking(d));
         }
-        match &o.image {
-            Some(Ok(img)) => result = result.and(self.image_pub.put_blocking(img)),
-            Some(Err(e)) => tracing::warn!("cannot encode the camera frame: {e}"),
-            None => {}
-        }
         if let Some(FrameDrops { dropped, frames, why }) = &o.dropped {
             self.frame_drops.warn(|n| tracing::warn!(dropped, frames, suppressed = n, "camera frame dropped: {why}"));
         }
@@ -67,6 +62,14 @@ impl PerceiveOut {
         for ((p, b), target) in self.target_pubs.iter().zip(&self.target_batches).zip(self.outputs.targets.drain(..)) {
             result = result.and(p.put_blocking(&target));
             b.push(target);
+        }
+        // The image last: encoding it (milliseconds for a JPEG) holds nothing above back.
+        if self.outputs.image_due {
+            match self.core.take_image() {
+                Some(Ok(img)) => result = result.and(self.image_pub.put_blocking(&img)),
+                Some(Err(e)) => tracing::warn!("cannot encode the camera frame: {e}"),
+                None => {}
+            }
         }
         self.warn_if_failed(result);
     }

@@ -128,6 +128,18 @@ pub enum FramesFrom {
     },
 }
 
+/// How perception sends the camera's frames (`--image-encoding`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ImageCoding {
+    /// JPEG colour (q85, ~24 kB a 640 × 480 frame), 16-bit PNG depth: for links to other
+    /// hosts and small recordings; encoding costs perception a few ms a frame.
+    Compressed,
+    /// RGB8 colour (0.9 MB a frame, its pixels moved into the message: no encoding, no
+    /// copy) and 16-bit depth: for a viewer and a recorder on this host, which map it from
+    /// Zenoh's shared memory; across hosts 4.6 MB/s at 5 Hz, and recordings grow as much.
+    Raw,
+}
+
 /// What the perception service runs with besides its scenario, each default written once
 /// here ([`PerceiveConfig::DEFAULT`]); `veer perceive`'s flags map onto it
 /// ([`crate::PerceiveArgs::config`]).
@@ -139,6 +151,8 @@ pub struct PerceiveConfig {
     /// The obstacle camera's frames published (for the viewer and recordings) at most this
     /// often (Hz of cell time; 0: never). Default 5.
     pub image_rate_hz: f64,
+    /// How those frames are sent. Default compressed.
+    pub image_encoding: ImageCoding,
     /// Where the person comes from. Default the scenario.
     pub person: PersonSource,
     /// Where the obstacle camera's frames come from. Default the scenario.
@@ -153,6 +167,7 @@ impl PerceiveConfig {
     pub const DEFAULT: Self = Self {
         obstacle_rate_hz: PerceiveParams::DEFAULT.obstacle_rate_hz,
         image_rate_hz: 5.0,
+        image_encoding: ImageCoding::Compressed,
         person: PersonSource::Scenario,
         frames: FramesFrom::Scenario,
         calibration: None,

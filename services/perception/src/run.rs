@@ -53,7 +53,8 @@ pub async fn run(common: ServiceArgs, config: PerceiveConfig, bus: Bus, stop: St
     }
     let image_gap_ns = (config.image_rate_hz > 0.0).then(|| (1e9 / config.image_rate_hz) as u64);
     let out = Arc::new(Mutex::new(PerceiveOut {
-        core: PerceptionCore::new(scene, image_gap_ns),
+        core: PerceptionCore::new(scene, image_gap_ns)
+            .with_raw_images(config.image_encoding == crate::params::ImageCoding::Raw),
         outputs: Outputs::default(),
         obstacles_pub,
         skeleton_pub,

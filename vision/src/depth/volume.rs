@@ -21,7 +21,7 @@ impl DepthPipeline {
             .map(|members| {
                 let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
                 for &i in members {
-                    let c = self.voxel_list[i].sum / self.voxel_list[i].n as f64;
+                    let c = self.voxels.list[i].sum / self.voxels.list[i].n as f64;
                     let far = c + (c - eye).normalize() * p.hidden_depth_m;
                     lo = lo.inf(&c).inf(&far);
                     hi = hi.sup(&c).sup(&far);
