@@ -166,6 +166,7 @@ impl Scan<'_> {
         voxels.clear();
         let k = &self.k;
         let (mut points, mut in_crop, mut robot_n) = (0, 0, 0);
+        let mut last_hit = usize::MAX;
         let first = (rows.start * k.width_px) as usize;
         for v in rows.step_by(self.stride as usize) {
             let yc = (v as f64 + 0.5 - k.cy_px) / k.fy_px;
@@ -191,17 +192,26 @@ impl Scan<'_> {
                 }
                 in_crop += 1;
                 let inside = |(bl, bh): &(Vector3<f64>, Vector3<f64>)| (0..3).all(|i| pr[i] >= bl[i] && pr[i] <= bh[i]);
-                // Capsules in groups of consecutive links (an arm's chain), each group's box
-                // tried first: most points are near no arm.
+                let near = |j: usize| {
+                    let c = &self.robot[j];
+                    inside(&self.bounds[j]) && c.segment_distance(&pr) <= c.radius_m + self.margin_m
+                };
+                // The capsule that held the last robot point first (neighbouring pixels see
+                // the same link), then the capsules in groups of consecutive links (an arm's
+                // chain), each group's box tried first: most points are near no arm. The
+                // order does not change the answer.
                 let is_robot = self.self_filter
-                    && self.groups.iter().enumerate().any(|(g, group_box)| {
-                        let links = g * GROUP..((g + 1) * GROUP).min(self.robot.len());
-                        inside(group_box)
-                            && self.robot[links.clone()]
-                                .iter()
-                                .zip(&self.bounds[links])
-                                .any(|(c, b)| inside(b) && c.segment_distance(&pr) <= c.radius_m + self.margin_m)
-                    });
+                    && ((last_hit < self.robot.len() && near(last_hit))
+                        || self.groups.iter().enumerate().any(|(g, group_box)| {
+                            inside(group_box)
+                                && (g * GROUP..((g + 1) * GROUP).min(self.robot.len())).any(|j| {
+                                    let hit = near(j);
+                                    if hit {
+                                        last_hit = j;
+                                    }
+                                    hit
+                                })
+                        }));
                 classes[idx - first] = if is_robot { PixelClass::Robot } else { PixelClass::Kept };
                 robot_n += usize::from(is_robot);
                 voxels.add(key(cell(&pr, self.voxel_m)) ^ u64::from(is_robot) << 63, &pr, is_robot);
