@@ -45,10 +45,15 @@ async fn exchange(cell: &str, zenoh_cfg: Vec<String>, size: (u32, u32)) -> (Vec<
             std::thread::sleep(std::time::Duration::from_millis(20));
             !decoded.lock().unwrap().is_empty()
         });
+        // Each frame until it is decoded: the image topic drops on congestion (a busy
+        // machine may lose a 0.9 MB frame sent right after another), as a viewer would.
         for f in &sent[1..] {
-            publisher.put_blocking(f).unwrap();
+            wait("every frame decoded", || {
+                publisher.put_blocking(f).unwrap();
+                std::thread::sleep(std::time::Duration::from_millis(20));
+                decoded.lock().unwrap().last() == Some(f)
+            });
         }
-        wait("every frame decoded", || decoded.lock().unwrap().last() == sent.last());
     });
     assert_eq!(sub.drops().count, 0, "no frame refused");
     let got = decoded.lock().unwrap().clone();
