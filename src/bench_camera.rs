@@ -78,9 +78,8 @@ fn make_frames(
             }
             perception::Frame::Depth(d) => {
                 kind = "raw 16-bit depth";
-                let data = d.mm.iter().flat_map(|v| v.to_le_bytes()).collect();
                 let size = [d.width_px, d.height_px];
-                protocol::CameraImage::new(stamp_ns, "bench", protocol::ImageEncoding::Mono16, size, data)
+                protocol::CameraImage::new(stamp_ns, "bench", protocol::ImageEncoding::Mono16, size, d.to_le_bytes())
             }
         };
         let w = match &mut recording {

@@ -164,19 +164,32 @@ fn five_percent_loss_on_the_controllers_link_holds_the_arm_over_tcp_and_datagram
     // Then over datagrams, two copies from the simulator and the controller: nothing waits
     // for a resend, and a period is missed only when both copies of its state or both of
     // its command are lost (about 1 in 200 at 5 %), or when a command comes a period late.
-    // A run in which the simulator itself stepped more than 2 periods late measured a stall
-    // of this machine (2 cores shared with the router and every service), not the link: it
-    // is run again, at most 4 times in all, and the last one counts. (The runs the machine
-    // left alone were at most 2 periods late; with 4 or 5, 91–92 % were answered.)
-    let mut d = loss_run(&mut lan, "lossudp1", &udp, &tcp, "2", &dir.join("datagrams1"));
-    print("datagrams, 2 copies", &d);
+    // A run that misses the mark while this machine stalled (2 cores shared with the router
+    // and every service) measured the machine, not the link: the simulator itself stepped
+    // more than 2 periods late, or the VM's host took ≥ 5 % of the CPU time (steal, as in
+    // `hosts::real_time…`). It is run again, at most 4 times in all, and the last one
+    // counts; a run that makes the mark counts however the machine did. (The runs the
+    // machine left alone were at most 2 periods late; with 4 or 5, 91–92 % were answered;
+    // one 1 period late at 94.6 %, with 4 holds, came after one at 97 % 3 periods late.)
+    let datagrams = |lan: &mut Lan, run: u32| {
+        let stolen = common::Steal::start();
+        let d = loss_run(lan, &format!("lossudp{run}"), &udp, &tcp, "2", &dir.join(format!("datagrams{run}")));
+        let stolen = stolen.share();
+        print("datagrams, 2 copies", &d);
+        eprintln!("the VM's host took {:.0} % of the CPU time", 100.0 * stolen);
+        (d, stolen)
+    };
+    let (mut d, mut stolen) = datagrams(&mut lan, 1);
     for again in 2..=4 {
-        if d.late <= 2 {
+        if share(&d) >= 0.95 || (d.late <= 2 && stolen < 0.05) {
             break;
         }
-        eprintln!("the simulator was {} periods late: the machine stalled; once more", d.late);
-        d = loss_run(&mut lan, &format!("lossudp{again}"), &udp, &tcp, "2", &dir.join(format!("datagrams{again}")));
-        print("datagrams, 2 copies", &d);
+        eprintln!(
+            "the simulator was {} periods late, the host took {:.0} %: the machine stalled; once more",
+            d.late,
+            100.0 * stolen
+        );
+        (d, stolen) = datagrams(&mut lan, again);
     }
     assert!(d.lost > 50 && d.answered.1 > 2000, "the loss rule dropped {} packets; {}", d.lost, d.log);
     assert!(

@@ -188,7 +188,7 @@ impl BlobDetector {
             class_of: Vec::new(),
             tiles: Vec::new(),
             tiles_b: Vec::new(),
-            threads: std::thread::available_parallelism().map_or(1, |n| n.get().min(2)),
+            threads: crate::bands::default_threads(),
             group: Vec::new(),
             regions: Vec::new(),
             acc: Vec::new(),
@@ -228,12 +228,7 @@ impl BlobDetector {
             self.tiles_b.clear();
             self.tiles_b.resize(self.tiles.len(), false);
             let (tiles_a, tiles_b) = (&mut self.tiles, &mut self.tiles_b);
-            std::thread::scope(|threads| {
-                let other = threads.spawn(|| pass.rows(raw_b, split, class_b, tiles_b));
-                pass.rows(raw_a, 0, class_a, tiles_a);
-                // A panic of the other band is this one's (the pass cannot fail).
-                other.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
-            });
+            crate::bands::both(|| pass.rows(raw_a, 0, class_a, tiles_a), || pass.rows(raw_b, split, class_b, tiles_b));
             for (t, b) in self.tiles.iter_mut().zip(&self.tiles_b) {
                 *t |= *b;
             }

@@ -266,7 +266,7 @@ impl DepthPipeline {
             pixel_class: Vec::new(),
             voxels: Voxels::default(),
             band: Voxels::default(),
-            threads: std::thread::available_parallelism().map_or(1, |n| n.get().min(2)),
+            threads: crate::bands::default_threads(),
             crop_mm,
             grid: KeyMap::default(),
             cluster_of: Vec::new(),
@@ -337,13 +337,9 @@ impl DepthPipeline {
         let (classes_a, classes_b) = self.pixel_class.split_at_mut((split * k.width_px) as usize);
         let (a, b) = (&mut self.voxels, &mut self.band);
         let counts = if split < rows {
-            std::thread::scope(|threads| {
-                let other = threads.spawn(|| scan.band(split..rows, classes_b, b));
-                let mine = scan.band(0..split, classes_a, a);
-                // A panic of the other band is this one's (the scan cannot fail).
-                let theirs = other.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
-                [mine[0] + theirs[0], mine[1] + theirs[1], mine[2] + theirs[2]]
-            })
+            let (mine, theirs) =
+                crate::bands::both(|| scan.band(0..split, classes_a, a), || scan.band(split..rows, classes_b, b));
+            [mine[0] + theirs[0], mine[1] + theirs[1], mine[2] + theirs[2]]
         } else {
             scan.band(0..rows, classes_a, a)
         };

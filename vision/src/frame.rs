@@ -80,6 +80,18 @@ pub enum FrameError {
         /// Height.
         h: u32,
     },
+    /// Raw 16-bit readings of the wrong length.
+    #[error("raw 16-bit depth frame: {got} bytes for a {w} × {h} frame ({want} bytes, 2 a value)")]
+    Bytes {
+        /// Bytes given.
+        got: usize,
+        /// Bytes of the size.
+        want: usize,
+        /// Width.
+        w: u32,
+        /// Height.
+        h: u32,
+    },
     /// A header that promises more pixels than the bytes can hold (a decoder would allocate
     /// for them before it finds out).
     #[error(
@@ -144,6 +156,22 @@ impl DepthFrame {
             return Err(FrameError::Length { what: "depth frame".into(), got: mm.len(), w: width_px, h: height_px });
         }
         Ok(Self { width_px, height_px, mm })
+    }
+
+    /// A frame from raw 16-bit readings, little endian (a `mono16` image's bytes); the
+    /// length must be `2 × width × height` bytes.
+    pub fn from_le_bytes(width_px: u32, height_px: u32, bytes: &[u8]) -> Result<Self, FrameError> {
+        let want = 2 * width_px as usize * height_px as usize;
+        if bytes.len() != want {
+            return Err(FrameError::Bytes { got: bytes.len(), want, w: width_px, h: height_px });
+        }
+        let mm = bytes.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
+        Ok(Self { width_px, height_px, mm })
+    }
+
+    /// The readings as raw 16-bit values, little endian (a `mono16` image's bytes).
+    pub fn to_le_bytes(&self) -> Vec<u8> {
+        self.mm.iter().flat_map(|v| v.to_le_bytes()).collect()
     }
 
     /// Pixels with a reading.
@@ -286,6 +314,19 @@ mod tests {
         // also when rounding puts it a hair below.
         let ros = DepthFrame::from_points([[-0.5 - 1e-9, -0.25, 1.0]], &k, 0.0);
         assert_eq!(ros.mm[4 + 1], 1000);
+    }
+
+    #[test]
+    fn raw_depth_bytes_round_trip_and_a_wrong_length_is_named() {
+        let f = DepthFrame::new(3, 2, vec![0, 1, 255, 256, 4000, 65535]).expect("frame");
+        let bytes = f.to_le_bytes();
+        assert_eq!(bytes[..6], [0, 0, 1, 0, 255, 0]);
+        let back = DepthFrame::from_le_bytes(3, 2, &bytes).expect("back");
+        assert_eq!(back.mm, f.mm);
+        for cut in [11, 13, 10] {
+            let e = DepthFrame::from_le_bytes(3, 2, &vec![0; cut]).expect_err("wrong length").to_string();
+            assert!(e.contains(&format!("{cut} bytes for a 3 × 2 frame (12 bytes")), "{e}");
+        }
     }
 
     #[test]

@@ -22,6 +22,7 @@
 //! `v` down, the centre of the top-left pixel at (0.5, 0.5). The camera frame is OpenCV's:
 //! x right, y down, z forward.
 
+mod bands;
 pub mod calibration;
 pub mod camera;
 pub mod color;

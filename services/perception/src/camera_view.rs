@@ -71,8 +71,7 @@ pub(crate) fn image(frame: Frame, stamp_ns: u64, camera: &str, raw: bool) -> Res
             Ok(CameraImage::new(stamp_ns, camera, ImageEncoding::Jpeg, [img.width(), img.height()], data))
         }
         Frame::Depth(d) if raw => {
-            let data = d.mm.iter().flat_map(|v| v.to_le_bytes()).collect();
-            Ok(CameraImage::new(stamp_ns, camera, ImageEncoding::Mono16, [d.width_px, d.height_px], data))
+            Ok(CameraImage::new(stamp_ns, camera, ImageEncoding::Mono16, [d.width_px, d.height_px], d.to_le_bytes()))
         }
         Frame::Depth(d) => {
             let data = vision::frame::encode_depth(&d).map_err(|e| e.to_string())?;

@@ -118,17 +118,30 @@ pub fn of_image(what: &str, img: &CameraImage, kind: FrameKind) -> Result<Frame,
         (ImageEncoding::Png, FrameKind::Depth) => {
             vision::frame::decode_depth(what, &img.data).map(Frame::Depth).map_err(|e| e.to_string())
         }
-        (ImageEncoding::Rgb8, FrameKind::Color) => RgbImage::from_raw(size.0, size.1, img.data.clone())
-            .map(Frame::Color)
-            .ok_or_else(|| format!("{what}: {} bytes for a {} × {} rgb8 image", img.data.len(), size.0, size.1)),
+        (ImageEncoding::Rgb8, FrameKind::Color) => rgb8(what, size, img.data.clone()),
         (ImageEncoding::Mono16, FrameKind::Depth) => {
-            let mm = img.data.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
-            DepthFrame::new(size.0, size.1, mm).map(Frame::Depth).map_err(|e| format!("{what}: {e}"))
+            DepthFrame::from_le_bytes(size.0, size.1, &img.data).map(Frame::Depth).map_err(|e| format!("{what}: {e}"))
         }
         (e, k) => {
             Err(format!("{what}: a {e:?} image is no {} frame", if k == FrameKind::Color { "colour" } else { "depth" }))
         }
     }
+}
+
+/// [`of_image`] of an image given away: raw RGB8 pixels are moved into the frame, not
+/// copied.
+pub fn of_owned_image(what: &str, img: CameraImage, kind: FrameKind) -> Result<Frame, String> {
+    match (img.encoding, kind) {
+        (ImageEncoding::Rgb8, FrameKind::Color) => rgb8(what, (img.width_px, img.height_px), img.data),
+        _ => of_image(what, &img, kind),
+    }
+}
+
+fn rgb8(what: &str, (w, h): (u32, u32), data: Vec<u8>) -> Result<Frame, String> {
+    let len = data.len();
+    RgbImage::from_raw(w, h, data)
+        .map(Frame::Color)
+        .ok_or_else(|| format!("{what}: {len} bytes for a {w} × {h} rgb8 image"))
 }
 
 /// The camera frames of an MCAP recording, in stamp order.
@@ -218,7 +231,7 @@ impl RecordedFrames {
             self.next += 1;
         }
         match due {
-            Some(i) => Due::Frame(self.frames[i].0 + offset, &self.frames[i].1),
+            Some(i) => Due::Frame(self.frames[i].0 + offset, &mut self.frames[i].1),
             None => Due::Nothing,
         }
     }
@@ -230,11 +243,22 @@ impl FrameSource for RecordedFrames {
     fn poll(&mut self, s: &Sight<'_>) -> Polled {
         let mut out = Polled::default();
         let frames = self.len();
+        let looping = self.looping;
         match self.take(s.t_s) {
-            Due::Frame(at_s, img) => match of_image(&format!("frame of {at_s:.3} s"), img, s.kind) {
-                Ok(frame) => out.frame = Some((frame, ns_of_s(at_s))),
-                Err(e) => out.lost.push(e),
-            },
+            Due::Frame(at_s, img) => {
+                let what = format!("frame of {at_s:.3} s");
+                // A recording played once shows each frame once: its pixels are given away.
+                let frame = if looping {
+                    of_image(&what, img, s.kind)
+                } else {
+                    let empty = CameraImage::new(img.stamp_ns, "", img.encoding, [0, 0], Vec::new());
+                    of_owned_image(&what, std::mem::replace(img, empty), s.kind)
+                };
+                match frame {
+                    Ok(frame) => out.frame = Some((frame, ns_of_s(at_s))),
+                    Err(e) => out.lost.push(e),
+                }
+            }
             Due::Nothing => {}
             Due::Ended => out.ended = Some(format!("the last of the recording's {frames} frames was shown")),
         }
@@ -245,8 +269,9 @@ impl FrameSource for RecordedFrames {
 /// What a recording has for a time.
 #[derive(Debug)]
 pub enum Due<'a> {
-    /// A frame, at its time (s).
-    Frame(f64, &'a CameraImage),
+    /// A frame, at its time (s) (the recording's own: a recording played once may have it
+    /// given away).
+    Frame(f64, &'a mut CameraImage),
     /// Nothing new yet.
     Nothing,
     /// No frame any more.
