@@ -6,11 +6,12 @@
 //! homography and weighted by its area there, so perspective does not bias the centre).
 
 use image::{GrayImage, Luma, RgbImage};
-use imageproc::distance_transform::Norm;
 use imageproc::region_labelling::{Connectivity, connected_components};
 use serde::{Deserialize, Serialize};
 
 use crate::homography::Homography;
+
+mod morphology;
 
 /// One class of obstacles by colour. Hue in degrees (a range with `lo > hi` wraps through
 /// 0°, as red does: `[340, 20]`), saturation and value in [0, 1].
@@ -162,11 +163,14 @@ pub struct BlobDetector {
     tiles: Vec<bool>,
     /// The tiles the second band of rows marked.
     tiles_b: Vec<bool>,
-    /// Bands of rows classified at once (2 on a machine of two cores or more).
+    /// Bands of rows classified at once (default 1: since the pre-test runs on vector lanes
+    /// a 640 × 480 frame's pass is shorter than handing half of it to a thread and back;
+    /// BENCHMARKS.md, "Frame-to-command latency").
     threads: usize,
     group: Vec<u32>,
     regions: Vec<[u32; 4]>,
     acc: Vec<Acc>,
+    morphology: morphology::Morphology,
     min_s: f64,
     min_v: f64,
 }
@@ -188,17 +192,18 @@ impl BlobDetector {
             class_of: Vec::new(),
             tiles: Vec::new(),
             tiles_b: Vec::new(),
-            threads: crate::bands::default_threads(),
+            threads: 1,
             group: Vec::new(),
             regions: Vec::new(),
             acc: Vec::new(),
+            morphology: morphology::Morphology::default(),
             min_s,
             min_v,
         })
     }
 
-    /// Classify a frame's pixels on `n` threads (1 or 2; by default 2 where the machine has
-    /// two cores), each a band of rows: the same blobs either way.
+    /// Classify a frame's pixels on `n` threads (1 or 2; default 1), each a band of rows:
+    /// the same blobs either way.
     pub fn with_threads(mut self, n: usize) -> Self {
         self.threads = n.clamp(1, 2);
         self
@@ -275,8 +280,9 @@ impl BlobDetector {
                 Luma([if mine { 255 } else { 0 }])
             });
             if k > 0 {
-                imageproc::morphology::open_mut(&mut mask, Norm::LInf, k as u8);
-                imageproc::morphology::close_mut(&mut mask, Norm::LInf, k as u8);
+                let (mw, mh, k) = (cw as usize, ch as usize, k as usize);
+                self.morphology.open(&mut mask, mw, mh, k);
+                self.morphology.close(&mut mask, mw, mh, k);
             }
             let labels = connected_components(&mask, Connectivity::Eight, Luma([0u8]));
             self.acc.clear();
@@ -338,18 +344,44 @@ impl Classify<'_> {
         let s_num = (self.min_s * 1024.0).floor() as u32;
         let v_min = (self.min_v * 255.0).floor() as u32;
         let (w, tw, nt) = (self.w, self.tw, self.nt);
-        for (i, p) in raw.chunks_exact(3).enumerate() {
+        let maybe = |p: &[u8]| {
             let (r, g, b) = (p[0] as u32, p[1] as u32, p[2] as u32);
-            let max = r.max(g).max(b);
-            let min = r.min(g).min(b);
-            if max < v_min || (max - min) * 1024 < s_num * max || max == min {
+            let (max, min) = (r.max(g).max(b), r.min(g).min(b));
+            (max >= v_min) & ((max - min) * 1024 >= s_num * max) & (max != min)
+        };
+        // The pre-test over a block of pixels first, on 16-bit lanes without branches (it
+        // vectorizes; 64 for 1024 is as conservative): most blocks of a frame hold no pixel
+        // of any class.
+        const BLOCK: usize = 16;
+        let (s_64, v_min_16) = ((self.min_s * 64.0).floor() as u16, v_min.min(255) as u16);
+        let block_maybe = |c: &[u8; 3 * BLOCK]| {
+            let mut any = false;
+            for p in c.chunks_exact(3) {
+                let (r, g, b) = (u16::from(p[0]), u16::from(p[1]), u16::from(p[2]));
+                let (max, min) = (r.max(g).max(b), r.min(g).min(b));
+                any |= (max >= v_min_16) & ((max - min) * 64 >= s_64 * max) & (max != min);
+            }
+            any
+        };
+        for (bi, block) in raw.chunks(3 * BLOCK).enumerate() {
+            let pass = match <&[u8; 3 * BLOCK]>::try_from(block) {
+                Ok(full) => block_maybe(full),
+                Err(_) => block.chunks_exact(3).any(maybe),
+            };
+            if !pass {
                 continue;
             }
-            let (hh, s, vv) = hsv([p[0], p[1], p[2]]);
-            if let Some(c) = self.classes.iter().position(|class| class.contains(hh, s, vv)) {
-                class_of[i] = c as u8 + 1;
-                let (u, v) = (i as u32 % w, v0 + i as u32 / w);
-                tiles[c * nt + ((v / TILE) * tw + u / TILE) as usize] = true;
+            for (j, p) in block.chunks_exact(3).enumerate() {
+                if !maybe(p) {
+                    continue;
+                }
+                let (hh, s, vv) = hsv([p[0], p[1], p[2]]);
+                if let Some(c) = self.classes.iter().position(|class| class.contains(hh, s, vv)) {
+                    let i = bi * BLOCK + j;
+                    class_of[i] = c as u8 + 1;
+                    let (u, v) = (i as u32 % w, v0 + i as u32 / w);
+                    tiles[c * nt + ((v / TILE) * tw + u / TILE) as usize] = true;
+                }
             }
         }
     }

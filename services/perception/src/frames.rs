@@ -18,6 +18,7 @@ use image::RgbImage;
 use protocol::{CameraImage, ImageEncoding, foxglove};
 use vision::DepthFrame;
 
+use crate::ahead::Ahead;
 pub use crate::frame_source::{Frame, FrameKind};
 use crate::frame_source::{FrameSource, Polled, Sight};
 use protocol::ns_of_s;
@@ -29,6 +30,8 @@ pub struct FolderFrames {
     files: Vec<PathBuf>,
     fps: f64,
     looping: bool,
+    /// The next frame, decoded while its time comes.
+    ahead: Ahead,
 }
 
 impl FolderFrames {
@@ -50,7 +53,7 @@ impl FolderFrames {
         if files.is_empty() {
             return Err(format!("--frames {}: no .png, .jpg or .jpeg files", dir.display()));
         }
-        Ok(Self { dir: dir.to_path_buf(), files, fps, looping })
+        Ok(Self { dir: dir.to_path_buf(), files, fps, looping, ahead: Ahead::default() })
     }
 
     /// Frames in the folder.
@@ -76,13 +79,21 @@ impl FolderFrames {
 
     /// Read and decode frame `index` as `kind`; the error names the file.
     pub fn read(&self, index: usize, kind: FrameKind) -> Result<Frame, String> {
-        let path = &self.files[index % self.files.len()];
-        let name = path.strip_prefix(&self.dir).unwrap_or(path).display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| format!("{name}: {e}"))?;
-        match kind {
-            FrameKind::Color => vision::frame::decode_color(&name, &bytes).map(Frame::Color).map_err(|e| e.to_string()),
-            FrameKind::Depth => vision::frame::decode_depth(&name, &bytes).map(Frame::Depth).map_err(|e| e.to_string()),
-        }
+        self.job(index, kind)()
+    }
+
+    /// Reading and decoding frame `index` as `kind`, to be done anywhere.
+    fn job(&self, index: usize, kind: FrameKind) -> crate::ahead::Job {
+        let path = self.files[index % self.files.len()].clone();
+        let name = path.strip_prefix(&self.dir).unwrap_or(&path).display().to_string();
+        Box::new(move || {
+            let bytes = std::fs::read(&path).map_err(|e| format!("{name}: {e}"))?;
+            match kind {
+                FrameKind::Color => vision::frame::decode_color(&name, &bytes).map(Frame::Color),
+                FrameKind::Depth => vision::frame::decode_depth(&name, &bytes).map(Frame::Depth),
+            }
+            .map_err(|e| e.to_string())
+        })
     }
 }
 
@@ -94,10 +105,19 @@ impl FrameSource for FolderFrames {
             return out;
         }
         match self.index_at(s.t_s) {
-            Some(i) => match self.read(i, s.kind) {
-                Ok(frame) => out.frame = Some((frame, ns_of_s(s.t_s))),
-                Err(e) => out.lost.push(e),
-            },
+            Some(i) => {
+                let frame = self.ahead.take(i).unwrap_or_else(|| self.read(i, s.kind));
+                // The next frame is decoded while the cell waits for it.
+                let next = if self.looping { (i + 1) % self.len() } else { i + 1 };
+                if next < self.len() {
+                    let job = self.job(next, s.kind);
+                    self.ahead.start(next, job);
+                }
+                match frame {
+                    Ok(frame) => out.frame = Some((frame, ns_of_s(s.t_s))),
+                    Err(e) => out.lost.push(e),
+                }
+            }
             None => out.ended = Some(format!("the last of the folder's {} frames was shown", self.len())),
         }
         out
@@ -153,6 +173,8 @@ pub struct RecordedFrames {
     next: usize,
     looping: bool,
     lap: u64,
+    /// The next frame, decoded while its time comes (keyed by lap and index).
+    ahead: Ahead,
 }
 
 impl RecordedFrames {
@@ -190,7 +212,7 @@ impl RecordedFrames {
         frames.sort_by_key(|f| f.stamp_ns);
         let t0 = frames[0].stamp_ns;
         let frames = frames.into_iter().map(|f| ((f.stamp_ns - t0) as f64 * 1e-9, f)).collect();
-        Ok(Self { topic, frames, next: 0, looping, lap: 0 })
+        Ok(Self { topic, frames, next: 0, looping, lap: 0, ahead: Ahead::default() })
     }
 
     /// Frames in the recording.
@@ -216,7 +238,7 @@ impl RecordedFrames {
 
     /// The newest frame due by `t_s` that was not taken yet (frames overtaken by a later one
     /// are skipped), with its time.
-    pub fn take(&mut self, t_s: f64) -> Due<'_> {
+    pub fn take(&mut self, t_s: f64) -> Due {
         if self.next >= self.frames.len() {
             if !self.looping {
                 return Due::Ended;
@@ -231,9 +253,23 @@ impl RecordedFrames {
             self.next += 1;
         }
         match due {
-            Some(i) => Due::Frame(self.frames[i].0 + offset, &mut self.frames[i].1),
+            Some(i) => Due::Frame(self.frames[i].0 + offset, i),
             None => Due::Nothing,
         }
+    }
+
+    /// Decoding frame `index` of lap `lap`: its pixels given away when the recording is
+    /// played once (each frame is shown once), copied when it loops.
+    fn job(&mut self, index: usize, lap: u64, kind: FrameKind) -> crate::ahead::Job {
+        let at_s = self.frames[index].0 + lap as f64 * self.period_s();
+        let img = &mut self.frames[index].1;
+        let img = if self.looping {
+            img.clone()
+        } else {
+            let empty = CameraImage::new(img.stamp_ns, "", img.encoding, [0, 0], Vec::new());
+            std::mem::replace(img, empty)
+        };
+        Box::new(move || of_owned_image(&format!("frame of {at_s:.3} s"), img, kind))
     }
 }
 
@@ -243,35 +279,44 @@ impl FrameSource for RecordedFrames {
     fn poll(&mut self, s: &Sight<'_>) -> Polled {
         let mut out = Polled::default();
         let frames = self.len();
-        let looping = self.looping;
-        match self.take(s.t_s) {
-            Due::Frame(at_s, img) => {
-                let what = format!("frame of {at_s:.3} s");
-                // A recording played once shows each frame once: its pixels are given away.
-                let frame = if looping {
-                    of_image(&what, img, s.kind)
-                } else {
-                    let empty = CameraImage::new(img.stamp_ns, "", img.encoding, [0, 0], Vec::new());
-                    of_owned_image(&what, std::mem::replace(img, empty), s.kind)
-                };
-                match frame {
-                    Ok(frame) => out.frame = Some((frame, ns_of_s(at_s))),
-                    Err(e) => out.lost.push(e),
-                }
+        let (at_s, i) = match self.take(s.t_s) {
+            Due::Frame(at_s, i) => (at_s, i),
+            Due::Nothing => return out,
+            Due::Ended => {
+                out.ended = Some(format!("the last of the recording's {frames} frames was shown"));
+                return out;
             }
-            Due::Nothing => {}
-            Due::Ended => out.ended = Some(format!("the last of the recording's {frames} frames was shown")),
+        };
+        let frame = match self.ahead.take(key(self.lap, frames, i)) {
+            Some(frame) => frame,
+            None => self.job(i, self.lap, s.kind)(),
+        };
+        // The next frame (after the last, the first of the next lap) is decoded while the
+        // cell waits for it.
+        let next =
+            if self.next < frames { Some((self.next, self.lap)) } else { self.looping.then_some((0, self.lap + 1)) };
+        if let Some((n, lap)) = next {
+            let job = self.job(n, lap, s.kind);
+            self.ahead.start(key(lap, frames, n), job);
+        }
+        match frame {
+            Ok(frame) => out.frame = Some((frame, ns_of_s(at_s))),
+            Err(e) => out.lost.push(e),
         }
         out
     }
 }
 
+/// The key of frame `index` of lap `lap` of a recording of `frames`.
+fn key(lap: u64, frames: usize, index: usize) -> usize {
+    (lap as usize).wrapping_mul(frames).wrapping_add(index)
+}
+
 /// What a recording has for a time.
-#[derive(Debug)]
-pub enum Due<'a> {
-    /// A frame, at its time (s) (the recording's own: a recording played once may have it
-    /// given away).
-    Frame(f64, &'a mut CameraImage),
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Due {
+    /// A frame, at its time (s), and its index.
+    Frame(f64, usize),
     /// Nothing new yet.
     Nothing,
     /// No frame any more.

@@ -8,6 +8,7 @@
 //! person (another capture, a tracker's JSON lines). [`run`] is the bus node (`veer
 //! perceive`); [`PerceiveParams`] its tunables.
 
+mod ahead;
 pub mod args;
 pub mod camera_cell;
 mod camera_view;
