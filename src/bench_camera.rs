@@ -12,7 +12,8 @@
 //! the set each step avoided (`ControllerStatus::obstacles_stamp_ns`). So, all on this process's clock:
 //!
 //! - *frame → obstacles*: the triggering state sent → the frame's obstacle set received
-//!   (read, decode, pipeline, publish);
+//!   (the pipeline, publish; a recorded frame is read and decoded ahead, on the frame
+//!   source's thread, as a device's capture thread decodes its frames);
 //! - *frame → command*: the triggering state sent → the first command (its status) whose
 //!   step avoided that set (plus the controller waiting for the next state: up to a period).
 

@@ -213,6 +213,11 @@ fn key(c: [i64; 3]) -> u64 {
     ((c[0] as u64) & m) | (((c[1] as u64) & m) << 21) | (((c[2] as u64) & m) << 42)
 }
 
+/// The readings in range (mm): `[min, max]`.
+fn range_mm(p: &DepthParams) -> (u16, u16) {
+    ((p.min_range_m * 1e3).ceil() as u16, (p.max_range_m * 1e3).min(65535.0) as u16)
+}
+
 fn cell(p: &Vector3<f64>, size: f64) -> [i64; 3] {
     [floor(p.x / size), floor(p.y / size), floor(p.z / size)]
 }
@@ -243,7 +248,8 @@ pub struct DepthPipeline {
     band: Voxels,
     /// Bands scanned at once (2 on a machine of two cores or more).
     threads: usize,
-    /// Per pixel, the readings (mm) whose point may lie in the crop ([`crop_depths`]).
+    /// Per pixel, the readings (mm) in range whose point may lie in the crop
+    /// ([`crop_depths`] within the range; never 0, no reading).
     crop_mm: Vec<[u16; 2]>,
     grid: KeyMap<Vec<usize>>,
     cluster_of: Vec<u32>,
@@ -258,7 +264,9 @@ impl DepthPipeline {
     pub fn new(camera: Camera, params: DepthParams) -> Result<Self, String> {
         camera.intrinsics.validate()?;
         params.validate()?;
-        let crop_mm = crop_depths(&camera, &params);
+        let (min_mm, max_mm) = range_mm(&params);
+        let crop_mm =
+            crop_depths(&camera, &params).into_iter().map(|[n, f]| [n.max(min_mm).max(1), f.min(max_mm)]).collect();
         let tracker = Tracker::new(params.track.clone());
         Ok(Self {
             camera,
@@ -318,8 +326,8 @@ impl DepthPipeline {
             t: self.camera.pose.position_m,
             lo: Vector3::from(p.crop_min_m),
             hi: Vector3::from(p.crop_max_m),
-            min_mm: (p.min_range_m * 1e3).ceil() as u16,
-            max_mm: (p.max_range_m * 1e3).min(65535.0) as u16,
+            min_mm: range_mm(p).0,
+            max_mm: range_mm(p).1,
             stride: p.stride_px,
             voxel_m: p.voxel_m,
             self_filter: p.self_filter,

@@ -80,6 +80,7 @@ pub(super) struct Scan<'a> {
     pub(super) bounds: &'a [(Vector3<f64>, Vector3<f64>)],
     /// The box of each [`GROUP`] consecutive capsules' boxes.
     pub(super) groups: &'a [(Vector3<f64>, Vector3<f64>)],
+    /// Per pixel, the readings in range whose point may be in the crop (never 0).
     pub(super) crop_mm: &'a [[u16; 2]],
     pub(super) mm: &'a [u16],
 }
@@ -138,7 +139,7 @@ impl Scan<'_> {
                 .step_by(4 * s)
                 .filter(|&i| {
                     let (d, [near, far]) = (self.mm[i], self.crop_mm[i]);
-                    d != 0 && d >= self.min_mm && d <= self.max_mm && d >= near && d <= far
+                    d >= near && d <= far
                 })
                 .count()
         };
@@ -155,8 +156,8 @@ impl Scan<'_> {
     }
 
     /// Rows `rows` (their first a multiple of the stride) into `classes` (those rows'
-    /// pixels) and `voxels` (cleared first); the points, those in the crop, those of the
-    /// robot.
+    /// pixels, all `None` on entry) and `voxels` (cleared first); the points, those in the
+    /// crop, those of the robot.
     pub(super) fn band(
         &self,
         rows: std::ops::Range<u32>,
@@ -165,58 +166,103 @@ impl Scan<'_> {
     ) -> [usize; 3] {
         voxels.clear();
         let k = &self.k;
-        let (mut points, mut in_crop, mut robot_n) = (0, 0, 0);
-        let mut last_hit = usize::MAX;
-        let first = (rows.start * k.width_px) as usize;
-        for v in rows.step_by(self.stride as usize) {
+        let mut at = Point { first: (rows.start * k.width_px) as usize, counts: [0; 3], last_hit: usize::MAX };
+        let (w, s) = (k.width_px as usize, self.stride as usize);
+        for v in rows.step_by(s) {
             let yc = (v as f64 + 0.5 - k.cy_px) / k.fy_px;
-            let row = (v * k.width_px) as usize;
-            for u in (0..k.width_px).step_by(self.stride as usize) {
-                let idx = row + u as usize;
-                let d = self.mm[idx];
-                if d == 0 || d < self.min_mm || d > self.max_mm {
-                    continue;
+            let row = v as usize * w;
+            if s > 1 {
+                for u in (0..w).step_by(s) {
+                    self.pixel(row + u, u, yc, classes, voxels, &mut at);
                 }
-                points += 1;
-                let [near, far] = self.crop_mm[idx];
-                if d < near || d > far {
-                    classes[idx - first] = PixelClass::Cropped;
-                    continue;
+                continue;
+            }
+            // Blocks of a row first tested without branches (it vectorizes): the readings in
+            // range are counted and marked cropped, and a block with no reading that may be
+            // in the crop (most of a frame: floor, background) is done.
+            const BLOCK: usize = 16;
+            for b in (0..w).step_by(BLOCK) {
+                let n = BLOCK.min(w - b);
+                let (i0, ds, cs) = (row + b, &self.mm[row + b..row + b + n], &self.crop_mm[row + b..row + b + n]);
+                let mut maybe = false;
+                for ((c, &d), &[near, far]) in classes[i0 - at.first..][..n].iter_mut().zip(ds).zip(cs) {
+                    let in_range = (d != 0) & (d >= self.min_mm) & (d <= self.max_mm);
+                    at.counts[0] += usize::from(in_range);
+                    *c = if in_range { PixelClass::Cropped } else { PixelClass::None };
+                    maybe |= (d >= near) & (d <= far);
                 }
-                let z = d as f64 * 1e-3;
-                let pc = Vector3::new((u as f64 + 0.5 - k.cx_px) / k.fx_px * z, yc * z, z);
-                let pr = self.rot * pc + self.t;
-                if (0..3).any(|i| pr[i] < self.lo[i] || pr[i] > self.hi[i]) {
-                    classes[idx - first] = PixelClass::Cropped;
-                    continue;
+                if maybe {
+                    for j in 0..n {
+                        let [near, far] = cs[j];
+                        if ds[j] >= near && ds[j] <= far {
+                            self.in_crop(i0 + j, b + j, yc, classes, voxels, &mut at);
+                        }
+                    }
                 }
-                in_crop += 1;
-                let inside = |(bl, bh): &(Vector3<f64>, Vector3<f64>)| (0..3).all(|i| pr[i] >= bl[i] && pr[i] <= bh[i]);
-                let near = |j: usize| {
-                    let c = &self.robot[j];
-                    inside(&self.bounds[j]) && c.segment_distance(&pr) <= c.radius_m + self.margin_m
-                };
-                // The capsule that held the last robot point first (neighbouring pixels see
-                // the same link), then the capsules in groups of consecutive links (an arm's
-                // chain), each group's box tried first: most points are near no arm. The
-                // order does not change the answer.
-                let is_robot = self.self_filter
-                    && ((last_hit < self.robot.len() && near(last_hit))
-                        || self.groups.iter().enumerate().any(|(g, group_box)| {
-                            inside(group_box)
-                                && (g * GROUP..((g + 1) * GROUP).min(self.robot.len())).any(|j| {
-                                    let hit = near(j);
-                                    if hit {
-                                        last_hit = j;
-                                    }
-                                    hit
-                                })
-                        }));
-                classes[idx - first] = if is_robot { PixelClass::Robot } else { PixelClass::Kept };
-                robot_n += usize::from(is_robot);
-                voxels.add(key(cell(&pr, self.voxel_m)) ^ u64::from(is_robot) << 63, &pr, is_robot);
             }
         }
-        [points, in_crop, robot_n]
+        at.counts
     }
+
+    /// Pixel `idx` (column `u`, `yc` its row's ray) of a strided scan.
+    fn pixel(&self, idx: usize, u: usize, yc: f64, classes: &mut [PixelClass], voxels: &mut Voxels, at: &mut Point) {
+        let d = self.mm[idx];
+        if d == 0 || d < self.min_mm || d > self.max_mm {
+            return;
+        }
+        at.counts[0] += 1;
+        let [near, far] = self.crop_mm[idx];
+        if d < near || d > far {
+            classes[idx - at.first] = PixelClass::Cropped;
+            return;
+        }
+        self.in_crop(idx, u, yc, classes, voxels, at);
+    }
+
+    /// Pixel `idx`, a reading in range that may be in the crop: the exact crop, the
+    /// self-filter, its voxel.
+    fn in_crop(&self, idx: usize, u: usize, yc: f64, classes: &mut [PixelClass], voxels: &mut Voxels, at: &mut Point) {
+        let k = &self.k;
+        let z = self.mm[idx] as f64 * 1e-3;
+        let pc = Vector3::new((u as f64 + 0.5 - k.cx_px) / k.fx_px * z, yc * z, z);
+        let pr = self.rot * pc + self.t;
+        if (0..3).any(|i| pr[i] < self.lo[i] || pr[i] > self.hi[i]) {
+            classes[idx - at.first] = PixelClass::Cropped;
+            return;
+        }
+        at.counts[1] += 1;
+        let inside = |(bl, bh): &(Vector3<f64>, Vector3<f64>)| (0..3).all(|i| pr[i] >= bl[i] && pr[i] <= bh[i]);
+        let near = |j: usize| {
+            let c = &self.robot[j];
+            inside(&self.bounds[j]) && c.segment_distance(&pr) <= c.radius_m + self.margin_m
+        };
+        // The capsule that held the last robot point first (neighbouring pixels see the same
+        // link), then the capsules in groups of consecutive links (an arm's chain), each
+        // group's box tried first: most points are near no arm. The order does not change
+        // the answer.
+        let last_hit = &mut at.last_hit;
+        let is_robot = self.self_filter
+            && ((*last_hit < self.robot.len() && near(*last_hit))
+                || self.groups.iter().enumerate().any(|(g, group_box)| {
+                    inside(group_box)
+                        && (g * GROUP..((g + 1) * GROUP).min(self.robot.len())).any(|j| {
+                            let hit = near(j);
+                            if hit {
+                                *last_hit = j;
+                            }
+                            hit
+                        })
+                }));
+        classes[idx - at.first] = if is_robot { PixelClass::Robot } else { PixelClass::Kept };
+        at.counts[2] += usize::from(is_robot);
+        voxels.add(key(cell(&pr, self.voxel_m)) ^ u64::from(is_robot) << 63, &pr, is_robot);
+    }
+}
+
+/// Where a band's scan is: its first pixel, its counts (points, in the crop, robot), the
+/// capsule of the last robot point.
+struct Point {
+    first: usize,
+    counts: [usize; 3],
+    last_hit: usize,
 }
