@@ -340,29 +340,19 @@ struct Classify<'a> {
 impl Classify<'_> {
     /// The rows from `v0` whose RGB bytes are `raw` into `class_of` (theirs) and `tiles`.
     fn rows(&self, raw: &[u8], v0: u32, class_of: &mut [u8], tiles: &mut [bool]) {
-        // Integer pre-test: chroma·255 < min_s·max·255 or max < min_v·255 is no class.
-        let s_num = (self.min_s * 1024.0).floor() as u32;
-        let v_min = (self.min_v * 255.0).floor() as u32;
+        // Integer pre-test, on 16-bit lanes without branches (it vectorizes): chroma·64 <
+        // ⌊min_s·64⌋·max or max < ⌊min_v·255⌋ is no class (as conservative as the exact test
+        // needs). It runs over a block of pixels first: most blocks of a frame hold no pixel
+        // of any class.
+        let (s_64, v_min) = ((self.min_s * 64.0).floor() as u16, (self.min_v * 255.0).floor().min(255.0) as u16);
         let (w, tw, nt) = (self.w, self.tw, self.nt);
         let maybe = |p: &[u8]| {
-            let (r, g, b) = (p[0] as u32, p[1] as u32, p[2] as u32);
+            let (r, g, b) = (u16::from(p[0]), u16::from(p[1]), u16::from(p[2]));
             let (max, min) = (r.max(g).max(b), r.min(g).min(b));
-            (max >= v_min) & ((max - min) * 1024 >= s_num * max) & (max != min)
+            (max >= v_min) & ((max - min) * 64 >= s_64 * max) & (max != min)
         };
-        // The pre-test over a block of pixels first, on 16-bit lanes without branches (it
-        // vectorizes; 64 for 1024 is as conservative): most blocks of a frame hold no pixel
-        // of any class.
         const BLOCK: usize = 16;
-        let (s_64, v_min_16) = ((self.min_s * 64.0).floor() as u16, v_min.min(255) as u16);
-        let block_maybe = |c: &[u8; 3 * BLOCK]| {
-            let mut any = false;
-            for p in c.chunks_exact(3) {
-                let (r, g, b) = (u16::from(p[0]), u16::from(p[1]), u16::from(p[2]));
-                let (max, min) = (r.max(g).max(b), r.min(g).min(b));
-                any |= (max >= v_min_16) & ((max - min) * 64 >= s_64 * max) & (max != min);
-            }
-            any
-        };
+        let block_maybe = |c: &[u8; 3 * BLOCK]| c.chunks_exact(3).fold(false, |any, p| any | maybe(p));
         for (bi, block) in raw.chunks(3 * BLOCK).enumerate() {
             let pass = match <&[u8; 3 * BLOCK]>::try_from(block) {
                 Ok(full) => block_maybe(full),

@@ -320,14 +320,15 @@ impl DepthPipeline {
         let bounds: Vec<(Vector3<f64>, Vector3<f64>)> = robot.iter().map(|c| c.bounds(p.self_margin_m)).collect();
         let groups: Vec<(Vector3<f64>, Vector3<f64>)> =
             bounds.chunks(GROUP).map(|g| g.iter().fold(g[0], |(lo, hi), (l, h)| (lo.inf(l), hi.sup(h)))).collect();
+        let (min_mm, max_mm) = range_mm(p);
         let scan = Scan {
             k,
             rot: *self.camera.pose.rotation.matrix(),
             t: self.camera.pose.position_m,
             lo: Vector3::from(p.crop_min_m),
             hi: Vector3::from(p.crop_max_m),
-            min_mm: range_mm(p).0,
-            max_mm: range_mm(p).1,
+            min_mm,
+            max_mm,
             stride: p.stride_px,
             voxel_m: p.voxel_m,
             self_filter: p.self_filter,
